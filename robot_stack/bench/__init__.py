@@ -1,0 +1,1 @@
+"""Benchmarks behind `robot-stack bench NAME`: each prints its figures, its configuration and the machine."""

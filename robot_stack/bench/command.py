@@ -1,0 +1,27 @@
+"""`robot-stack bench NAME`: dispatch to one benchmark module.
+
+A benchmark module provides `add_arguments(parser)` and `run(args) -> int`, like a
+CLI verb; register it in BENCHMARKS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+# name -> (module, one-line help)
+BENCHMARKS: dict[str, tuple[str, str]] = {
+    "learning": ("robot_stack.bench.learning", "error-model training and Kalman adaptation on the paper's regression problems"),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
+    for name, (module_name, help_text) in BENCHMARKS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_bench_module=module_name)
+        importlib.import_module(module_name).add_arguments(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    return int(importlib.import_module(args._bench_module).run(args) or 0)

@@ -1,0 +1,58 @@
+"""The `robot-stack` command line: one verb per user job.
+
+Each verb lives in its own module, imported only when the verb runs, so that
+`robot-stack --help` stays fast and a verb's heavy dependencies (MuJoCo, Zenoh,
+a C compiler) are touched only by the verbs that need them. A verb module
+provides `add_arguments(parser)` and `run(args) -> int` (the exit code).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from robot_stack import __version__
+
+# verb -> (module, one-line help). Add a verb by adding a line here.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "train": ("robot_stack.learning.train_command", "fit an error model from task-data files (TOML config)"),
+    "bench": ("robot_stack.bench.command", "run a benchmark and print its figures and the machine"),
+    "demo": ("robot_stack.demo_command", "run the default demo and print its report"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered verb."""
+    parser = argparse.ArgumentParser(
+        prog="robot-stack",
+        description="Bayesian multi-task learning MPC for mobile manipulation.",
+    )
+    parser.add_argument("--version", action="version", version=f"robot-stack {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module_name, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module_name)
+        # Argument definitions are cheap to import: each verb module keeps heavy
+        # imports inside its run().
+        importlib.import_module(module_name).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of `robot-stack`; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    module = importlib.import_module(args._module)
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

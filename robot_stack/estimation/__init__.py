@@ -1,0 +1,1 @@
+"""robot_stack.estimation (see DESIGN.md)."""

@@ -1,0 +1,1 @@
+"""robot_stack.models (see DESIGN.md)."""

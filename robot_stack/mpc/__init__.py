@@ -1,0 +1,1 @@
+"""robot_stack.mpc (see DESIGN.md)."""

@@ -1,0 +1,1 @@
+"""robot_stack.runtime (see DESIGN.md)."""

@@ -1,0 +1,1 @@
+"""robot_stack.wbc (see DESIGN.md)."""

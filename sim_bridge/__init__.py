@@ -1,0 +1,1 @@
+"""The plant side: MuJoCo scenes, tasks, disturbances, sensor noise, the plant node."""
