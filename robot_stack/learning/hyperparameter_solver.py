@@ -17,18 +17,24 @@ class SolveResult:
 
 
 class HyperparameterSolver:
-    """Minimise a scalar CasADi expression of x within box bounds (Ipopt, L-BFGS Hessian).
+    """Minimise a scalar CasADi expression of x within box bounds with Ipopt.
 
-    The limited-memory Hessian keeps each iteration at one objective + gradient
-    evaluation, whatever the number of data points (the objective's exact
-    Hessian through a linear solve is expensive and not needed here).
+    `hessian="exact"` (default) differentiates the objective twice by AD: on these
+    problems Ipopt then converges in tens of iterations where the L-BFGS
+    approximation (`"limited-memory"`, cheaper per iteration) stalls at its
+    iteration limit.
     """
 
-    def __init__(self, objective: ca.MX, x: ca.MX, max_iter: int = 300, tol: float = 1e-8) -> None:
+    def __init__(self, objective: ca.MX, x: ca.MX, max_iter: int = 300, tol: float = 1e-8,
+                 hessian: str = "exact") -> None:
+        if hessian not in ("exact", "limited-memory"):
+            raise ValueError(f"hessian must be 'exact' or 'limited-memory', got {hessian!r}")
         opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
-                "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": int(max_iter),
+                "ipopt.hessian_approximation": hessian, "ipopt.max_iter": int(max_iter),
                 "ipopt.tol": float(tol), "ipopt.acceptable_tol": max(float(tol), 1e-6),
-                "ipopt.acceptable_iter": 10}
+                "ipopt.acceptable_iter": 10,
+                # starts are good guesses (greedy search, previous step): do not push them off the bounds
+                "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8}
         self._solver = ca.nlpsol("hyperparameters", "ipopt", {"x": x, "f": objective}, opts)
         self._value = ca.Function("objective", [x], [objective])
         self.size = x.shape[0]
@@ -49,8 +55,9 @@ class HyperparameterSolver:
         stats = self._solver.stats()
         x = np.asarray(sol["x"], dtype=float).ravel()
         f = float(sol["f"])
-        if not np.isfinite(f):
-            # keep the start when Ipopt ends on a non-finite objective
-            x, f = x0, self.value(x0)
-        return SolveResult(x=x, objective=f, status=str(stats.get("return_status", "unknown")),
-                           iterations=int(stats.get("iter_count", -1)))
+        status = str(stats.get("return_status", "unknown"))
+        f0 = self.value(x0)
+        if not np.isfinite(f) or f > f0:
+            # an interior-point run can end above its start; never return worse than the start
+            x, f, status = x0, f0, f"{status} (start kept)"
+        return SolveResult(x=x, objective=f, status=status, iterations=int(stats.get("iter_count", -1)))

@@ -45,12 +45,15 @@ class TrigSearchOptions:
     max_iter: int = 200
     polish_iter: int = 40
     tol: float = 1e-8
+    hessian: str = "exact"
     lam_bounds: tuple[float, float] = (1e-6, 1e4)
     noise_bounds: tuple[float, float] = (1e-6, 1e1)
     init_noise: float = 0.1
     # a candidate frequency is scored at the best of these (new-feature lambda, common noise) levels
     score_lams: tuple[float, ...] = (0.1, 1.0, 10.0)
     score_noises: tuple[float, ...] = (0.003, 0.03, 0.3)
+    # after the greedy pass, each frequency in turn is searched again on the grid with the others fixed
+    refine_passes: int = 2
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -78,6 +81,15 @@ def lam_map(n_frequencies: int, tied: bool, bias: bool) -> np.ndarray:
     return m
 
 
+def _set_log_lam(log_lam: np.ndarray, l: int, e: int, tied: bool, value: float) -> np.ndarray:
+    """The free log-lambdas with those of frequency l (of e) set to `value`."""
+    out = np.array(log_lam, dtype=float)
+    out[l] = value
+    if not tied:
+        out[e + l] = value
+    return out
+
+
 def _extend_log_lam(log_lam: np.ndarray, e: int, tied: bool, bias: bool, value: float) -> np.ndarray:
     """The free log-lambdas after appending one frequency (its new entries set to `value`)."""
     if tied:
@@ -93,7 +105,7 @@ class _Problem:
         fm = TrigFeatures(np.zeros((e, d)), bias=opts.bias)
         expr, x, layout = builder(fm, lam_map(e, opts.tie_lambda, opts.bias))
         self.layout: HyperLayout = layout
-        self.solver = HyperparameterSolver(expr, x, max_iter=max_iter, tol=opts.tol)
+        self.solver = HyperparameterSolver(expr, x, max_iter=max_iter, tol=opts.tol, hessian=opts.hessian)
         self.e, self.d = e, d
         lo_om = np.tile(-omega_upper, (e, 1))
         lo_om[:, 0] = 0.0  # sign symmetry: w and -w give the same features up to the sign of K
@@ -169,15 +181,39 @@ def search_frequencies(builder: ObjectiveBuilder, z_all: np.ndarray, n_frequenci
         vals[~np.isfinite(vals)] = np.inf
         best = int(np.argmin(vals))
         res = prob.solver.solve(xs[:, best], prob.lbx, prob.ubx)
-        if res.objective > vals[best]:
-            res.x, res.objective = xs[:, best], float(vals[best])
         omega, log_lam, log_s2 = prob.unpack(res.x)
         say(f"{label}greedy: frequency {e}/{n_frequencies} = "
             f"{np.array2string(cands[best // len(levels)], precision=3)} from {len(cands)} candidates "
             f"(score {vals[best]:.5f}) -> objective {res.objective:.5f}")
 
-    # -- restarts: the greedy result, then draws from the spectral prior --------------------
+    # -- refinement: re-search each frequency on the grid with the others fixed ------------
     prob = _Problem(builder, n_frequencies, d, opts, omega_upper, max_iter=opts.max_iter)
+    current = prob.solver.value(prob.pack(omega, log_lam, log_s2))
+    for sweep in range(int(opts.refine_passes) if n_frequencies > 1 else 0):
+        improved = False
+        for l in range(n_frequencies):
+            levels = [(lv, nv) for lv in opts.score_lams for nv in opts.score_noises]
+            xs = []
+            for c in cands:
+                om = omega.copy()
+                om[l] = c
+                for lv, nv in levels:
+                    xs.append(prob.pack(om, _set_log_lam(log_lam, l, n_frequencies, opts.tie_lambda, np.log(lv)),
+                                        np.full(n_tasks, np.log(nv))))
+            xs = np.column_stack(xs)
+            vals = prob.solver.values(xs)
+            vals[~np.isfinite(vals)] = np.inf
+            best = int(np.argmin(vals))
+            res = prob.solver.solve(xs[:, best], prob.lbx, prob.ubx)
+            if res.objective < current - 1e-6:
+                omega, log_lam, log_s2 = prob.unpack(res.x)
+                current, improved = res.objective, True
+                say(f"{label}refine {sweep + 1}: frequency {l + 1} -> "
+                    f"{np.array2string(omega[l], precision=3)}, objective {current:.5f}")
+        if not improved:
+            break
+
+    # -- restarts: the greedy result, then draws from the spectral prior --------------------
     scale = _spectral_scale(z_all, opts)
     starts = [prob.pack(omega, log_lam, log_s2)]
     for _ in range(1, int(opts.n_restarts)):
