@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         seed = model_cfg.integer("seed", 0)
         options = model_cfg.table("options", {}).to_dict()
         files = task_files(cfg.table("data").get("files", type=list), base)
-        out = Path(args.output) if args.output else base / cfg.table("output").string("path")
+        out = Path(args.output) if args.output else (base / cfg.table("output").string("path")).resolve()
         tasks = [TaskData.load(f) for f in files]
     except (ConfigError, ValueError) as exc:
         print(f"robot-stack train: {exc}", file=sys.stderr)

@@ -127,3 +127,12 @@ def test_multi_output_components_are_fitted_separately():
     assert abs(model.components[1].features.omega[0, 0]) < 0.1  # a constant: zero frequency
     mean, var = model.predict(np.zeros((5, 1)))
     assert mean.shape == (5, 2) and var.shape == (5, 2)
+
+
+@pytest.mark.slow
+def test_nn_runs_at_the_papers_largest_ablation_size():
+    from robot_stack.learning import paper_problems as pp
+    tasks, _ = pp.sin_exp_tasks(pp.sin_exp_parameters(15, 0), (0.35, 0.65), 0)
+    m = fit_nn(tasks, hidden=(100, 100), n_features=20, n_iter=50, seed=0)
+    assert m.components[0].n_features == 20 and len(m.task_names) == 15
+    assert np.isfinite(m.info["components"][0]["objective"])
