@@ -42,16 +42,17 @@ class TrigSearchOptions:
     grid_per_cycle: int = 8
     n_random_candidates: int | None = None
     spectral_scale: float | None = None
-    max_iter: int = 200
+    max_iter: int = 100
     polish_iter: int = 40
     tol: float = 1e-8
-    hessian: str = "exact"
+    hessian: str = "exact"              # Hessian of the restarts' full solves
+    polish_hessian: str = "limited-memory"  # cheap iterations for the greedy/refine polishes
     lam_bounds: tuple[float, float] = (1e-6, 1e4)
     noise_bounds: tuple[float, float] = (1e-6, 1e1)
     init_noise: float = 0.1
     # a candidate frequency is scored at the best of these (new-feature lambda, common noise) levels
-    score_lams: tuple[float, ...] = (0.1, 1.0, 10.0)
-    score_noises: tuple[float, ...] = (0.003, 0.03, 0.3)
+    score_lams: tuple[float, ...] = (1.0,)
+    score_noises: tuple[float, ...] = (0.01, 0.1)
     # after the greedy pass, each frequency in turn is searched again on the grid with the others fixed
     refine_passes: int = 2
     extra: dict = field(default_factory=dict)
@@ -101,11 +102,11 @@ class _Problem:
     """One objective with E frequencies: its solver, layout and bounds."""
 
     def __init__(self, builder: ObjectiveBuilder, e: int, d: int, opts: TrigSearchOptions,
-                 omega_upper: np.ndarray, max_iter: int) -> None:
+                 omega_upper: np.ndarray, max_iter: int, hessian: str) -> None:
         fm = TrigFeatures(np.zeros((e, d)), bias=opts.bias)
         expr, x, layout = builder(fm, lam_map(e, opts.tie_lambda, opts.bias))
         self.layout: HyperLayout = layout
-        self.solver = HyperparameterSolver(expr, x, max_iter=max_iter, tol=opts.tol, hessian=opts.hessian)
+        self.solver = HyperparameterSolver(expr, x, max_iter=max_iter, tol=opts.tol, hessian=hessian)
         self.e, self.d = e, d
         lo_om = np.tile(-omega_upper, (e, 1))
         lo_om[:, 0] = 0.0  # sign symmetry: w and -w give the same features up to the sign of K
@@ -168,7 +169,7 @@ def search_frequencies(builder: ObjectiveBuilder, z_all: np.ndarray, n_frequenci
     log_lam = np.zeros(1 if opts.bias else 0)
     log_s2 = np.full(n_tasks, np.log(opts.init_noise))
     for e in range(1, n_frequencies + 1):
-        prob = _Problem(builder, e, d, opts, omega_upper, max_iter=opts.polish_iter)
+        prob = _Problem(builder, e, d, opts, omega_upper, opts.polish_iter, opts.polish_hessian)
         # score every candidate at a few neutral (lambda, noise) levels: the noise left
         # by the previous step would hide what a new frequency explains
         levels = [(lv, nv) for lv in opts.score_lams for nv in opts.score_noises]
@@ -187,7 +188,7 @@ def search_frequencies(builder: ObjectiveBuilder, z_all: np.ndarray, n_frequenci
             f"(score {vals[best]:.5f}) -> objective {res.objective:.5f}")
 
     # -- refinement: re-search each frequency on the grid with the others fixed ------------
-    prob = _Problem(builder, n_frequencies, d, opts, omega_upper, max_iter=opts.max_iter)
+    prob = _Problem(builder, n_frequencies, d, opts, omega_upper, opts.polish_iter, opts.polish_hessian)
     current = prob.solver.value(prob.pack(omega, log_lam, log_s2))
     for sweep in range(int(opts.refine_passes) if n_frequencies > 1 else 0):
         improved = False
@@ -214,6 +215,7 @@ def search_frequencies(builder: ObjectiveBuilder, z_all: np.ndarray, n_frequenci
             break
 
     # -- restarts: the greedy result, then draws from the spectral prior --------------------
+    prob = _Problem(builder, n_frequencies, d, opts, omega_upper, opts.max_iter, opts.hessian)
     scale = _spectral_scale(z_all, opts)
     starts = [prob.pack(omega, log_lam, log_s2)]
     for _ in range(1, int(opts.n_restarts)):
