@@ -300,6 +300,10 @@ class BallbotMap:
     def nv(self) -> int:
         return 5 + self.n_arm
 
+    @property
+    def nq(self) -> int:
+        return self.nv
+
     def base_rotation(self, qpos: np.ndarray) -> np.ndarray:
         """R_world<-base = R_ball R_rel."""
         a, s = self.ball_qpos_adr, self.base_qpos_adr

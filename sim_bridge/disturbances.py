@@ -1,0 +1,177 @@
+"""Task disturbances applied by the plant: forces on the load, pulses on the door.
+
+Each disturbance is built from one `[[disturbances]]` table of a task config and, at
+every physics substep, `apply(t, model, data)` computes its value from the current state
+(kinematics up to date), adds it to MuJoCo's applied forces and returns it. The plant
+clears `xfrc_applied` / `qfrc_applied` before the disturbances of a substep run.
+
+Types (`type = ...`):
+
+- `load_force_constant`: f = `value` [N] along world z on the load's CoM.
+- `load_force_sine`: f = a sin(2 pi w z0) [N], z0 = load height [m] (world z of the load's
+  CoM minus `height_offset`); a = `amplitude` [N], w = `frequency` [1/m] (paper Sec. IV-A).
+- `load_force_sine_exp`: f = a sin(-2 pi wbar z0) + b exp(k . [z0, z0dot]) [N]
+  (`amplitude` a, `exp_gain` b, `frequency` wbar, `exponent` k (2,)).
+- `door_human_pulses`: a seeded train of force pulses pushing the door at `lever` [m] from
+  the hinge, normal to the panel: pulse starts form a Poisson process of `rate` [1/s]
+  after `start_time` [s], durations uniform in `duration` [s], magnitudes uniform in
+  `force` [N] with a random sign (`direction` "both"), or only opening/closing;
+  `shape` "rectangular" or "half_sine". Applied as the hinge torque f * lever [N m].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from robot_stack.config import Config, ConfigError
+
+DISTURBANCE_TYPES = ("load_force_constant", "load_force_sine", "load_force_sine_exp", "door_human_pulses")
+
+
+class LoadForce:
+    """Base of the z-force disturbances on the `load` body."""
+
+    kind = "load_force"
+
+    def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
+        self.body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "load")
+        if self.body_id < 0:
+            raise ConfigError(f"{cfg.source}: table '{cfg.path}' ({cfg.string('type')}) needs a scene with a load")
+        self.height_offset = cfg.number("height_offset", 0.0)
+        self._vel = np.zeros(6)
+
+    def load_height(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float]:
+        """(z0, z0dot): load CoM height above `height_offset` [m] and its rate [m/s]."""
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, self.body_id, self._vel, 0)
+        return float(data.xipos[self.body_id, 2]) - self.height_offset, float(self._vel[5])
+
+    def force(self, z0: float, z0dot: float) -> float:
+        raise NotImplementedError
+
+    def apply(self, t: float, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        z0, z0dot = self.load_height(model, data)
+        f = self.force(z0, z0dot)
+        if not math.isfinite(f):
+            raise FloatingPointError(f"{type(self).__name__}: non-finite force at z0={z0}, z0dot={z0dot}")
+        data.xfrc_applied[self.body_id, 2] += f
+        return f
+
+
+class LoadForceConstant(LoadForce):
+    def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
+        super().__init__(cfg, model)
+        self.value = cfg.number("value")
+
+    def force(self, z0: float, z0dot: float) -> float:
+        return self.value
+
+
+class LoadForceSine(LoadForce):
+    def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
+        super().__init__(cfg, model)
+        self.amplitude = cfg.number("amplitude")
+        self.frequency = cfg.number("frequency")
+
+    def force(self, z0: float, z0dot: float) -> float:
+        return self.amplitude * math.sin(2.0 * math.pi * self.frequency * z0)
+
+
+class LoadForceSineExp(LoadForce):
+    def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
+        super().__init__(cfg, model)
+        self.amplitude = cfg.number("amplitude")
+        self.exp_gain = cfg.number("exp_gain")
+        self.frequency = cfg.number("frequency")
+        self.exponent = cfg.vector("exponent", length=2)
+
+    def force(self, z0: float, z0dot: float) -> float:
+        k0, k1 = self.exponent
+        return (self.amplitude * math.sin(-2.0 * math.pi * self.frequency * z0)
+                + self.exp_gain * math.exp(k0 * z0 + k1 * z0dot))
+
+
+@dataclass
+class Pulse:
+    start: float     # s
+    duration: float  # s
+    force: float     # N (signed: + opens the door)
+
+
+@dataclass
+class DoorHumanPulses:
+    """Random force pulses on the door (see module docstring); deterministic given the rng."""
+
+    rate: float
+    duration: tuple[float, float]
+    force_range: tuple[float, float]
+    lever: float
+    direction: str
+    shape: str
+    start_time: float
+    rng: np.random.Generator
+    dof_adr: int
+    pulses: list[Pulse] = field(default_factory=list)
+    kind = "door_torque"
+
+    @classmethod
+    def from_config(cls, cfg: Config, model: mujoco.MjModel, rng: np.random.Generator) -> "DoorHumanPulses":
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "door_hinge")
+        if j < 0:
+            raise ConfigError(f"{cfg.source}: table '{cfg.path}' (door_human_pulses) needs a scene with a door")
+        dur = cfg.vector("duration", length=2)
+        frc = cfg.vector("force", length=2)
+        for key, (lo, hi) in (("duration", dur), ("force", frc)):
+            if not 0.0 <= lo <= hi:
+                raise ConfigError(f"{cfg.source}: key '{cfg.path}.{key}' must be 0 <= min <= max, got {[lo, hi]}")
+        if dur[1] <= 0.0:
+            raise ConfigError(f"{cfg.source}: key '{cfg.path}.duration' must have a positive maximum")
+        out = cls(rate=cfg.positive("rate"), duration=tuple(dur), force_range=tuple(frc),
+                  lever=cfg.positive("lever"),
+                  direction=cfg.string("direction", choices=["both", "open", "close"]),
+                  shape=cfg.string("shape", choices=["rectangular", "half_sine"]),
+                  start_time=cfg.number("start_time", min=0.0), rng=rng, dof_adr=int(model.jnt_dofadr[j]))
+        out._next_start = out.start_time + out.rng.exponential(1.0 / out.rate)
+        return out
+
+    def _extend(self, t: float) -> None:
+        """Draw pulses until the next one starts after t (draw order fixed: rate-independent)."""
+        while self._next_start <= t:
+            d = self.rng.uniform(*self.duration)
+            f = self.rng.uniform(*self.force_range)
+            if self.direction == "close" or (self.direction == "both" and self.rng.random() < 0.5):
+                f = -f
+            self.pulses.append(Pulse(self._next_start, d, f))
+            self._next_start = self._next_start + d + self.rng.exponential(1.0 / self.rate)
+
+    def force(self, t: float) -> float:
+        """The pushing force [N] at time t (+: opening)."""
+        self._extend(t)
+        for p in reversed(self.pulses):
+            if p.start <= t < p.start + p.duration:
+                if self.shape == "rectangular":
+                    return p.force
+                return p.force * math.sin(math.pi * (t - p.start) / p.duration)
+            if p.start + p.duration <= t:
+                break
+        return 0.0
+
+    def apply(self, t: float, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        tau = self.force(t) * self.lever
+        data.qfrc_applied[self.dof_adr] += tau
+        return tau
+
+
+def make_disturbance(cfg: Config, model: mujoco.MjModel, rng: np.random.Generator):
+    """The disturbance object of one `[[disturbances]]` table."""
+    kind = cfg.string("type", choices=DISTURBANCE_TYPES)
+    if kind == "load_force_constant":
+        return LoadForceConstant(cfg, model)
+    if kind == "load_force_sine":
+        return LoadForceSine(cfg, model)
+    if kind == "load_force_sine_exp":
+        return LoadForceSineExp(cfg, model)
+    return DoorHumanPulses.from_config(cfg, model, rng)

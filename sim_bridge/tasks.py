@@ -1,0 +1,107 @@
+"""Tasks: a scene, its parameter changes, disturbances, sensor noise and a seed (configs/tasks/).
+
+A task file holds
+
+    scene = "b1_z1_load"            # a scene of sim_bridge.scenes
+    seed = 0                        # seeds noise and random disturbances
+    extends = "other_task"          # optional: deep-merged over that task file
+    [scene_overrides.<table>]       # merged over the scene config (door friction, perturbation ...)
+    [[disturbances]]                # zero or more, see sim_bridge.disturbances
+    [noise]                         # std per sensor channel, see sim_bridge.sensor_noise
+    [plant]
+    rate_hz = 1000.0                # physics rate (timestep = 1 / rate_hz)
+
+`load_task(name, **overrides)` deep-merges keyword overrides over the file like
+`scenes.build` does (`load_task("load_sin", disturbances=[...], seed=3)`).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robot_stack.config import Config, ConfigError, repo_configs_dir
+from sim_bridge import scenes
+from sim_bridge.scenes import _deep_merge
+
+
+def task_names() -> list[str]:
+    """Every task file in configs/tasks/ (by stem)."""
+    return sorted(p.stem for p in (repo_configs_dir() / "tasks").glob("*.toml"))
+
+
+@dataclass(frozen=True)
+class Task:
+    """A resolved task config."""
+
+    name: str
+    config: Config
+
+    @property
+    def scene(self) -> str:
+        return self.config.string("scene", choices=scenes.SCENE_NAMES)
+
+    @property
+    def seed(self) -> int:
+        return self.config.integer("seed", min=0)
+
+    def scene_config(self) -> Config:
+        """The scene config with this task's overrides and plant rate."""
+        overrides = self.config.table("scene_overrides", {}).to_dict()
+        rate = self.config.table("plant").positive("rate_hz")
+        overrides = _deep_merge(overrides, {"physics": {"timestep": 1.0 / rate}})
+        return scenes.scene_config(self.scene, **overrides)
+
+    def disturbance_tables(self) -> list[Config]:
+        items = self.config.get("disturbances", [])
+        if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
+            raise ConfigError(f"{self.config.source}: key 'disturbances' must be an array of tables")
+        return [Config(i, self.config.source, f"disturbances[{k}]") for k, i in enumerate(items)]
+
+    def noise_table(self) -> Config:
+        return self.config.table("noise")
+
+    def robot_perturbation(self) -> Config | None:
+        """The ballbot perturbation applied to the plant (for a ground-truth controller's model)."""
+        over = self.config.table("scene_overrides", {})
+        return over.table("perturbation") if "perturbation" in over else None
+
+    def rngs(self) -> tuple[np.random.Generator, np.random.Generator]:
+        """Independent generators (noise, disturbances) from the seed."""
+        a, b = np.random.SeedSequence(self.seed).spawn(2)
+        return np.random.default_rng(a), np.random.default_rng(b)
+
+
+def _task_path(name: str) -> Path:
+    path = repo_configs_dir() / "tasks" / f"{name}.toml"
+    if not path.is_file():
+        raise ConfigError(f"unknown task {name!r}; expected one of {task_names()}")
+    return path
+
+
+def load_task(name: str, **overrides: Any) -> Task:
+    """Task `name` (a file stem of configs/tasks/), with `extends` resolved and overrides merged."""
+    path = _task_path(name)
+    data = Config.load(path).to_dict()
+    chain = [name]
+    while "extends" in data:
+        parent = data.pop("extends")
+        if not isinstance(parent, str) or parent in chain:
+            raise ConfigError(f"{path}: key 'extends' must name another task, got {parent!r}")
+        chain.append(parent)
+        data = _deep_merge(Config.load(_task_path(parent)).to_dict(), data)
+    for key, value in overrides.items():
+        if isinstance(value, Config):
+            value = value.to_dict()
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key] = _deep_merge(data[key], value)
+        else:
+            data[key] = copy.deepcopy(value)
+    task = Task(name, Config(data, source=str(path) + (" (+ overrides)" if overrides else "")))
+    task.scene  # validate early: unknown scene names fail here
+    task.seed
+    return task
