@@ -113,8 +113,14 @@ def _add_floor(spec: mujoco.MjSpec, cfg: Config, condim: int = 3) -> None:
     friction = floor.vector("friction", length=3)
     if min(friction) < 0.0:
         raise ConfigError(f"{floor.source}: key '{floor.path}.friction' must be >= 0, got {friction}")
-    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
-                            size=floor.vector("size", length=3), friction=friction, condim=condim)
+    geom = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                                   size=floor.vector("size", length=3), friction=friction, condim=condim)
+    if "solref" in floor:
+        solref = floor.vector("solref", length=2)
+        if solref[0] < 2.0 * cfg.table("physics").positive("timestep"):
+            raise ConfigError(f"{floor.source}: key '{floor.path}.solref' time constant must be >= 2 timesteps")
+        geom.solref = solref
+        geom.priority = 1  # the floor's solref wins in its contacts
 
 
 def _set_home_key(spec: mujoco.MjSpec, qpos_by_joint: dict[str, np.ndarray]) -> None:

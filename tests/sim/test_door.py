@@ -1,0 +1,65 @@
+"""The door: inertia, friction level and free decay against closed forms."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim_bridge import scenes
+
+
+def _door_inertia(door):
+    """Hinge-axis inertia of panel + handle bar + box (uniform boxes, point box) [kg m^2]."""
+    w, t, m_p = door["panel_width"], door["panel_thickness"], door["panel_mass"]
+    panel = m_p * (w**2 + t**2) / 12 + m_p * ((w / 2) ** 2 + (t / 2) ** 2)
+    s, l, a, m_h = door["handle_standoff"], door["handle_lever"], door["handle_size"], door["handle_mass"]
+    handle = m_h * (s**2 + a**2) / 12 + m_h * ((s / 2) ** 2 + l**2)
+    box = door["box_mass"] * (door["box_lever"] ** 2 + t**2)
+    return panel + handle + box
+
+
+def _free_door(gravity=(0.0, 0.0, 0.0), **door):
+    # Vertical hinge: gravity plays no role for the door; without it the unpowered robot stays put.
+    cfg = scenes.scene_config("b1_z1_door", door={"grasp": "none", **door}, physics={"gravity": list(gravity)})
+    m = scenes.build_from_config(cfg)
+    return m, cfg.table("door").to_dict()
+
+
+def test_door_inertia_and_friction_from_the_box():
+    g = 9.81
+    m, door = _free_door(gravity=(0.0, 0.0, -g), box_mass=5.35, damping=0.0)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    dof = m.jnt_dofadr[m.joint("door_hinge").id]
+    assert M[dof, dof] == pytest.approx(_door_inertia(door), rel=1e-9)
+    assert m.dof_frictionloss[dof] == pytest.approx(door["box_friction_coefficient"] * 5.35 * g * door["box_lever"])
+
+
+@pytest.mark.parametrize("damping, stiffness", [(0.8, 20.0), (3.0, 5.0)])
+def test_door_free_decay_matches_closed_form(damping, stiffness):
+    m, door = _free_door(damping=damping, stiffness=stiffness, box_mass=0.0, hinge_friction_torque=0.0,
+                         angle_range=[-1.0, 2.0])  # the swing must not reach the stops
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    j = m.joint("door_hinge").id
+    qa, da = m.jnt_qposadr[j], m.jnt_dofadr[j]
+    alpha0 = 0.5
+    d.qpos[qa] = alpha0
+    d.qpos[0] -= 3.0  # move the (weightless, unpowered) robot out of the door's swing
+    I = _door_inertia(door)
+    zeta_wn = damping / (2 * I)
+    wn = np.sqrt(stiffness / I)
+    wd = np.sqrt(wn**2 - zeta_wn**2)
+    ts, errs = [], []
+    for k in range(3000):
+        mujoco.mj_step(m, d)
+        t = (k + 1) * m.opt.timestep
+        exact = alpha0 * np.exp(-zeta_wn * t) * (np.cos(wd * t) + zeta_wn / wd * np.sin(wd * t))
+        errs.append(d.qpos[qa] - exact)
+        ts.append(t)
+    # Euler at 1 ms: the discretisation error stays below 1 % of the initial angle
+    print("max decay error", np.max(np.abs(errs)))
+    assert np.max(np.abs(errs)) < 1e-2 * alpha0
+    assert abs(d.qvel[da]) < 10.0  # sanity: no blow-up
