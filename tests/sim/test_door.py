@@ -52,14 +52,19 @@ def test_door_free_decay_matches_closed_form(damping, stiffness):
     zeta_wn = damping / (2 * I)
     wn = np.sqrt(stiffness / I)
     wd = np.sqrt(wn**2 - zeta_wn**2)
-    ts, errs = [], []
+    dt = m.opt.timestep
+    errs, errs_discrete = [], []
+    a_k, w_k = alpha0, 0.0  # MuJoCo's Euler step, damping implicit: (I + dt c) w' = I w - dt k a
     for k in range(3000):
         mujoco.mj_step(m, d)
-        t = (k + 1) * m.opt.timestep
+        t = (k + 1) * dt
         exact = alpha0 * np.exp(-zeta_wn * t) * (np.cos(wd * t) + zeta_wn / wd * np.sin(wd * t))
+        w_k = (I * w_k - dt * stiffness * a_k) / (I + dt * damping)
+        a_k = a_k + dt * w_k
         errs.append(d.qpos[qa] - exact)
-        ts.append(t)
-    # Euler at 1 ms: the discretisation error stays below 1 % of the initial angle
-    print("max decay error", np.max(np.abs(errs)))
-    assert np.max(np.abs(errs)) < 1e-2 * alpha0
+        errs_discrete.append(d.qpos[qa] - a_k)
+    # the closed form, up to Euler's O(dt) error (0.1 % of the initial angle at 1 ms) ...
+    assert np.max(np.abs(errs)) < 2e-3 * alpha0
+    # ... and exactly the discrete-time recursion of that closed form's ODE
+    assert np.max(np.abs(errs_discrete)) < 1e-9
     assert abs(d.qvel[da]) < 10.0  # sanity: no blow-up
