@@ -9,6 +9,8 @@ frame.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from robot_stack.config import Config, ConfigError
@@ -32,16 +34,22 @@ class SensorNoise:
         self.rng = rng
 
     def apply(self, readings: dict[str, np.ndarray]) -> None:
-        for name, sigma in self.sigma.items():
+        """Add noise to `readings` (in place): one Gaussian draw for all channels."""
+        sizes = [3 if name == QUAT_CHANNEL else readings[name].size for name in self.sigma]
+        draw = self.rng.standard_normal(sum(sizes))
+        start = 0
+        for (name, sigma), size in zip(self.sigma.items(), sizes):
+            noise = draw[start:start + size] * sigma
+            start += size
             if sigma == 0.0:
                 continue
-            value = readings[name]
             if name == QUAT_CHANNEL:
-                delta = self.rng.normal(0.0, sigma, 3)
-                angle = np.linalg.norm(delta)
-                axis = delta / angle if angle > 0 else np.array([1.0, 0.0, 0.0])
-                dq = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
-                q = quat_wxyz_multiply(value, dq)
-                readings[name] = q / np.linalg.norm(q)
+                dq = np.empty(4)
+                angle = math.sqrt(float(noise @ noise))
+                half = 0.5 * angle
+                dq[0] = math.cos(half)
+                dq[1:] = noise * (math.sin(half) / angle) if angle > 0.0 else 0.0
+                q = quat_wxyz_multiply(readings[name], dq)
+                readings[name] = q / math.sqrt(float(q @ q))
             else:
-                readings[name] = value + self.rng.normal(0.0, sigma, value.shape)
+                readings[name] = readings[name] + noise.reshape(readings[name].shape)

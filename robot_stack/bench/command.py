@@ -12,6 +12,7 @@ import importlib
 # name -> (module, one-line help)
 BENCHMARKS: dict[str, tuple[str, str]] = {
     "learning": ("robot_stack.bench.learning", "error-model training and Kalman adaptation on the paper's regression problems"),
+    "scenes": ("robot_stack.bench.scenes", "cost of one mj_step and one plant step for each MuJoCo scene"),
 }
 
 

@@ -43,8 +43,10 @@ gives `Gdot v`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 
@@ -62,32 +64,20 @@ def quat_xyzw_to_wxyz(quat_xyzw: np.ndarray) -> np.ndarray:
 
 
 def rotation_from_quat_wxyz(quat_wxyz: np.ndarray) -> np.ndarray:
-    """3x3 rotation matrix (world <- body) of a unit quaternion in (w, x, y, z) order."""
-    w, x, y, z = np.asarray(quat_wxyz, dtype=float) / np.linalg.norm(quat_wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    """3x3 rotation matrix (world <- body) of a quaternion in (w, x, y, z) order (normalised first)."""
+    q = np.asarray(quat_wxyz, dtype=float)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if not n > 0.0:
+        raise ValueError(f"quaternion {q} has no direction")
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, q / n)
+    return R.reshape(3, 3)
 
 
 def quat_wxyz_from_rotation(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix."""
-    R = np.asarray(R, dtype=float)
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = np.empty(4)
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q /= np.linalg.norm(q)
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).reshape(9))
     return q if q[0] >= 0 else -q
 
 
@@ -248,6 +238,18 @@ def zyx_rate_to_local_omega(angles: np.ndarray) -> np.ndarray:
     return np.array([[-st, 0.0, 1.0], [ct * sp, cp, 0.0], [ct * cp, -sp, 0.0]])
 
 
+def local_omega_to_zyx_rate(angles: np.ndarray, omega_local: np.ndarray) -> np.ndarray:
+    """E(theta, phi)^-1 omega_local: ZYX angle rates; singular at pitch theta = +-pi/2 (ValueError)."""
+    _, theta, phi = angles
+    ct = math.cos(theta)
+    if abs(ct) < 1e-9:
+        raise ValueError(f"ZYX angles are singular at pitch {theta} rad (gimbal lock)")
+    st, sp, cp = math.sin(theta), math.sin(phi), math.cos(phi)
+    wx, wy, wz = omega_local
+    psidot = (sp * wy + cp * wz) / ct
+    return np.array([psidot, cp * wy - sp * wz, wx + st * psidot])
+
+
 def _zyx_rate_matrix_dot_times_rate(angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
     """Edot (psidot, thetadot, phidot)."""
     _, theta, phi = angles
@@ -321,7 +323,7 @@ class BallbotMap:
         omega_ball_world = R_ball @ qvel[d + 3:d + 6]
         omega_base_local = qvel[s:s + 3] + R_base.T @ omega_ball_world
         angles = zyx_from_rotation(R_base)
-        rates = np.linalg.solve(zyx_rate_to_local_omega(angles), omega_base_local)
+        rates = local_omega_to_zyx_rate(angles, omega_base_local)
         return np.concatenate([qvel[d:d + 2], rates, qvel[self.arm_dof_adr]])
 
     def write_mj(self, q: np.ndarray, v: np.ndarray | None, qpos: np.ndarray, qvel: np.ndarray,
