@@ -29,9 +29,6 @@ from robot_stack.config import Config, ConfigError, repo_configs_dir
 
 SCENE_NAMES = ("b1_z1", "b1_z1_load", "b1_z1_door", "ballbot")
 
-#: Standard gravity used to turn the dragged box's mass into a normal force [m/s^2].
-_GRAVITY_KEY = "gravity"
-
 
 def _deep_merge(base: dict, extra: dict) -> dict:
     out = copy.deepcopy(base)
@@ -292,8 +289,12 @@ def _ballbot_spec(cfg: Config) -> mujoco.MjSpec:
     base.mass = p.base.mass
     base.ipos = np.array(p.base.com) + [0.0, 0.0, h]
     base.inertia = p.base.diag_inertia
-    base.add_geom(name="base_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.15, 0.1, 0],
-                  pos=[0.0, 0.0, h + 0.1], mass=0.0, rgba=[0.5, 0.6, 0.8, 1.0])
+    visual = cfg.table("visual")
+    shell_h = visual.positive("base_shell_half_height")
+    base.add_geom(name="base_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                  size=[visual.positive("base_shell_radius"), shell_h, 0],
+                  pos=[0.0, 0.0, h + shell_h], mass=0.0, rgba=[0.5, 0.6, 0.8, 1.0])
+    arm_radius = visual.positive("arm_link_radius")
     base.add_site(name="base_frame", pos=[0.0, 0.0, h], size=[0.01, 0, 0])
     for i, axis_name in enumerate("xyz"):
         gear = np.zeros(6)
@@ -312,8 +313,10 @@ def _ballbot_spec(cfg: Config) -> mujoco.MjSpec:
         body.mass = link.mass
         body.ipos = link.com
         body.inertia = link.diag_inertia
-        body.add_geom(name=f"{lname}_geom", type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=np.concatenate([[0, 0, 0], link.com]) * [1, 1, 1, 2, 2, 2],
-                      size=[0.02, 0, 0], mass=0.0, contype=0, conaffinity=0, rgba=[0.8, 0.5, 0.2, 1.0])
+        if np.linalg.norm(link.com) > 0.0:
+            body.add_geom(name=f"{lname}_geom", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                          fromto=np.concatenate([np.zeros(3), 2.0 * np.asarray(link.com)]),
+                          size=[arm_radius, 0, 0], mass=0.0, contype=0, conaffinity=0, rgba=[0.8, 0.5, 0.2, 1.0])
         spec.add_actuator(name=jname, target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[1, 0, 0, 0, 0, 0],
                           ctrllimited=True, ctrlrange=[-lim, lim])
         parent = body

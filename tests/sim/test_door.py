@@ -68,3 +68,34 @@ def test_door_free_decay_matches_closed_form(damping, stiffness):
     # ... and exactly the discrete-time recursion of that closed form's ODE
     assert np.max(np.abs(errs_discrete)) < 1e-9
     assert abs(d.qvel[da]) < 10.0  # sanity: no blow-up
+
+
+def test_opening_swings_the_handle_toward_the_robot():
+    m, _ = _free_door()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_kinematics(m, d)
+    x_closed = d.site("door_handle").xpos[0]
+    assert np.allclose(d.site("door_handle").xpos, d.site("tool_point").xpos, atol=1e-9)  # handle at the gripper
+    d.qpos[m.jnt_qposadr[m.joint("door_hinge").id]] = 0.3
+    mujoco.mj_kinematics(m, d)
+    assert d.site("door_handle").xpos[0] < x_closed - 0.1
+
+
+def test_grasp_holds_the_handle_at_the_tool_point():
+    from sim_bridge.plant import Plant
+
+    plant = Plant("door_friction_1p6kg")
+    pd = plant.scene_config.table("standing_pd")
+    home = plant.scene_config.table("robot").table("home").table("joint_q")
+    q_home = np.array([home.number(n) for n in plant.joint_names])
+    legs = np.array([n[:2] in ("FL", "FR", "RL", "RR") for n in plant.joint_names])
+    kp = np.where(legs, pd.number("kp_leg"), pd.number("kp_arm"))
+    kd = np.where(legs, pd.number("kd_leg"), pd.number("kd_arm"))
+    out = plant.step(0.0)
+    gap = 0.0
+    for k in range(1, 1001):
+        s = out["sensors"]
+        out = plant.step(k * plant.dt, {"tau": kp * (q_home - s["joint_q"]) - kd * s["joint_v"]})
+        gap = max(gap, np.linalg.norm(plant.data.site("door_handle").xpos - plant.data.site("tool_point").xpos))
+    assert gap < 2e-3  # soft equality constraint: millimetres at most
