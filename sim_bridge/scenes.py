@@ -248,8 +248,11 @@ def _add_door(spec: mujoco.MjSpec, cfg: Config) -> None:
     grasp = door.string("grasp", choices=["connect", "weld", "none"])
     if grasp != "none":
         eq_type = mujoco.mjtEq.mjEQ_CONNECT if grasp == "connect" else mujoco.mjtEq.mjEQ_WELD
+        solref = door.vector("grasp_solref", length=2)
+        if solref[0] < 2.0 * cfg.table("physics").positive("timestep"):
+            raise ConfigError(f"{door.source}: key '{door.path}.grasp_solref' time constant must be >= 2 timesteps")
         spec.add_equality(name="grasp", type=eq_type, objtype=mujoco.mjtObj.mjOBJ_SITE,
-                          name1=tp_name, name2="door_handle")
+                          name1=tp_name, name2="door_handle", solref=solref)
     _set_home_key(spec, home)
 
 

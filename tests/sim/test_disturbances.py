@@ -12,18 +12,14 @@ LOAD_NOISE_OFF = {k: 0.0 for k in ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_
                                    "object_q", "object_v")}
 
 
-def _run(plant, steps, every=1):
-    """Hold the home posture with a PD so the load moves smoothly; record ground truth."""
-    pd = plant.scene_config.table("standing_pd")
-    home_q = plant.outputs()["sensors"]["joint_q"].copy()
-    legs = np.array([n[:2] in ("FL", "FR", "RL", "RR") for n in plant.joint_names])
-    kp = np.where(legs, pd.number("kp_leg"), pd.number("kp_arm"))
-    kd = np.where(legs, pd.number("kd_leg"), pd.number("kd_arm"))
+def _run(plant, steps, make_controller, every=1):
+    """Hold the home posture (standing PD) so the load moves smoothly; record ground truth."""
+    control = make_controller(plant)
     rows = []
     out = plant.step(0.0)
     for k in range(1, steps + 1):
         s = out["sensors"]
-        tau = kp * (home_q - s["joint_q"]) - kd * s["joint_v"]
+        tau = control(s)
         # a slow arm motion so that the load height sweeps a range
         tau[plant.joint_names.index("joint2")] += 8.0 * math.sin(2 * math.pi * 1.0 * k * plant.dt)
         out = plant.step(k * plant.dt * every, {"tau": tau})
@@ -37,10 +33,10 @@ def _run(plant, steps, every=1):
     ("load_sin_exp", lambda d, z, zd: d["amplitude"] * np.sin(-2 * np.pi * d["frequency"] * z)
                                       + d["exp_gain"] * np.exp(d["exponent"][0] * z + d["exponent"][1] * zd)),
 ])
-def test_load_force_equals_its_formula(task, formula):
+def test_load_force_equals_its_formula(task, formula, standing_controller):
     plant = Plant(task, noise=LOAD_NOISE_OFF)
     cfg = plant.task.disturbance_tables()[0].to_dict()
-    rows = _run(plant, 400)
+    rows = _run(plant, 400, standing_controller)
     z = np.array([r["object_q"][2] for r in rows]) - cfg.get("height_offset", 0.0)
     zd = np.array([r["object_v"][2] for r in rows])
     f = np.array([r["disturbance"][0] for r in rows])
@@ -51,13 +47,13 @@ def test_load_force_equals_its_formula(task, formula):
     np.testing.assert_array_equal(plant.data.xfrc_applied[load], [0, 0, f[-1], 0, 0, 0])
 
 
-def test_load_force_moves_the_load_like_newton_says():
+def test_load_force_moves_the_load_like_newton_says(standing_controller):
     """A +20 N constant force on the load changes the PD-held robot's sag as a static force would."""
     ups = []
     for value in (0.0, 20.0):
         plant = Plant("load_constant", noise=LOAD_NOISE_OFF,
                       disturbances=[{"type": "load_force_constant", "value": value}])
-        rows = _run(plant, 1500)
+        rows = _run(plant, 1500, standing_controller)
         ups.append(rows[-1]["object_q"][2])
     assert ups[1] > ups[0] + 1e-3
 

@@ -82,20 +82,15 @@ def test_opening_swings_the_handle_toward_the_robot():
     assert d.site("door_handle").xpos[0] < x_closed - 0.1
 
 
-def test_grasp_holds_the_handle_at_the_tool_point():
+def test_grasp_holds_the_handle_at_the_tool_point(standing_controller):
     from sim_bridge.plant import Plant
 
     plant = Plant("door_friction_1p6kg")
-    pd = plant.scene_config.table("standing_pd")
-    home = plant.scene_config.table("robot").table("home").table("joint_q")
-    q_home = np.array([home.number(n) for n in plant.joint_names])
-    legs = np.array([n[:2] in ("FL", "FR", "RL", "RR") for n in plant.joint_names])
-    kp = np.where(legs, pd.number("kp_leg"), pd.number("kp_arm"))
-    kd = np.where(legs, pd.number("kd_leg"), pd.number("kd_arm"))
+    control = standing_controller(plant)
     out = plant.step(0.0)
     gap = 0.0
     for k in range(1, 1001):
         s = out["sensors"]
-        out = plant.step(k * plant.dt, {"tau": kp * (q_home - s["joint_q"]) - kd * s["joint_v"]})
+        out = plant.step(k * plant.dt, {"tau": control(s)})
         gap = max(gap, np.linalg.norm(plant.data.site("door_handle").xpos - plant.data.site("tool_point").xpos))
     assert gap < 2e-3  # soft equality constraint: millimetres at most
