@@ -55,7 +55,7 @@ from sim_bridge.disturbances import make_disturbance
 from sim_bridge.sensor_noise import SensorNoise
 from sim_bridge.tasks import Task, load_task
 
-_TIME_TOLERANCE = 1e-9  # s: t within this of a grid point counts as on it
+_TIME_TOLERANCE = 1e-9  # fraction of a physics step: t this close below a grid point counts as on it
 
 
 class Plant:
@@ -171,7 +171,7 @@ class Plant:
         if self._time0 is None:
             self._time0 = float(t)
         n = math.floor((t - self.time) / self.dt + _TIME_TOLERANCE)
-        if n < 0 and t < self.time - _TIME_TOLERANCE:
+        if n < 0 and t < self.time - _TIME_TOLERANCE * self.dt:
             raise ValueError(f"t = {t} s is before the plant time {self.time} s (time must not go back)")
         for _ in range(max(n, 0)):
             self._substep()

@@ -203,10 +203,18 @@ def _cache_key(cfg: Config) -> str:
     return h.hexdigest()[:16]
 
 
+_PATHS: dict[tuple[str, str], Path] = {}  # (cache dir, config json) -> generated file, per process
+
+
 def b1_z1_mjcf_path(cfg: Config | None = None) -> Path:
     """Path of the generated robot-only MJCF (generated on first use, then cached)."""
     cfg = cfg if cfg is not None else robot_config("b1_z1")
+    memo_key = (str(cache_dir()), json.dumps(cfg.to_dict(), sort_keys=True))
+    known = _PATHS.get(memo_key)
+    if known is not None and known.is_file():
+        return known
     path = cache_dir() / "robots" / f"b1_z1-{_cache_key(cfg)}.xml"
+    _PATHS[memo_key] = path
     if path.is_file():
         return path
     spec = build_b1_z1_spec(cfg)
