@@ -175,6 +175,10 @@ class Plant:
             raise ValueError(f"t = {t} s is before the plant time {self.time} s (time must not go back)")
         for _ in range(max(n, 0)):
             self._substep()
+        if inputs:
+            unknown = set(inputs) - {"tau"}
+            if unknown:
+                raise ValueError(f"unknown plant inputs {sorted(unknown)}; the plant takes 'tau'")
         if inputs and "tau" in inputs:
             tau = np.asarray(inputs["tau"], dtype=float)
             if tau.shape != (len(self.input_names),):

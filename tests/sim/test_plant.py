@@ -26,6 +26,17 @@ def test_time_grid_and_zero_order_hold():
         assert plant.data.ctrl[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name)] == value
 
 
+def test_commands_are_clipped_at_the_urdf_effort_limits():
+    plant = Plant("b1_z1_stand")
+    plant.step(0.0, {"tau": np.full(19, 1000.0)})
+    out = plant.step(0.001)
+    limits = {"FR_calf_joint": 140.0, "FR_hip_joint": 91.0035, "joint2": 60.0, "joint1": 30.0}
+    for name, limit in limits.items():
+        assert out["ground_truth"]["tau_applied"][plant.input_names.index(name)] == pytest.approx(limit)
+    with pytest.raises(ValueError, match="unknown plant inputs"):
+        plant.step(0.002, {"torque": np.zeros(19)})
+
+
 def test_noise_free_sensors_equal_ground_truth():
     plant = Plant("load_sin_w2", noise={c: 0.0 for c in B1_CHANNELS + ("object_q", "object_v")})
     plant.step(0.0)

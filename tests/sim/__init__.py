@@ -1,0 +1,1 @@
+"""Plant-side tests: scenes, robot models, tasks, the plant node."""
