@@ -64,9 +64,11 @@ def test_door_human_pulses_are_seeded_and_rate_independent():
         dist = plant.disturbances[0]
         torques, times = [], []
         out = plant.step(0.0)
+        dof = plant.model.jnt_dofadr[plant.model.joint("door_hinge").id]
         for k in range(1, 8000 // every + 1):
             out = plant.step(k * plant.dt * every)
             torques.append(out["ground_truth"]["disturbance"][0])
+            assert plant.data.qfrc_applied[dof] == torques[-1]  # what MuJoCo applies on the hinge
             times.append(float(out["ground_truth"]["stamp"]))
         return dist, np.array(times), np.array(torques)
 

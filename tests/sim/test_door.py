@@ -94,3 +94,31 @@ def test_grasp_holds_the_handle_at_the_tool_point(standing_controller):
         out = plant.step(k * plant.dt, {"tau": control(s)})
         gap = max(gap, np.linalg.norm(plant.data.site("door_handle").xpos - plant.data.site("tool_point").xpos))
     assert gap < 2e-3  # soft equality constraint: millimetres at most
+
+
+@pytest.mark.parametrize("box_mass", [1.6, 7.11])
+def test_box_friction_holds_below_and_slips_above_its_torque(box_mass):
+    """Coulomb friction of the dragged box: a torque below mu m g l barely moves the door,
+    one above it accelerates the door at (tau - tau_f) / I."""
+    g = 9.81
+    m, door = _free_door(gravity=(0.0, 0.0, -g), box_mass=box_mass, damping=0.0, stiffness=0.0,
+                         hinge_friction_torque=0.0, angle_range=[-1.0, 2.0])
+    tau_f = door["box_friction_coefficient"] * box_mass * g * door["box_lever"]
+    I = _door_inertia(door)
+    j = m.joint("door_hinge").id
+    qa, da = m.jnt_qposadr[j], m.jnt_dofadr[j]
+    moved = {}
+    for factor in (0.5, 2.0):
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        d.qpos[0] -= 3.0  # robot out of the way; with gravity it falls there, harmlessly
+        d.qpos[qa] = -0.3  # swing away from the robot
+        for _ in range(200):
+            d.qfrc_applied[da] = -factor * tau_f  # push toward negative angles, away from the robot
+            mujoco.mj_step(m, d)
+        moved[factor] = d.qpos[qa] + 0.3
+        if factor == 2.0:
+            t = 200 * m.opt.timestep
+            expected = -0.5 * (factor * tau_f - tau_f) / I * t**2
+            assert moved[factor] == pytest.approx(expected, rel=0.05)
+    assert abs(moved[0.5]) < 1e-3 * abs(moved[2.0]) + 5e-4  # MuJoCo's friction is soft: it creeps a little
