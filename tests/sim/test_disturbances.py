@@ -58,15 +58,19 @@ def test_load_force_moves_the_load_like_newton_says(standing_controller):
     assert ups[1] > ups[0] + 1e-3
 
 
-def test_door_human_pulses_are_seeded_and_rate_independent():
+def test_door_human_pulses_are_seeded_and_rate_independent(standing_controller):
+    # the task's pulses, made frequent so that a short run sees several
+    table = load_task("door_human").disturbance_tables()[0].to_dict() | {"rate": 4.0, "start_time": 0.1}
+
     def schedule(seed, every):
-        plant = Plant("door_human", seed=seed)
+        plant = Plant("door_human", seed=seed, disturbances=[table])
+        control = standing_controller(plant)
         dist = plant.disturbances[0]
         torques, times = [], []
         out = plant.step(0.0)
         dof = plant.model.jnt_dofadr[plant.model.joint("door_hinge").id]
-        for k in range(1, 8000 // every + 1):
-            out = plant.step(k * plant.dt * every)
+        for k in range(1, 2000 // every + 1):
+            out = plant.step(k * plant.dt * every, {"tau": control(out["sensors"])})
             torques.append(out["ground_truth"]["disturbance"][0])
             assert plant.data.qfrc_applied[dof] == torques[-1]  # what MuJoCo applies on the hinge
             times.append(float(out["ground_truth"]["stamp"]))
@@ -75,7 +79,7 @@ def test_door_human_pulses_are_seeded_and_rate_independent():
     d1, t1, f1 = schedule(3, 1)
     d2, t2, f2 = schedule(3, 5)
     d3, _, f3 = schedule(4, 1)
-    assert len(d1.pulses) >= 2
+    assert len(d1.pulses) >= 3
     # same pulses whatever the caller's rate; another seed, other pulses
     assert [(p.start, p.duration, p.force) for p in d2.pulses] == [(p.start, p.duration, p.force) for p in d1.pulses[:len(d2.pulses)]]
     assert [p.start for p in d3.pulses] != [p.start for p in d1.pulses]
@@ -86,7 +90,8 @@ def test_door_human_pulses_are_seeded_and_rate_independent():
         expected[inside] = p.force * np.sin(np.pi * (t1[inside] - p.start) / p.duration) * d1.lever
     np.testing.assert_allclose(f1, expected, atol=1e-12)
     assert np.abs(f1).max() > 5.0
-    cfg = load_task("door_human").disturbance_tables()[0]
-    lo, hi = cfg.vector("force")
+    lo, hi = table["force"]
     assert all(lo <= abs(p.force) <= hi for p in d1.pulses)
-    assert all(p.start >= cfg.number("start_time") for p in d1.pulses)
+    assert all(table["duration"][0] <= p.duration <= table["duration"][1] for p in d1.pulses)
+    assert all(p.start >= table["start_time"] for p in d1.pulses)
+    assert all(a.start + a.duration <= b.start for a, b in zip(d1.pulses, d1.pulses[1:]))  # one at a time
