@@ -12,6 +12,8 @@ interval that starts now, and returns the readings of the state at `outputs[...]
 Each substep: disturbances are computed from the current state (kinematics up to date,
 MuJoCo's mj_step1/mj_step2 split) and held over the substep.
 
+`plant.io_spec()` gives the keys below with their shapes and units.
+
 Inputs (dict of numpy arrays)
     "tau"   (n_u,) N m: torque command, in `plant.input_names` order. b1_z1*: the 19 joint
             torques by joint name (`plant.joint_names`, the Pinocchio model's order);
@@ -115,6 +117,28 @@ class Plant:
         if self.scene == "ballbot":
             ch += ["ball_xy", "ball_vel_xy"]
         return ch
+
+    def io_spec(self) -> dict[str, dict[str, tuple[tuple[int, ...], str]]]:
+        """{"inputs"|"sensors"|"ground_truth": {key: (shape, unit)}} of this plant."""
+        n_u, n_j, nq_mj, nv_mj = len(self.input_names), len(self.joint_names), self.model.nq, self.model.nv
+        sensors = {"stamp": ((), "s"), "imu_quat_wxyz": ((4,), "1"), "imu_gyro_body": ((3,), "rad/s"),
+                   "imu_accel_body": ((3,), "m/s^2"), "joint_q": ((n_j,), "rad"), "joint_v": ((n_j,), "rad/s")}
+        truth = {"stamp": ((), "s"), "qpos_mj": ((nq_mj,), "m, 1, rad"), "qvel_mj": ((nv_mj,), "m/s, rad/s"),
+                 "q_pin": ((self.map.nq,), "m, 1, rad"), "v_pin": ((self.map.nv,), "m/s, rad/s"),
+                 "tau_applied": ((n_u,), "N m"), "disturbance": ((len(self.disturbances),), "N or N m")}
+        if self.object == "load":
+            obj = {"object_q": ((3,), "m"), "object_v": ((3,), "m/s")}
+            truth["object_acc"] = ((3,), "m/s^2")
+        elif self.object == "door":
+            obj = {"object_q": ((1,), "rad"), "object_v": ((1,), "rad/s")}
+            truth["object_acc"] = ((1,), "rad/s^2")
+        else:
+            obj = {}
+        sensors.update(obj)
+        truth.update(obj)
+        if self.scene == "ballbot":
+            sensors.update({"ball_xy": ((2,), "m"), "ball_vel_xy": ((2,), "m/s")})
+        return {"inputs": {"tau": ((n_u,), "N m")}, "sensors": sensors, "ground_truth": truth}
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         """Back to the home keyframe, or to the robot state (q, v) in Pinocchio convention."""

@@ -75,3 +75,17 @@ def test_noise_is_seeded_and_has_the_configured_spread():
     assert not np.array_equal(a, c)
     sigma = Plant("b1_z1_stand").task.noise_table().number("joint_v")
     assert np.std(a - a.mean(axis=0)) == pytest.approx(sigma, rel=0.05)
+
+
+@pytest.mark.parametrize("task", ["b1_z1_stand", "load_sin_exp", "door_human", "ballbot_perturbed"])
+def test_outputs_match_the_io_spec(task):
+    plant = Plant(task)
+    spec = plant.io_spec()
+    plant.step(0.0, {"tau": np.zeros(spec["inputs"]["tau"][0])})
+    out = plant.step(0.003)
+    for group in ("sensors", "ground_truth"):
+        assert set(out[group]) == set(spec[group])
+        for key, (shape, _unit) in spec[group].items():
+            assert out[group][key].shape == shape, (group, key)
+            assert np.all(np.isfinite(out[group][key]))
+    assert set(spec["sensors"]) - {"stamp"} == set(plant.sensor_channels())
