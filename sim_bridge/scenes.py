@@ -186,6 +186,19 @@ def door_friction_torque(door: Config, gravity: float) -> float:
             * gravity * door.number("box_lever", min=0.0) + door.number("hinge_friction_torque", min=0.0))
 
 
+def door_hinge_inertia(door: Config) -> float:
+    """Moment of inertia [kg m^2] of the door about its hinge axis: uniform panel and handle
+    bar (boxes) plus the box as a point mass at (panel_thickness, box_lever) from the hinge."""
+    w, t = door.positive("panel_width"), door.positive("panel_thickness")
+    m_p = door.positive("panel_mass")
+    s, lever, a = door.positive("handle_standoff"), door.positive("handle_lever"), door.positive("handle_size")
+    m_h = door.positive("handle_mass")
+    panel = m_p * (w**2 + t**2) / 12.0 + m_p * ((w / 2) ** 2 + (t / 2) ** 2)
+    handle = m_h * (s**2 + a**2) / 12.0 + m_h * ((s / 2) ** 2 + lever**2)
+    box = door.number("box_mass", min=0.0) * (door.number("box_lever", min=0.0) ** 2 + t**2)
+    return panel + handle + box
+
+
 def door_geometry(cfg: Config, tool_point_world: np.ndarray) -> dict[str, Any]:
     """Hinge position [m, world], hinge axis, handle offset from the hinge [m] (door at angle 0)."""
     door = cfg.table("door")

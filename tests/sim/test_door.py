@@ -34,6 +34,8 @@ def test_door_inertia_and_friction_from_the_box():
     mujoco.mj_fullM(m, d, M)
     dof = m.jnt_dofadr[m.joint("door_hinge").id]
     assert M[dof, dof] == pytest.approx(_door_inertia(door), rel=1e-9)
+    assert scenes.door_hinge_inertia(scenes.scene_config("b1_z1_door", door=door).table("door")) == \
+        pytest.approx(M[dof, dof], rel=1e-9)
     assert m.dof_frictionloss[dof] == pytest.approx(door["box_friction_coefficient"] * 5.35 * g * door["box_lever"])
 
 
