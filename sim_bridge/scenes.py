@@ -40,6 +40,33 @@ def _deep_merge(base: dict, extra: dict) -> dict:
     return out
 
 
+#: Tables an override may add although the scene file does not hold them.
+_OPTIONAL_TABLES = ("perturbation",)
+
+
+def merge_overrides(data: dict, overrides: dict, source: str, optional: tuple[str, ...] = (),
+                    path: str = "") -> dict:
+    """`data` with `overrides` deep-merged; a key the config does not hold is a ConfigError
+    (a typo must not pass silently), except top-level tables named in `optional`."""
+    out = copy.deepcopy(data)
+    for key, value in overrides.items():
+        where = f"{path}.{key}" if path else key
+        if isinstance(value, Config):
+            value = value.to_dict()
+        if key not in out:
+            if path or key not in optional:
+                raise ConfigError(f"{source}: override '{where}' names no key of the config "
+                                  f"(keys here: {sorted(out)})")
+            out[key] = copy.deepcopy(value)
+        elif isinstance(out[key], dict) and isinstance(value, dict):
+            out[key] = merge_overrides(out[key], value, source, (), where)
+        elif isinstance(out[key], dict) or isinstance(value, dict):
+            raise ConfigError(f"{source}: override '{where}' mixes a table and a value")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
 def scene_config(name: str, **overrides: Any) -> Config:
     """The validated-on-use config of scene `name`, with `extends` resolved and overrides merged."""
     if name not in SCENE_NAMES:
@@ -54,15 +81,7 @@ def scene_config(name: str, **overrides: Any) -> Config:
             raise ConfigError(f"{path}: key 'extends' must name another scene, got {parent!r}")
         chain.append(parent)
         data = _deep_merge(Config.load(repo_configs_dir() / "scenes" / f"{parent}.toml").to_dict(), data)
-    for key, value in overrides.items():
-        if isinstance(value, Config):
-            value = value.to_dict()
-        if isinstance(value, dict):
-            if key in data and not isinstance(data[key], dict):
-                raise ConfigError(f"{path}: override '{key}' is a table but the config holds a value")
-            data[key] = _deep_merge(data.get(key, {}), value)
-        else:
-            data[key] = value
+    data = merge_overrides(data, overrides, str(path), _OPTIONAL_TABLES)
     data["scene"] = name
     return Config(data, source=str(path) + (" (+ overrides)" if overrides else ""))
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from robot_stack.config import Config, ConfigError, repo_configs_dir
 from sim_bridge import scenes
-from sim_bridge.scenes import _deep_merge
+from sim_bridge.scenes import _deep_merge, merge_overrides
 
 
 def task_names() -> list[str]:
@@ -94,13 +94,15 @@ def load_task(name: str, **overrides: Any) -> Task:
             raise ConfigError(f"{path}: key 'extends' must name another task, got {parent!r}")
         chain.append(parent)
         data = _deep_merge(Config.load(_task_path(parent)).to_dict(), data)
-    for key, value in overrides.items():
-        if isinstance(value, Config):
-            value = value.to_dict()
-        if isinstance(value, dict) and isinstance(data.get(key), dict):
-            data[key] = _deep_merge(data[key], value)
-        else:
-            data[key] = copy.deepcopy(value)
+    # `disturbances` (an array) is replaced whole; `scene_overrides` is checked by the scene.
+    replaced = {k: overrides.pop(k) for k in ("disturbances", "scene_overrides") if k in overrides}
+    data = merge_overrides(data, overrides, str(path))
+    if "disturbances" in replaced:
+        data["disturbances"] = copy.deepcopy(replaced["disturbances"])
+    if "scene_overrides" in replaced:
+        extra = replaced["scene_overrides"]
+        extra = extra.to_dict() if isinstance(extra, Config) else extra
+        data["scene_overrides"] = _deep_merge(data.get("scene_overrides", {}), extra)
     task = Task(name, Config(data, source=str(path) + (" (+ overrides)" if overrides else "")))
     task.scene  # validate early: unknown scene names fail here
     task.seed

@@ -75,3 +75,14 @@ def test_plant_rejects_bad_commands_and_time():
         plant.step(0.005)
     with pytest.raises(ValueError, match="t must be finite"):
         plant.step(float("nan"))
+
+
+def test_misspelt_overrides_are_errors():
+    with pytest.raises(ConfigError, match="override 'door.dampng' names no key"):
+        scenes.build("b1_z1_door", door={"dampng": 1.0})
+    with pytest.raises(ConfigError, match="override 'doorr' names no key"):
+        scenes.build("b1_z1_door", doorr={"damping": 1.0})
+    with pytest.raises(ConfigError, match="override 'sede' names no key"):
+        load_task("door_free", sede=3)
+    with pytest.raises(ConfigError, match="override 'door.stiffnes' names no key"):
+        Plant("door_free", scene_overrides={"door": {"stiffnes": 3.0}})
