@@ -18,7 +18,10 @@ Inputs (dict of numpy arrays)
     "tau"   (n_u,) N m: torque command, in `plant.input_names` order. b1_z1*: the 19 joint
             torques by joint name (`plant.joint_names`, the Pinocchio model's order);
             ballbot: (motor_x, motor_y, motor_z) about the base axes, then the arm joints.
-            Clipped to the actuator limits by MuJoCo. Missing key: the previous command holds.
+            Clipped to the actuator limits by MuJoCo. Missing key: the previous command holds;
+            any other key, a wrong shape or a non-finite value: ValueError.
+            (b1_z1's Pinocchio model is built from the generated MJCF, so its joint order is
+            the URDF file's: FR, FL, RR, RL legs (hip, thigh, calf), joint1..6, jointGripper.)
 
 Outputs: {"sensors": {...}, "ground_truth": {...}} (each a dict of numpy arrays)
     sensors (noisy; noise per channel from the task's [noise] table)
