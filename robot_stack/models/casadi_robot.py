@@ -361,7 +361,6 @@ class CasadiRobot:
     def _composite(self, k: _Kinematics) -> tuple[ca.SX, ca.SX]:
         """Mass matrix M (nv, nv) without armature and the world-frame momentum
         matrix A_o (6, nv) (momentum about the world origin = A_o v)."""
-        n = len(self.joints) + 1
         composite: list[InertiaAboutOrigin | None] = list(k.inertia)
         for jt in reversed(self.joints):
             if jt.parent > 0:
@@ -377,10 +376,14 @@ class CasadiRobot:
                 jj = self.joints[j - 1]
                 rows = slice(jj.idx_v, jj.idx_v + jj.nv)
                 block = ca.mtimes(k.subspace[j].T, F)
-                M[rows, cols] = block
                 if j != i:
+                    M[rows, cols] = block
                     M[cols, rows] = block.T
-        del n
+                    continue
+                for r in range(jt.nv):  # diagonal block: one triangle, mirrored (exactly symmetric)
+                    for c in range(r, jt.nv):
+                        M[jt.idx_v + r, jt.idx_v + c] = block[r, c]
+                        M[jt.idx_v + c, jt.idx_v + r] = block[r, c]
         return M, A
 
     def crba(self, q: Any) -> ca.SX:

@@ -1,0 +1,13 @@
+"""Fixtures for the CasADi transcription tests (helpers: casadi_test_support)."""
+
+from __future__ import annotations
+
+import pytest
+
+from casadi_test_support import CASE_NAMES, Case, get_case
+
+
+@pytest.fixture(scope="session", params=CASE_NAMES)
+def case(request) -> Case:
+    """Each reference model with its CasadiRobot (built once per session)."""
+    return get_case(request.param)

@@ -1,0 +1,149 @@
+"""The CasADi transcription equals Pinocchio's numeric algorithms to 1e-9
+(relative to the quantity's magnitude, at least 1e-9 absolute), at random
+states, for B1 + Z1, a ballbot-shaped chain, Pinocchio's sample manipulator and
+a tree with every other supported joint kind."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from casadi_test_support import assert_close, evaluate, random_states
+
+REFERENCES = ["LOCAL", "WORLD", "LOCAL_WORLD_ALIGNED"]
+
+
+def _mass_matrix(model, data, q):
+    M = pin.crba(model, data, q)
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def test_rnea(case):
+    f = case.robot.function("rnea")
+    data = case.model.createData()
+    for q, v, a, _ in random_states(case.model, 1):
+        assert_close(evaluate(f, q, v, a)[0], pin.rnea(case.model, data, q, v, a))
+
+
+def test_mass_matrix(case):
+    f = case.robot.function("crba")
+    data = case.model.createData()
+    for q, _, _, _ in random_states(case.model, 2):
+        M = evaluate(f, q)[0]
+        assert_close(M, _mass_matrix(case.model, data, q))
+        assert np.array_equal(M, M.T)
+
+
+def test_nonlinear_effects_and_gravity(case):
+    f_nle, f_g = case.robot.function("nle"), case.robot.function("generalized_gravity")
+    data = case.model.createData()
+    for q, v, _, _ in random_states(case.model, 3):
+        assert_close(evaluate(f_nle, q, v)[0], pin.nonLinearEffects(case.model, data, q, v))
+        assert_close(evaluate(f_g, q)[0], pin.computeGeneralizedGravity(case.model, data, q))
+
+
+def test_forward_dynamics(case):
+    f = case.robot.function("aba")
+    data = case.model.createData()
+    for q, v, _, tau in random_states(case.model, 4):
+        assert_close(evaluate(f, q, v, tau)[0], pin.aba(case.model, data, q, v, tau))
+
+
+def test_forward_dynamics_inverts_rnea(case):
+    f_aba, f_rnea = case.robot.function("aba"), case.robot.function("rnea")
+    for q, v, a, _ in random_states(case.model, 5):
+        tau = evaluate(f_rnea, q, v, a)[0]
+        assert_close(evaluate(f_aba, q, v, tau)[0], a)
+
+
+def test_mass_matrix_solve_matrix_rhs(case):
+    """M^{-1} B for a matrix right-hand side, through the tree-sparse LDL^T."""
+    import casadi as ca
+
+    q_sym = ca.SX.sym("q", case.robot.nq)
+    rhs = np.arange(case.robot.nv * 2, dtype=float).reshape(case.robot.nv, 2) - case.robot.nv
+    X = case.robot.mass_matrix_solve(case.robot.crba(q_sym), rhs)
+    f = ca.Function("solve", [q_sym], [X])
+    data = case.model.createData()
+    for q, _, _, _ in random_states(case.model, 6, n=1):
+        assert_close(evaluate(f, q)[0], np.linalg.solve(_mass_matrix(case.model, data, q), rhs))
+
+
+def test_center_of_mass(case):
+    f = case.robot.function("com")
+    data = case.model.createData()
+    for q, _, _, _ in random_states(case.model, 7):
+        assert_close(evaluate(f, q)[0], pin.centerOfMass(case.model, data, q))
+
+
+def test_centroidal_momentum_and_matrix(case):
+    f_h, f_A = case.robot.function("centroidal_momentum"), case.robot.function("centroidal_momentum_matrix")
+    data = case.model.createData()
+    for q, v, _, _ in random_states(case.model, 8):
+        assert_close(evaluate(f_h, q, v)[0], pin.computeCentroidalMomentum(case.model, data, q, v).vector)
+        assert_close(evaluate(f_A, q)[0], pin.computeCentroidalMap(case.model, data, q))
+
+
+def test_integrate(case):
+    f = case.robot.function("integrate")
+    for q, v, _, _ in random_states(case.model, 9):
+        for dt in (0.01, 0.5):
+            assert_close(evaluate(f, q, v, dt)[0], pin.integrate(case.model, q, v * dt))
+
+
+def test_integrate_small_and_zero_rotation(case):
+    """The series branch of the exponential (|w dt|^2 below the threshold) and
+    exactly zero rotation agree with Pinocchio too."""
+    f = case.robot.function("integrate")
+    for q, v, _, _ in random_states(case.model, 10, n=1):
+        for scale in (0.0, 1e-3, 1e-7):
+            v_small = v.copy()
+            for j in case.model.joints[1:]:
+                if j.shortname() == "JointModelFreeFlyer":
+                    v_small[j.idx_v + 3:j.idx_v + 6] *= scale
+            assert_close(evaluate(f, q, v_small, 0.1)[0], pin.integrate(case.model, q, 0.1 * v_small))
+
+
+def test_frame_placements(case):
+    f_by_frame = {fid: case.robot.function("frame_placement", frame=fid) for fid in case.frames}
+    data = case.model.createData()
+    for q, _, _, _ in random_states(case.model, 11):
+        pin.framesForwardKinematics(case.model, data, q)
+        for fid, f in f_by_frame.items():
+            translation, rotation = evaluate(f, q)
+            assert_close(translation, data.oMf[fid].translation)
+            assert_close(rotation, data.oMf[fid].rotation)
+
+
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_frame_jacobians(case, reference):
+    ref = getattr(pin.ReferenceFrame, reference)
+    fs = {fid: case.robot.function("frame_jacobian", frame=fid, reference=reference) for fid in case.frames}
+    data = case.model.createData()
+    for q, _, _, _ in random_states(case.model, 12):
+        pin.computeJointJacobians(case.model, data, q)
+        pin.updateFramePlacements(case.model, data)
+        for fid, f in fs.items():
+            assert_close(evaluate(f, q)[0], pin.getFrameJacobian(case.model, data, fid, ref))
+
+
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_frame_velocity_and_acceleration_drifts(case, reference):
+    """Frame velocity, spatial and classical acceleration at a = 0 equal
+    Pinocchio's getFrameVelocity / getFrameAcceleration /
+    getFrameClassicalAcceleration after forwardKinematics(q, v, 0)."""
+    ref = getattr(pin.ReferenceFrame, reference)
+    robot = case.robot
+    data = case.model.createData()
+    for q, v, _, _ in random_states(case.model, 13):
+        pin.forwardKinematics(case.model, data, q, v, np.zeros(case.model.nv))
+        pin.updateFramePlacements(case.model, data)
+        for fid in case.frames:
+            vel = evaluate(robot.function("frame_velocity", frame=fid, reference=reference), q, v)[0]
+            spatial = evaluate(robot.function("frame_acceleration_drift", frame=fid, reference=reference), q, v)[0]
+            classical = evaluate(robot.function("frame_classical_acceleration_drift", frame=fid,
+                                                reference=reference), q, v)[0]
+            assert_close(vel, pin.getFrameVelocity(case.model, data, fid, ref).vector)
+            assert_close(spatial, pin.getFrameAcceleration(case.model, data, fid, ref).vector)
+            assert_close(classical, pin.getFrameClassicalAcceleration(case.model, data, fid, ref).vector)
