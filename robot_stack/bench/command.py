@@ -12,6 +12,7 @@ import importlib
 # name -> (module, one-line help)
 BENCHMARKS: dict[str, tuple[str, str]] = {
     "learning": ("robot_stack.bench.learning", "error-model training and Kalman adaptation on the paper's regression problems"),
+    "dynamics": ("robot_stack.bench.dynamics", "code-generated CasADi forward dynamics / crba / rnea vs Pinocchio's, per call"),
 }
 
 
