@@ -56,6 +56,8 @@ _FUNCTIONS: dict[str, tuple[str, tuple[str, ...], tuple[str, ...], bool]] = {
     "nle": ("nle", ("q", "v"), ("nle",), False),
     "generalized_gravity": ("generalized_gravity", ("q",), ("g",), False),
     "aba": ("aba", ("q", "v", "tau"), ("a",), False),
+    "rnea_derivatives": ("rnea_derivatives", ("q", "v", "a"), ("dtau_dq", "dtau_dv", "dtau_da"), False),
+    "aba_derivatives": ("aba_derivatives", ("q", "v", "tau"), ("a", "da_dq", "da_dv", "da_dtau"), False),
     "com": ("com", ("q",), ("com",), False),
     "centroidal_momentum": ("centroidal_momentum", ("q", "v"), ("h_G",), False),
     "centroidal_momentum_matrix": ("centroidal_momentum_matrix", ("q",), ("A_G",), False),
@@ -457,6 +459,49 @@ class CasadiRobot:
         k = self._kinematics(q, v, ca.SX.zeros(self.nv, 1), gravity=True, inertias=True)
         M, _ = self._composite(k)
         return self.mass_matrix_solve(self._add_armature(M), tau - self._rnea(k, None))
+
+    # -------------------------------------------------------------- derivatives
+    def _rnea_partials_function(self) -> ca.Function:
+        """(q, v, a) -> (d tau/d q, d tau/d v) by SX differentiation of rnea."""
+        key = ("_rnea_partials", None, None)
+        if key not in self._function_cache:
+            q, v, a = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv), ca.SX.sym("a", self.nv)
+            tau = self.rnea(q, v, a)
+            self._function_cache[key] = ca.Function("rnea_partials", [q, v, a],
+                                                    [ca.jacobian(tau, q), ca.jacobian(tau, v)], {"cse": True})
+        return self._function_cache[key]
+
+    def rnea_derivatives(self, q: Any, v: Any, a: Any) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """(d tau/d q (nv, nq), d tau/d v (nv, nv), d tau/d a = M (nv, nv)) of rnea.
+        Derivatives are with respect to the coordinates q (for a free-flyer: the
+        quaternion's components, not the tangent space as in Pinocchio's
+        computeRNEADerivatives)."""
+        out = self._via_function("rnea_derivatives", (q, v, a))
+        if out is not None:
+            return tuple(out)
+        q, v, a = self._column(q, self.nq, "q"), self._column(v, self.nv, "v"), self._column(a, self.nv, "a")
+        dq, dv = self._rnea_partials_function()(q, v, a)
+        return dq, dv, self.crba(q)
+
+    def aba_derivatives(self, q: Any, v: Any, tau: Any) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """(a, d a/d q (nv, nq), d a/d v (nv, nv), d a/d tau = M^{-1} (nv, nv)) of the
+        forward dynamics, by implicit differentiation of M a + nle = tau:
+        d a/d x = -M^{-1} d rnea/d x at (q, v, a) (as Pinocchio's
+        computeABADerivatives, but d/dq in coordinates: see rnea_derivatives).
+        Several times smaller a graph than differentiating aba directly."""
+        out = self._via_function("aba_derivatives", (q, v, tau))
+        if out is not None:
+            return tuple(out)
+        q, v, tau = self._column(q, self.nq, "q"), self._column(v, self.nv, "v"), self._column(tau, self.nv, "tau")
+        k = self._kinematics(q, v, ca.SX.zeros(self.nv, 1), gravity=True, inertias=True)
+        M, _ = self._composite(k)
+        M = self._add_armature(M)
+        a = self.mass_matrix_solve(M, tau - self._rnea(k, None))
+        dq, dv = self._rnea_partials_function()(q, v, a)
+        rhs = ca.horzcat(dq, dv, ca.SX.eye(self.nv))
+        sol = self.mass_matrix_solve(M, rhs)
+        nq, nv = self.nq, self.nv
+        return a, -sol[:, 0:nq], -sol[:, nq:nq + nv], sol[:, nq + nv:]
 
     # --------------------------------------------------------------- centroidal
     def _com_from(self, k: _Kinematics) -> ca.SX:

@@ -147,3 +147,66 @@ def test_frame_velocity_and_acceleration_drifts(case, reference):
             assert_close(vel, pin.getFrameVelocity(case.model, data, fid, ref).vector)
             assert_close(spatial, pin.getFrameAcceleration(case.model, data, fid, ref).vector)
             assert_close(classical, pin.getFrameClassicalAcceleration(case.model, data, fid, ref).vector)
+
+
+def _coordinates_per_tangent(robot, q):
+    """d (q (+) delta) / d delta at delta = 0 (nq, nv): maps our d/dq (in
+    coordinates) to Pinocchio's tangent-space derivatives."""
+    import casadi as ca
+
+    qs, delta = ca.SX.sym("q", robot.nq), ca.SX.sym("delta", robot.nv)
+    f = ca.Function("J", [qs, delta], [ca.jacobian(robot.integrate(qs, delta, 1.0), delta)])
+    return evaluate(f, q, np.zeros(robot.nv))[0]
+
+
+def _has_spherical_zyx(model) -> bool:
+    return any(j.shortname() == "JointModelSphericalZYX" for j in model.joints)
+
+
+def _tangent_central_difference(model, fun, q, step: float = 1e-6) -> np.ndarray:
+    """d fun(q (+) delta) / d delta at 0 by central differences (nv columns)."""
+    return np.column_stack([(fun(pin.integrate(model, q, step * e)) - fun(pin.integrate(model, q, -step * e)))
+                            / (2 * step) for e in np.eye(model.nv)])
+
+
+def _central_difference(fun, x, step: float = 1e-6) -> np.ndarray:
+    return np.column_stack([(fun(x + step * e) - fun(x - step * e)) / (2 * step) for e in np.eye(x.size)])
+
+
+def test_rnea_derivatives(case):
+    """Against computeRNEADerivatives and against central differences of
+    Pinocchio's rnea. Pinocchio's analytical d tau/d q and d tau/d v are wrong
+    for SphericalZYX (they miss the q-dependence of its S and c: off by tens of
+    N m on the ballbot chain, while ours agrees with finite differences), so
+    there only the finite differences judge them."""
+    f = case.robot.function("rnea_derivatives")
+    data = case.model.createData()
+    for q, v, a, _ in random_states(case.model, 14, n=2):
+        dq, dv, da = evaluate(f, q, v, a)
+        dq_tangent = dq @ _coordinates_per_tangent(case.robot, q)
+        ref_dq, ref_dv, ref_da = pin.computeRNEADerivatives(case.model, data, q, v, a)
+        if not _has_spherical_zyx(case.model):
+            assert_close(dq_tangent, ref_dq)
+            assert_close(dv, ref_dv)
+        fd = _tangent_central_difference(case.model, lambda qq: pin.rnea(case.model, data, qq, v, a), q)
+        assert_close(dq_tangent, fd, tol=1e-6)
+        assert_close(dv, _central_difference(lambda vv: pin.rnea(case.model, data, q, vv, a), v), tol=1e-6)
+        assert_close(da, np.triu(ref_da) + np.triu(ref_da, 1).T)
+
+
+def test_aba_derivatives(case):
+    f = case.robot.function("aba_derivatives")
+    data = case.model.createData()
+    for q, v, _, tau in random_states(case.model, 15, n=2):
+        a, dq, dv, dtau = evaluate(f, q, v, tau)
+        dq_tangent = dq @ _coordinates_per_tangent(case.robot, q)
+        pin.computeABADerivatives(case.model, data, q, v, tau)
+        assert_close(a, data.ddq)
+        if not _has_spherical_zyx(case.model):
+            assert_close(dq_tangent, data.ddq_dq)
+            assert_close(dv, data.ddq_dv)
+        scratch = case.model.createData()
+        fd = _tangent_central_difference(case.model, lambda qq: pin.aba(case.model, scratch, qq, v, tau), q)
+        assert_close(dq_tangent, fd, tol=1e-6)
+        assert_close(dv, _central_difference(lambda vv: pin.aba(case.model, scratch, q, vv, tau), v), tol=1e-6)
+        assert_close(dtau, np.triu(data.Minv) + np.triu(data.Minv, 1).T)
