@@ -86,7 +86,9 @@ class CasadiRobot:
     """Symbolic (CasADi SX) kinematics and dynamics of one Pinocchio model."""
 
     def __init__(self, model: Any) -> None:
-        """`model` is a `pinocchio.Model`; unsupported joint types raise ValueError."""
+        """`model` is a `pinocchio.Model`, read once (a copy is kept: later edits of
+        `model` are not seen); unsupported joint types raise ValueError."""
+        model = model.copy()
         self.model = model
         self.nq = int(model.nq)
         self.nv = int(model.nv)
@@ -131,9 +133,12 @@ class CasadiRobot:
             col = x
         else:
             try:
-                col = ca.SX(ca.DM(np.asarray(x, dtype=float).reshape(-1, 1) if not isinstance(x, ca.DM) else x))
+                values = np.array(ca.DM(x) if isinstance(x, ca.DM) else x, dtype=float)
             except (TypeError, ValueError) as err:
                 raise ValueError(f"{name} must be a CasADi SX/MX or numeric column, got {type(x).__name__}") from err
+            if not np.all(np.isfinite(values)):
+                raise ValueError(f"{name} contains NaN or inf")
+            col = ca.SX(ca.DM(values.reshape(-1, 1) if values.ndim <= 1 else values))
         if col.shape != (n, 1):
             raise ValueError(f"{name} must have shape ({n}, 1), got {col.shape}")
         return col

@@ -75,3 +75,25 @@ def test_numeric_inputs_are_accepted():
     M = np.array(ca.evalf(case.robot.crba(q)))
     expected = pin.crba(case.model, case.model.createData(), q)
     np.testing.assert_allclose(M, np.triu(expected) + np.triu(expected, 1).T, atol=1e-12)
+
+
+def test_nan_numeric_input_is_rejected():
+    robot = get_case("sample_manipulator").robot
+    q = np.zeros(robot.nq)
+    q[2] = np.nan
+    with pytest.raises(ValueError, match="q contains NaN"):
+        robot.crba(q)
+
+
+def test_later_model_edits_are_not_seen():
+    """The transcription keeps its own copy of the model."""
+    model = pin.buildSampleModelManipulator()
+    robot = CasadiRobot(model)
+    mass_before = robot.total_mass
+    model.inertias[1] = pin.Inertia(model.inertias[1].mass + 5.0, model.inertias[1].lever, model.inertias[1].inertia)
+    assert CasadiRobot(model).total_mass == pytest.approx(mass_before + 5.0)
+    assert robot.total_mass == mass_before
+    q = np.linspace(-1, 1, robot.nq)
+    expected = pin.crba(robot.model, robot.model.createData(), q)
+    np.testing.assert_allclose(np.array(ca.evalf(robot.crba(q))), np.triu(expected) + np.triu(expected, 1).T,
+                               atol=1e-12)
