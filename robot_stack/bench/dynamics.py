@@ -9,6 +9,8 @@ called through `Function.buffer()` on preallocated numpy arrays, and Pinocchio's
 median and p99 in microseconds (each call timed on its own with
 perf_counter_ns; the timer's own median cost is printed), plus the SX build,
 C generation and compile times, and the largest difference from Pinocchio (relative to max(1, |result|)).
+With `bench.derivatives = true`, also `aba_derivatives` (compiled into its own
+library) against Pinocchio's computeABADerivatives.
 """
 
 from __future__ import annotations
@@ -154,7 +156,47 @@ def bench_robot(name: str, cfg, settings: dict) -> tuple[dict, list[dict]]:
              "codegen_s": compiled.codegen_seconds, "compile_s": compiled.compile_seconds,
              "cached": compiled.cached, "c_kib": compiled.c_bytes / 1024, "library": str(compiled.library),
              "sx_instructions": n_instr, "max_rel_error_vs_pinocchio": errors}
+    if settings["derivatives"]:
+        build["derivatives"], deriv_records = _bench_derivatives(name, model, robot, (q, v, tau), settings)
+        records.extend(deriv_records)
     return build, records
+
+
+def _bench_derivatives(name, model, robot, state, settings) -> tuple[dict, list[dict]]:
+    """aba_derivatives (compiled, its own library) vs computeABADerivatives."""
+    import numpy as np
+    import pinocchio as pin
+
+    from robot_stack.models.casadi_codegen import compile_functions
+
+    q, v, tau = state
+    data = model.createData()
+    t0 = time.perf_counter()
+    f_sx = robot.function("aba_derivatives")
+    build_s = time.perf_counter() - t0
+    compiled = compile_functions([f_sx], name=f"{name}_aba_derivatives", flags=settings["flags"],
+                                 compiler=settings["compiler"])
+    f = compiled.functions[f_sx.name()]
+    nq, nv = model.nq, model.nv
+    outs = [np.zeros(nv), np.zeros(nv * nq), np.zeros(nv * nv), np.zeros(nv * nv)]
+    buf, call = _buffered(f, (q, v, tau), outs)
+    call()
+    pin.computeABADerivatives(model, data, q, v, tau)
+    minv = np.triu(data.Minv) + np.triu(data.Minv, 1).T
+    error = max(float(np.max(np.abs(outs[0] - data.ddq)) / max(1.0, float(np.max(np.abs(data.ddq))))),
+                float(np.max(np.abs(outs[3].reshape(nv, nv, order="F") - minv)) / max(1.0, float(np.max(np.abs(minv))))))
+    records = [
+        {"robot": name, "function": "aba_derivatives", "impl": "casadi codegen",
+         **_percentiles_us(_time_calls(call, settings["calls"], settings["warmup"]))},
+        {"robot": name, "function": "aba_derivatives", "impl": "pinocchio (Python)",
+         **_percentiles_us(_time_calls(lambda: pin.computeABADerivatives(model, data, q, v, tau),
+                                       settings["calls"], settings["warmup"]))},
+    ]
+    del buf
+    return {"sx_build_s": build_s, "sx_instructions": int(f_sx.n_instructions()),
+            "codegen_s": compiled.codegen_seconds, "compile_s": compiled.compile_seconds,
+            "cached": compiled.cached, "c_kib": compiled.c_bytes / 1024,
+            "max_rel_error_vs_pinocchio (a, M^-1)": error}, records
 
 
 def _timer_overhead_us(calls: int) -> float:
@@ -184,6 +226,7 @@ def run(args: argparse.Namespace) -> int:
             "calls": bench.integer("calls", min=1), "warmup": bench.integer("warmup", min=0),
             "vm_calls": bench.integer("vm_calls", min=0), "compiler": bench.string("compiler"),
             "flags": tuple(flags), "seed": bench.integer("seed", min=0),
+            "derivatives": bench.get("derivatives", type=bool),
         }
     except ConfigError as err:
         print(f"error: {err}")
@@ -208,15 +251,21 @@ def run(args: argparse.Namespace) -> int:
           f"warm-up; {settings['compiler']} {' '.join(flags)}; cache {cache_root()}; pinned to CPU {args.cpu})")
     print(machine_line())
     print(f"per-call timer overhead (median, included in the figures): {timer_us:.3f} us")
-    print(f"{'robot':<16}{'function':<9}{'implementation':<28}{'median us':>10}{'p99 us':>10}")
+    print(f"{'robot':<16}{'function':<17}{'implementation':<28}{'median us':>10}{'p99 us':>10}")
     for r in records:
-        print(f"{r['robot']:<16}{r['function']:<9}{r['impl']:<28}{r['median_us']:>10.2f}{r['p99_us']:>10.2f}")
+        print(f"{r['robot']:<16}{r['function']:<17}{r['impl']:<28}{r['median_us']:>10.2f}{r['p99_us']:>10.2f}")
     for b in builds:
         err = ", ".join(f"{k} {v:.1e}" for k, v in b["max_rel_error_vs_pinocchio"].items())
         instr = ", ".join(f"{k} {v}" for k, v in b["sx_instructions"].items())
         print(f"{b['robot']} (nq {b['nq']}, nv {b['nv']}): SX build {b['sx_build_s']:.2f} s "
               f"[instructions: {instr}]; C {b['c_kib']:.0f} KiB, codegen {b['codegen_s']:.2f} s, "
               f"compile {b['compile_s']:.2f} s{' (cached)' if b['cached'] else ''}; max |CasADi - Pinocchio| / max(1, |Pinocchio|): {err}")
+        d = b.get("derivatives")
+        if d:
+            print(f"{b['robot']} aba_derivatives: SX build {d['sx_build_s']:.2f} s [{d['sx_instructions']} instructions]; "
+                  f"C {d['c_kib']:.0f} KiB, codegen {d['codegen_s']:.2f} s, compile {d['compile_s']:.2f} s"
+                  f"{' (cached)' if d['cached'] else ''}; max rel. error (a, M^-1) "
+                  f"{d['max_rel_error_vs_pinocchio (a, M^-1)']:.1e}")
     return 0
 
 

@@ -88,11 +88,6 @@ def quat_xyzw_multiply(a: ca.SX, b: ca.SX) -> ca.SX:
     return ca.vertcat(vec, aw * bw - ca.dot(av, bv))
 
 
-def compose(R1: Matrix, p1: Matrix, R2: Matrix, p2: Matrix) -> tuple[ca.SX, ca.SX]:
-    """(R1, p1) * (R2, p2) = (R1 R2, p1 + R1 p2)."""
-    return ca.mtimes(R1, R2), p1 + ca.mtimes(R1, p2)
-
-
 def motion_to_world(R: ca.SX, p: ca.SX, linear: Matrix, angular: Matrix) -> tuple[ca.SX, ca.SX]:
     """Express motions given in frame B (placement (R, p) in the world) in the
     world frame, about the world origin: w = R w_B, v = R v_B + p x w.
