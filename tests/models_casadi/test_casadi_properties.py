@@ -92,3 +92,38 @@ def test_pinocchio_reference_frame_enum_is_accepted(case):
     fid = case.frames[0]
     a = case.robot.function("frame_jacobian", frame=fid, reference=pin.ReferenceFrame.WORLD)
     assert a is case.robot.function("frame_jacobian", frame=fid, reference="WORLD")
+
+
+def _revolute_chain(n: int):
+    model = pin.Model()
+    parent = 0
+    for k in range(n):
+        joint = (pin.JointModelRX, pin.JointModelRY, pin.JointModelRZ)[k % 3]()
+        parent = model.addJoint(parent, joint, pin.SE3(np.eye(3), np.array([0.0, 0.1, 0.3])), f"j{k}")
+        model.appendBodyToJoint(parent, pin.Inertia.FromBox(1.0, 0.1, 0.1, 0.3), pin.SE3.Identity())
+    return model
+
+
+def test_rnea_graph_grows_linearly_with_the_chain():
+    """No per-joint blow-up: the code-generated RNEA of a 24-joint chain has at
+    most 2.2x the instructions of a 12-joint chain (RNEA is O(n))."""
+    from robot_stack.models.casadi_robot import CasadiRobot
+
+    small = CasadiRobot(_revolute_chain(12)).function("rnea").n_instructions()
+    large = CasadiRobot(_revolute_chain(24)).function("rnea").n_instructions()
+    assert large <= 2.2 * small, (small, large)
+
+
+def test_joint_placements(case):
+    data = case.model.createData()
+    q_sym = ca.SX.sym("q", case.robot.nq)
+    outputs = []
+    for j in range(case.model.njoints):
+        outputs.extend(case.robot.joint_placement(q_sym, j))
+    f = ca.Function("placements", [q_sym], outputs)
+    for q, _, _, _ in random_states(case.model, 27, n=2):
+        pin.forwardKinematics(case.model, data, q)
+        values = evaluate(f, q)
+        for j in range(case.model.njoints):
+            assert_close(values[2 * j], data.oMi[j].translation)
+            assert_close(values[2 * j + 1], data.oMi[j].rotation)
