@@ -23,6 +23,13 @@ Conventions (Pinocchio's):
 - Centroidal momentum h_G = [m v_G; k_G] (N s; N m s): linear momentum and
   angular momentum about the centre of mass, world axes; A_G(q) v = h_G.
 
+Several quantities in one Function share their forward pass when built from the
+same symbols with common-subexpression elimination, e.g.
+    q, v = ca.SX.sym("q", robot.nq), ca.SX.sym("v", robot.nv)
+    ca.Function("wbc", [q, v], [robot.crba(q), robot.nle(q, v),
+                robot.frame_jacobian(q, "FL_foot"), ...], {"cse": True})
+Quaternions in q must be unit (as for Pinocchio; nothing here normalises them).
+
 Internally every algorithm runs in the world convention (all spatial quantities
 in world axes about the world origin): velocities and forces then propagate by
 plain sums, and the composite inertias by additions of (m, m c, I_o).
