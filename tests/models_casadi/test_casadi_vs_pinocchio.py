@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from casadi_test_support import assert_close, evaluate, random_states
+from casadi_test_support import assert_close, evaluate, get_case, random_states
 
 REFERENCES = ["LOCAL", "WORLD", "LOCAL_WORLD_ALIGNED"]
 
@@ -173,7 +173,7 @@ def _central_difference(fun, x, step: float = 1e-6) -> np.ndarray:
     return np.column_stack([(fun(x + step * e) - fun(x - step * e)) / (2 * step) for e in np.eye(x.size)])
 
 
-def test_rnea_derivatives(case):
+def _check_rnea_derivatives(case):
     """Against computeRNEADerivatives and against central differences of
     Pinocchio's rnea. Pinocchio's analytical d tau/d q and d tau/d v are wrong
     for SphericalZYX (they miss the q-dependence of its S and c: off by tens of
@@ -194,7 +194,7 @@ def test_rnea_derivatives(case):
         assert_close(da, np.triu(ref_da) + np.triu(ref_da, 1).T)
 
 
-def test_aba_derivatives(case):
+def _check_aba_derivatives(case):
     f = case.robot.function("aba_derivatives")
     data = case.model.createData()
     for q, v, _, tau in random_states(case.model, 15, n=2):
@@ -210,3 +210,21 @@ def test_aba_derivatives(case):
         assert_close(dq_tangent, fd, tol=1e-6)
         assert_close(dv, _central_difference(lambda vv: pin.aba(case.model, scratch, q, vv, tau), v), tol=1e-6)
         assert_close(dtau, np.triu(data.Minv) + np.triu(data.Minv, 1).T)
+
+
+def test_rnea_derivatives(small_case):
+    _check_rnea_derivatives(small_case)
+
+
+def test_aba_derivatives(small_case):
+    _check_aba_derivatives(small_case)
+
+
+@pytest.mark.slow
+def test_rnea_derivatives_b1_z1():
+    _check_rnea_derivatives(get_case("b1_z1"))
+
+
+@pytest.mark.slow
+def test_aba_derivatives_b1_z1():
+    _check_aba_derivatives(get_case("b1_z1"))
