@@ -139,6 +139,38 @@ class JointTranscription:
         return ca.vertcat(p + ca.mtimes(R, translation_local), quat_new)
 
 
+    def difference(self, q0_j: ca.SX, q1_j: ca.SX) -> ca.SX:
+        """The tangent increment d (nv_j) with q0_j (+) d = q1_j
+        (pinocchio.difference). Free-flyer: log6(M(q0)^-1 M(q1)) as the local
+        twist [v; w], the rotation taken the short way (|w| <= pi; undefined at
+        exactly pi). Every other supported joint: q1_j - q0_j."""
+        if self.kind != "free_flyer":
+            return q1_j - q0_j
+        p0, quat0 = q0_j[0:3], q0_j[3:7]
+        p1, quat1 = q1_j[0:3], q1_j[3:7]
+        p_rel = ca.mtimes(rotation_from_quat_xyzw(quat0).T, p1 - p0)
+        conj0 = ca.vertcat(-quat0[0:3], quat0[3])
+        rel = quat_xyzw_multiply(conj0, quat1)
+        rel = ca.if_else(rel[3] < 0, -rel, rel)  # same rotation, w >= 0: the short way
+        vec, w = rel[0:3], rel[3]
+        s_sq = ca.dot(vec, vec)  # sin^2(theta / 2)
+        x_sq = s_sq / (w * w)
+        # theta / sin(theta/2) = 2 atan2(s, w) / s, by its series for small s
+        ratio = ca.if_else(s_sq < EXP_SERIES_THETA_SQ,
+                           (2 / w) * (1 - x_sq / 3 + x_sq * x_sq / 5 - x_sq * x_sq * x_sq / 7),
+                           2 * ca.atan2(ca.sqrt(s_sq), w) / ca.sqrt(s_sq))
+        phi = ratio * vec
+        theta_sq = ca.dot(phi, phi)
+        theta = ca.sqrt(theta_sq)
+        # V^-1(phi) = I - [phi]x / 2 + c [phi]x^2, c = (1 - (theta/2) cot(theta/2)) / theta^2
+        c = ca.if_else(theta_sq < EXP_SERIES_THETA_SQ,
+                       1.0 / 12 + theta_sq / 720 + theta_sq * theta_sq / 30240,
+                       (1 - theta * ca.sin(theta) / (2 * (1 - ca.cos(theta)))) / theta_sq)
+        phi_x_p = cross(phi, p_rel)
+        nu = p_rel - 0.5 * phi_x_p + c * cross(phi, phi_x_p)
+        return ca.vertcat(nu, phi)
+
+
 def transcribe_joint(model, index: int) -> JointTranscription:
     """The JointTranscription of `model.joints[index]` (index >= 1); a ValueError
     naming the joint and its type if it is not supported."""

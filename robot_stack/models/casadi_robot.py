@@ -69,6 +69,7 @@ _FUNCTIONS: dict[str, tuple[str, tuple[str, ...], tuple[str, ...], bool]] = {
     "centroidal_momentum": ("centroidal_momentum", ("q", "v"), ("h_G",), False),
     "centroidal_momentum_matrix": ("centroidal_momentum_matrix", ("q",), ("A_G",), False),
     "integrate": ("integrate", ("q", "v", "dt"), ("q_next",), False),
+    "difference": ("difference", ("q0", "q1"), ("dq",), False),
     "frame_placement": ("frame_placement", ("q",), ("translation", "rotation"), True),
     "frame_jacobian": ("frame_jacobian", ("q",), ("J",), True),
     "frame_velocity": ("frame_velocity", ("q", "v"), ("velocity",), True),
@@ -568,6 +569,18 @@ class CasadiRobot:
             parts.append(jt.integrate(q[jt.idx_q:jt.idx_q + jt.nq], v[jt.idx_v:jt.idx_v + jt.nv] * dt))
         return ca.vertcat(*parts) if parts else ca.SX.zeros(0, 1)
 
+    def difference(self, q0: Any, q1: Any) -> ca.SX:
+        """The velocity-space increment d (nv, 1) with integrate(q0, d, 1) = q1
+        (pinocchio.difference(q0, q1)): the free-flyer block is the SE(3)
+        logarithm of M(q0)^-1 M(q1) as a local twist (rotation the short way),
+        every other supported joint q1 - q0."""
+        out = self._via_function("difference", (q0, q1))
+        if out is not None:
+            return out
+        q0, q1 = self._column(q0, self.nq, "q0"), self._column(q1, self.nq, "q1")
+        parts = [jt.difference(q0[jt.idx_q:jt.idx_q + jt.nq], q1[jt.idx_q:jt.idx_q + jt.nq]) for jt in self.joints]
+        return ca.vertcat(*parts) if parts else ca.SX.zeros(0, 1)
+
     # ---------------------------------------------------------------- functions
     def function(self, name: str, frame: str | int | None = None, reference: Any = "LOCAL_WORLD_ALIGNED",
                  frame_type: Any = None) -> ca.Function:
@@ -591,7 +604,7 @@ class CasadiRobot:
         key = (name, kw.get("frame"), kw.get("reference"))
         if key in self._function_cache:
             return self._function_cache[key]
-        sizes = {"q": self.nq, "v": self.nv, "a": self.nv, "tau": self.nv, "dt": 1}
+        sizes = {"q": self.nq, "q0": self.nq, "q1": self.nq, "v": self.nv, "a": self.nv, "tau": self.nv, "dt": 1}
         symbols = [ca.SX.sym(n, sizes[n]) for n in inputs]
         result = getattr(self, method)(*symbols, **kw)
         result = list(result) if isinstance(result, tuple) else [result]

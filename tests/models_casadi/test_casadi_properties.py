@@ -127,3 +127,16 @@ def test_joint_placements(case):
         for j in range(case.model.njoints):
             assert_close(values[2 * j], data.oMi[j].translation)
             assert_close(values[2 * j + 1], data.oMi[j].rotation)
+
+
+def test_difference_has_finite_derivatives_at_equal_configurations(case):
+    """d difference(q0, q1) / d q1 at q1 = q0 is finite (series branches), and
+    composed with d integrate / d v it is the identity on the tangent space."""
+    robot = case.robot
+    q0s, q1s, v = ca.SX.sym("q0", robot.nq), ca.SX.sym("q1", robot.nq), ca.SX.sym("v", robot.nv)
+    chained = robot.difference(q0s, robot.integrate(q1s, v, 1.0))
+    f = ca.Function("J", [q0s, q1s, v], [ca.jacobian(chained, v)])
+    q0 = random_states(case.model, 28, n=1)[0][0]
+    J = evaluate(f, q0, q0, np.zeros(robot.nv))[0]
+    assert np.all(np.isfinite(J))
+    assert_close(J, np.eye(robot.nv))

@@ -228,3 +228,27 @@ def test_rnea_derivatives_b1_z1():
 @pytest.mark.slow
 def test_aba_derivatives_b1_z1():
     _check_aba_derivatives(get_case("b1_z1"))
+
+
+def _same_quaternion_sign(model, q, reference):
+    """q with each free-flyer quaternion negated where it is the opposite sign of
+    reference's (q and -q are the same rotation)."""
+    q = q.copy()
+    for j in model.joints[1:]:
+        if j.shortname() == "JointModelFreeFlyer":
+            s = slice(j.idx_q + 3, j.idx_q + 7)
+            if q[s] @ reference[s] < 0:
+                q[s] = -q[s]
+    return q
+
+
+def test_difference(case):
+    """difference(q0, q1) equals pinocchio.difference and inverts integrate, for
+    far-apart configurations, nearby ones (the series branches) and q0 = q1."""
+    f_diff, f_int = case.robot.function("difference"), case.robot.function("integrate")
+    states = random_states(case.model, 16, n=4)
+    for (q0, v, _, _), (q1, _, _, _) in zip(states[:2], states[2:]):
+        for target in (q1, pin.integrate(case.model, q0, 1e-4 * v), pin.integrate(case.model, q0, 1e-9 * v), q0):
+            d = evaluate(f_diff, q0, target)[0]
+            assert_close(d, pin.difference(case.model, q0, target))
+            assert_close(_same_quaternion_sign(case.model, evaluate(f_int, q0, d, 1.0)[0].ravel(), target), target)
