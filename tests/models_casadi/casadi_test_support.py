@@ -92,6 +92,13 @@ def _build_case(name: str) -> Case:
         model = b1_z1_model()
         frames = _frame_ids(model, [("FL_foot", None), ("RR_foot", None), ("gripperMover", None),
                                     ("gripperStator", pin.FrameType.BODY), ("trunk", None), ("universe", None)])
+    elif name in ("scene_b1_z1", "scene_ballbot"):
+        # the controller models built from the scenes' own sources (robot_stack.models.robot)
+        from robot_stack.models import robot
+        model = robot(name.removeprefix("scene_"))
+        names = ([("FL_foot", None), ("RR_foot", None), ("tool_point", None), ("imu", None)]
+                 if name == "scene_b1_z1" else [("ball", None), ("base", None), ("end_effector", None)])
+        frames = _frame_ids(model, names)
     elif name == "spherical_chain":
         model = _random_spherical_chain(rng)
         frames = _frame_ids(model, [("ball", None), ("base", None), ("arm_2", None), ("tool", None)])
@@ -107,7 +114,7 @@ def _build_case(name: str) -> Case:
     return Case(name, model, CasadiRobot(model), frames)
 
 
-CASE_NAMES = ["b1_z1", "spherical_chain", "sample_manipulator", "mixed_joints"]
+CASE_NAMES = ["b1_z1", "spherical_chain", "sample_manipulator", "mixed_joints", "scene_b1_z1", "scene_ballbot"]
 _CASES: dict[str, Case] = {}
 
 

@@ -13,7 +13,7 @@ def case(request) -> Case:
     return get_case(request.param)
 
 
-@pytest.fixture(scope="session", params=[n for n in CASE_NAMES if n != "b1_z1"])
+@pytest.fixture(scope="session", params=[n for n in CASE_NAMES if "b1_z1" not in n])
 def small_case(request) -> Case:
     """The models other than B1 + Z1 (for checks whose B1 + Z1 variant is slow)."""
     return get_case(request.param)
