@@ -1,0 +1,241 @@
+"""The launch config: which nodes run, their classes, rates, ports, CPUs, params and budgets.
+
+Schema (TOML; every key is validated before any process starts):
+
+    [launch]      name = "demo", seed = 0, duration_s = 10.0, mode = "realtime"
+    [transport]   prefix = "robot_stack", zenoh_config = "path.json5" (optional: replaces the
+                  embedded peer-on-127.0.0.1 config; relative to the launch file)
+    [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s
+    [timing]      spin_s (busy-wait before each deadline), realtime_policy = "fifo" | "other",
+                  realtime_priority, telemetry_period_s
+    [budgets]     max_deadline_miss_fraction
+    [nodes.NAME]  class = "package.module:Class", rate_hz > 0, offset_s in [0, 1/rate_hz),
+                  cpus = [core, ...] (optional), stamp_from = "port" (optional),
+                  inputs.PORT = { topic = "...", max_age_s = ... }, outputs.PORT = "topic",
+                  params = { ... } (the node's own table; file paths relative to configs/),
+                  budget = { min_rate_hz, compute_p99_ms, latency_p99_ms = { TOPIC = ms } }
+
+Nodes are listed in file order; that order breaks ties between nodes due at the same
+instant in lockstep (so a plant at t publishes before its estimator at t reads).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+from robot_stack.config import Config, ConfigError
+from robot_stack.runtime.node import load_node_class
+
+MODES = ("realtime", "lockstep", "distributed-lockstep")
+
+
+@dataclass(frozen=True)
+class InputSpec:
+    port: str
+    topic: str
+    max_age_s: float
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    name: str
+    class_path: str
+    rate_hz: float
+    offset_s: float
+    cpus: tuple[int, ...]
+    inputs: dict[str, InputSpec]
+    outputs: dict[str, str]
+    stamp_from: str | None
+    params: dict
+    seed: int
+    min_rate_hz: float
+    compute_p99_ms: float | None
+    latency_p99_ms: dict[str, float]
+
+    @property
+    def period_ns(self) -> int:
+        return int(round(1e9 / self.rate_hz))
+
+    @property
+    def offset_ns(self) -> int:
+        return int(round(self.offset_s * 1e9))
+
+
+@dataclass(frozen=True)
+class LaunchSpec:
+    name: str
+    source: str
+    seed: int
+    duration_s: float
+    mode: str
+    prefix: str
+    zenoh_config: str | None
+    heartbeat_period_s: float
+    heartbeat_timeout_s: float
+    startup_timeout_s: float
+    stop_timeout_s: float
+    spin_s: float
+    realtime_policy: str
+    realtime_priority: int
+    telemetry_period_s: float
+    max_deadline_miss_fraction: float
+    nodes: list[NodeSpec] = field(default_factory=list)
+
+    def node(self, name: str) -> NodeSpec:
+        for n in self.nodes:
+            if n.name == name:
+                return n
+        raise KeyError(name)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able dict (sent to child processes and stored in recordings)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "LaunchSpec":
+        d = dict(data)
+        nodes = []
+        for n in d.pop("nodes"):
+            n = dict(n)
+            n["cpus"] = tuple(n["cpus"])
+            n["inputs"] = {p: InputSpec(**i) for p, i in n["inputs"].items()}
+            nodes.append(NodeSpec(**n))
+        return cls(nodes=nodes, **d)
+
+
+def load_launch_config(path: str | os.PathLike, overrides: Iterable[str] = ()) -> LaunchSpec:
+    """Read and validate a launch TOML; ConfigError naming the key on any problem."""
+    cfg = Config.load(path)
+    overrides = list(overrides)
+    if overrides:
+        cfg = cfg.with_overrides(overrides)
+    return parse_launch_config(cfg, base_dir=Path(path).resolve().parent)
+
+
+def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec:
+    """Validate a launch config table (see the module docstring) into a LaunchSpec."""
+    launch = cfg.table("launch")
+    transport = cfg.table("transport", {})
+    health = cfg.table("health")
+    timing = cfg.table("timing")
+    budgets = cfg.table("budgets")
+    seed = launch.integer("seed", 0, min=0)
+
+    zenoh_config = transport.get("zenoh_config", None)
+    if zenoh_config is not None:
+        zenoh_config = transport.string("zenoh_config")
+        p = Path(zenoh_config)
+        if not p.is_absolute() and base_dir is not None:
+            p = base_dir / p
+        if not p.is_file():
+            raise ConfigError(f"{cfg.source}: key 'transport.zenoh_config': file not found: {p}")
+        zenoh_config = str(p)
+
+    nodes_table = cfg.table("nodes")
+    if not nodes_table.keys():
+        raise ConfigError(f"{cfg.source}: key 'nodes' has no nodes")
+    n_cpus = os.cpu_count() or 1
+    nodes: list[NodeSpec] = []
+    classes: dict[str, type] = {}
+    for index, name in enumerate(nodes_table.keys()):
+        nt = nodes_table.table(name)
+        where = f"{cfg.source}: node '{name}'"
+        if not name.replace("_", "").isalnum():
+            raise ConfigError(f"{where}: a node name may hold letters, digits and '_' only")
+        class_path = nt.string("class")
+        try:
+            cls = load_node_class(class_path)
+        except ValueError as exc:
+            raise ConfigError(f"{cfg.source}: key 'nodes.{name}.class': {exc}") from exc
+        classes[name] = cls
+        rate_hz = nt.positive("rate_hz")
+        offset_s = nt.number("offset_s", 0.0, min=0.0)
+        if offset_s >= 1.0 / rate_hz:
+            raise ConfigError(f"{cfg.source}: key 'nodes.{name}.offset_s' must be < the period {1.0 / rate_hz} s")
+        cpus = tuple(nt.get("cpus", [], type=list))
+        for c in cpus:
+            if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c < n_cpus:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.cpus': {c!r} is not a CPU of this "
+                                  f"machine (0..{n_cpus - 1})")
+        inputs_t = nt.table("inputs", {})
+        inputs: dict[str, InputSpec] = {}
+        for port in inputs_t.keys():
+            if port not in cls.INPUTS:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}': {class_path} has no input "
+                                  f"port {port!r} (it has {sorted(cls.INPUTS)})")
+            it = inputs_t.table(port)
+            inputs[port] = InputSpec(port, it.string("topic"), it.positive("max_age_s"))
+        for port in cls.INPUTS:
+            if port not in inputs:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}' is missing "
+                                  f"({class_path} reads it)")
+        outputs_t = nt.table("outputs", {})
+        outputs: dict[str, str] = {}
+        for port in outputs_t.keys():
+            if port not in cls.OUTPUTS:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.outputs.{port}': {class_path} has no output "
+                                  f"port {port!r} (it has {sorted(cls.OUTPUTS)})")
+            outputs[port] = outputs_t.string(port)
+        stamp_from = nt.get("stamp_from", getattr(cls, "STAMP_FROM", None))
+        if stamp_from is not None and stamp_from not in inputs:
+            raise ConfigError(f"{cfg.source}: key 'nodes.{name}.stamp_from': {stamp_from!r} is not an input port")
+        budget = nt.table("budget", {})
+        latency = budget.table("latency_p99_ms", {})
+        latency_p99 = {topic: latency.positive(topic) for topic in latency.keys()}
+        for topic in latency_p99:
+            if topic not in {i.topic for i in inputs.values()}:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.budget.latency_p99_ms.{topic}': "
+                                  f"node {name!r} does not read topic {topic!r}")
+        compute_p99 = budget.get("compute_p99_ms", None)
+        nodes.append(NodeSpec(
+            name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, cpus=cpus,
+            inputs=inputs, outputs=outputs, stamp_from=stamp_from,
+            params=nt.table("params", {}).to_dict(), seed=seed * 1000 + index,
+            min_rate_hz=budget.number("min_rate_hz", 0.0, min=0.0),
+            compute_p99_ms=None if compute_p99 is None else budget.positive("compute_p99_ms"),
+            latency_p99_ms=latency_p99,
+        ))
+
+    # The graph: one publisher per topic, every read topic published, schemas agree.
+    publishers: dict[str, tuple[str, str]] = {}
+    for n in nodes:
+        for port, topic in n.outputs.items():
+            if topic in publishers:
+                other = publishers[topic]
+                raise ConfigError(f"{cfg.source}: topic {topic!r} is published by both "
+                                  f"'{other[0]}.{other[1]}' and '{n.name}.{port}'")
+            publishers[topic] = (n.name, port)
+    for n in nodes:
+        for port, inp in n.inputs.items():
+            if inp.topic not in publishers:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{n.name}.inputs.{port}': topic {inp.topic!r} "
+                                  f"has no publisher")
+            pub_node, pub_port = publishers[inp.topic]
+            sent = classes[pub_node].OUTPUTS[pub_port]
+            read = classes[n.name].INPUTS[port]
+            if sent != read:
+                raise ConfigError(f"{cfg.source}: topic {inp.topic!r}: '{pub_node}.{pub_port}' sends "
+                                  f"{sent.key} but '{n.name}.{port}' reads {read.key}")
+
+    return LaunchSpec(
+        name=launch.string("name"),
+        source=cfg.source,
+        seed=seed,
+        duration_s=launch.positive("duration_s"),
+        mode=launch.string("mode", "realtime", choices=MODES),
+        prefix=transport.string("prefix", "robot_stack"),
+        zenoh_config=zenoh_config,
+        heartbeat_period_s=health.positive("heartbeat_period_s"),
+        heartbeat_timeout_s=health.positive("heartbeat_timeout_s"),
+        startup_timeout_s=health.positive("startup_timeout_s"),
+        stop_timeout_s=health.positive("stop_timeout_s"),
+        spin_s=timing.number("spin_s", min=0.0),
+        realtime_policy=timing.string("realtime_policy", choices=("fifo", "other")),
+        realtime_priority=timing.integer("realtime_priority", min=1),
+        telemetry_period_s=timing.positive("telemetry_period_s"),
+        max_deadline_miss_fraction=budgets.number("max_deadline_miss_fraction", min=0.0, max=1.0),
+        nodes=nodes,
+    )

@@ -1,0 +1,185 @@
+"""Typed, versioned messages: a schema, a header with sequence number and stamps, numpy payloads.
+
+Wire format (little endian), version `WIRE_FORMAT`:
+
+    header  : magic b"RSMG" | u16 wire format | u16 schema version | u32 crc32(schema name)
+              | u32 field count | u64 seq | f64 stamp_s | f64 wall_stamp_s        (40 bytes)
+    field   : u32 ndim | u32 reserved | u64 dims[ndim] | float64 data (C order)   (8-byte aligned)
+
+`stamp_s` is the time of the *source data* this message derives from, on the clock
+of the process set (simulated time in lockstep, seconds since the common start in
+real time); `wall_stamp_s` is CLOCK_MONOTONIC when that source data was produced.
+Decoding returns read-only numpy views into the received buffer (no copy).
+A payload that is truncated, has the wrong magic, another schema or an unknown
+version raises a `MessageError` subclass; subscribers count these and carry on.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+MAGIC = b"RSMG"
+WIRE_FORMAT = 1
+_HEADER = struct.Struct("<4sHHIIQdd")
+_FIELD = struct.Struct("<II")
+_DIM = struct.Struct("<Q")
+_DTYPE = np.dtype("<f8")
+ANY = -1  # a dimension of any length in a Schema field shape
+
+
+class MessageError(ValueError):
+    """A payload that cannot be decoded as the expected message."""
+
+
+class MalformedMessage(MessageError):
+    """Truncated, wrong magic, wrong field layout or sizes."""
+
+
+class WrongSchema(MessageError):
+    """A valid message of another schema (name hash mismatch)."""
+
+
+class UnknownVersion(MessageError):
+    """A message of the expected schema but a version this subscriber does not know."""
+
+
+@dataclass(frozen=True)
+class Schema:
+    """A message type: a name, a version and named float64 fields with shapes (ANY = free length)."""
+
+    name: str
+    version: int
+    fields: Mapping[str, tuple[int, ...]]
+    name_hash: int = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ValueError("schema name must be non-empty")
+        if not isinstance(self.version, int) or not 0 < self.version < 2**16:
+            raise ValueError(f"schema {self.name!r}: version must be an integer in [1, 65535], got {self.version!r}")
+        if not self.fields:
+            raise ValueError(f"schema {self.name!r}: fields must be non-empty")
+        for fname, shape in self.fields.items():
+            if not all(isinstance(d, int) and (d >= 0 or d == ANY) for d in shape):
+                raise ValueError(f"schema {self.name!r}: field {fname!r} has an invalid shape {shape!r}")
+        object.__setattr__(self, "fields", dict(self.fields))
+        object.__setattr__(self, "name_hash", zlib.crc32(self.name.encode()))
+
+    @property
+    def key(self) -> str:
+        """`name/version`, as printed in errors and recordings."""
+        return f"{self.name}/v{self.version}"
+
+    def check(self, data: Mapping[str, np.ndarray]) -> None:
+        """ValueError naming the field if `data` does not match this schema."""
+        if set(data) != set(self.fields):
+            raise ValueError(f"{self.key}: fields {sorted(data)} do not match schema fields {sorted(self.fields)}")
+        for fname, shape in self.fields.items():
+            arr = np.asarray(data[fname])
+            if arr.ndim != len(shape) or any(d != ANY and d != n for d, n in zip(shape, arr.shape)):
+                raise ValueError(f"{self.key}: field {fname!r} has shape {arr.shape}, schema says {shape}")
+
+
+@dataclass(frozen=True)
+class Message:
+    """One decoded message: its schema, sequence number, source stamps and field arrays."""
+
+    schema: Schema
+    seq: int
+    stamp_s: float
+    wall_stamp_s: float
+    data: Mapping[str, np.ndarray]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+
+def encoded_size(schema: Schema, data: Mapping[str, np.ndarray]) -> int:
+    """Bytes needed to encode `data` (already checked against `schema`)."""
+    n = _HEADER.size
+    for fname in schema.fields:
+        arr = data[fname]
+        n += _FIELD.size + _DIM.size * np.ndim(arr) + _DTYPE.itemsize * int(np.size(arr))
+    return n
+
+
+def encode_into(buffer: bytearray | memoryview, schema: Schema, seq: int, stamp_s: float,
+                wall_stamp_s: float, data: Mapping[str, np.ndarray]) -> int:
+    """Write the message into `buffer` (one copy of each array); returns the number of bytes written."""
+    _HEADER.pack_into(buffer, 0, MAGIC, WIRE_FORMAT, schema.version, schema.name_hash,
+                      len(schema.fields), seq, stamp_s, wall_stamp_s)
+    offset = _HEADER.size
+    for fname in schema.fields:
+        arr = np.asarray(data[fname], dtype=_DTYPE)
+        _FIELD.pack_into(buffer, offset, arr.ndim, 0)
+        offset += _FIELD.size
+        for d in arr.shape:
+            _DIM.pack_into(buffer, offset, d)
+            offset += _DIM.size
+        view = np.frombuffer(buffer, dtype=_DTYPE, count=arr.size, offset=offset)
+        view[:] = arr.reshape(-1)
+        offset += view.nbytes
+    return offset
+
+
+def encode(schema: Schema, seq: int, stamp_s: float, wall_stamp_s: float,
+           data: Mapping[str, np.ndarray], *, check: bool = True) -> bytes:
+    """The encoded message as bytes; `check` validates field names and shapes first."""
+    if check:
+        schema.check(data)
+    buffer = bytearray(encoded_size(schema, data))
+    encode_into(buffer, schema, seq, stamp_s, wall_stamp_s, data)
+    return bytes(buffer)
+
+
+def peek_header(payload: bytes) -> tuple[int, int, int, float, float]:
+    """(schema version, name hash, seq, stamp_s, wall_stamp_s) of a payload; MalformedMessage if unreadable."""
+    if len(payload) < _HEADER.size:
+        raise MalformedMessage(f"payload of {len(payload)} bytes is shorter than the {_HEADER.size}-byte header")
+    magic, wire, version, name_hash, _n, seq, stamp, wall = _HEADER.unpack_from(payload, 0)
+    if magic != MAGIC:
+        raise MalformedMessage(f"bad magic {magic!r}")
+    if wire != WIRE_FORMAT:
+        raise UnknownVersion(f"wire format {wire} (this build reads {WIRE_FORMAT})")
+    return version, name_hash, seq, stamp, wall
+
+
+def decode(schema: Schema, payload: bytes) -> Message:
+    """Decode `payload` as a `schema` message; arrays are read-only views into `payload`."""
+    version, name_hash, seq, stamp, wall = peek_header(payload)
+    if name_hash != schema.name_hash:
+        raise WrongSchema(f"payload is not a {schema.name!r} message (name hash {name_hash:#x})")
+    if version != schema.version:
+        raise UnknownVersion(f"{schema.name!r} version {version}; this subscriber reads version {schema.version}")
+    n_fields = _HEADER.unpack_from(payload, 0)[4]
+    if n_fields != len(schema.fields):
+        raise MalformedMessage(f"{schema.key}: {n_fields} fields, schema has {len(schema.fields)}")
+    offset = _HEADER.size
+    data: dict[str, np.ndarray] = {}
+    size = len(payload)
+    for fname, shape in schema.fields.items():
+        if offset + _FIELD.size > size:
+            raise MalformedMessage(f"{schema.key}: truncated before field {fname!r}")
+        ndim, _ = _FIELD.unpack_from(payload, offset)
+        offset += _FIELD.size
+        if ndim != len(shape) or offset + _DIM.size * ndim > size:
+            raise MalformedMessage(f"{schema.key}: field {fname!r} has {ndim} dims, schema says {len(shape)}")
+        dims = tuple(_DIM.unpack_from(payload, offset + _DIM.size * i)[0] for i in range(ndim))
+        offset += _DIM.size * ndim
+        if any(d != ANY and d != n for d, n in zip(shape, dims)):
+            raise MalformedMessage(f"{schema.key}: field {fname!r} has shape {dims}, schema says {shape}")
+        count = int(np.prod(dims)) if dims else 1
+        nbytes = count * _DTYPE.itemsize
+        if offset + nbytes > size:
+            raise MalformedMessage(f"{schema.key}: field {fname!r} truncated")
+        data[fname] = np.frombuffer(payload, dtype=_DTYPE, count=count, offset=offset).reshape(dims)
+        offset += nbytes
+    if offset != size:
+        raise MalformedMessage(f"{schema.key}: {size - offset} trailing bytes")
+    return Message(schema, seq, stamp, wall, data)
+

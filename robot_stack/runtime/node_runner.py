@@ -1,0 +1,168 @@
+"""One node's tick, identical in every mode: newest inputs -> ages/staleness -> step -> encoded outputs.
+
+The runner owns no clock and no transport. The caller hands it payloads as they
+arrive (`offer`), calls `tick(t, now_s)` at the tick time, publishes what it returns,
+then `record(...)` the tick's timing. Columns it records per tick:
+
+    t_s, wall_s, compute_ms, period_ms, lateness_ms, deadline_miss,
+    in/<topic>/age_ms, in/<topic>/fresh, in/<topic>/stale,  scalar/<name>
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+from typing import Any
+
+import numpy as np
+
+from robot_stack.runtime.launch_config import NodeSpec
+from robot_stack.runtime.messages import (Message, MessageError, UnknownVersion, WrongSchema, decode,
+                                          encode)
+from robot_stack.runtime.telemetry import TelemetryBatch, TelemetryBuffer
+
+TIMING_COLUMNS = ["t_s", "wall_s", "compute_ms", "period_ms", "lateness_ms", "deadline_miss"]
+
+
+class NodeRunner:
+    """Wraps a node instance with its spec: decodes inputs, steps, encodes outputs, fills telemetry."""
+
+    def __init__(self, spec: NodeSpec, node: Any, telemetry_capacity: int) -> None:
+        self.spec = spec
+        self.node = node
+        cls = type(node)
+        self._in_schema = {p: cls.INPUTS[p] for p in spec.inputs}
+        self._out_schema = {p: cls.OUTPUTS[p] for p in spec.outputs}
+        self._latest: dict[str, Message | None] = {p: None for p in spec.inputs}
+        self._last_seen_seq: dict[str, int] = {p: -1 for p in spec.inputs}
+        self._was_stale: dict[str, bool] = {p: False for p in spec.inputs}
+        self._out_seq: dict[str, int] = {p: 0 for p in spec.outputs}
+        self._ages = {p: math.nan for p in spec.inputs}
+        self._fresh = {p: 0.0 for p in spec.inputs}
+        self._stale = {p: 0.0 for p in spec.inputs}
+        self.counters: dict[str, float] = {"ticks": 0, "deadline_misses": 0, "skipped_ticks": 0, "errors": 0}
+        for p, inp in spec.inputs.items():
+            for what in ("rejected_malformed", "rejected_version", "rejected_schema", "stale_ticks"):
+                self.counters[f"in/{inp.topic}/{what}"] = 0
+        scalars = getattr(node, "scalars", None)
+        self._scalar_names = sorted(scalars()) if callable(scalars) else []
+        columns = list(TIMING_COLUMNS)
+        for inp in spec.inputs.values():
+            columns += [f"in/{inp.topic}/age_ms", f"in/{inp.topic}/fresh", f"in/{inp.topic}/stale"]
+        columns += [f"scalar/{n}" for n in self._scalar_names]
+        self.telemetry = TelemetryBuffer(spec.name, columns, telemetry_capacity)
+        self._col = self.telemetry.index
+        self._in_cols = [(p, self._col[f"in/{i.topic}/age_ms"], self._col[f"in/{i.topic}/fresh"],
+                          self._col[f"in/{i.topic}/stale"]) for p, i in spec.inputs.items()]
+        self._scalar_cols = [(n, self._col[f"scalar/{n}"]) for n in self._scalar_names]
+        self.events: list[tuple[str, str]] = []  # (level, text), drained by the caller
+        self.last_outputs_seq: dict[str, int] = {}
+
+    # -- inputs ---------------------------------------------------------------
+    def offer(self, port: str, payload: bytes) -> bool:
+        """Decode a payload for `port`; a bad one is counted and dropped (returns False)."""
+        topic = self.spec.inputs[port].topic
+        try:
+            msg = decode(self._in_schema[port], payload)
+        except UnknownVersion:
+            self.counters[f"in/{topic}/rejected_version"] += 1
+            return False
+        except WrongSchema:
+            self.counters[f"in/{topic}/rejected_schema"] += 1
+            return False
+        except MessageError:
+            self.counters[f"in/{topic}/rejected_malformed"] += 1
+            return False
+        self._latest[port] = msg
+        return True
+
+    def latest_seq(self, port: str) -> int:
+        msg = self._latest[port]
+        return -1 if msg is None else msg.seq
+
+    # -- tick -------------------------------------------------------------------
+    def tick(self, t: float, now_s: float, wall_now: float) -> list[tuple[str, bytes]]:
+        """Step the node at tick time `t`; `now_s` is the clock reading inputs are aged against.
+
+        Returns (topic, payload) pairs to publish. Exceptions from the node propagate
+        after being counted and logged as an error event with the traceback.
+        """
+        fresh: dict[str, Message] = {}
+        for port, inp in self.spec.inputs.items():
+            msg = self._latest[port]
+            if msg is None:
+                self._ages[port] = math.nan
+                self._fresh[port] = 0.0
+                stale = True
+            else:
+                age = now_s - msg.stamp_s
+                self._ages[port] = age * 1e3
+                self._fresh[port] = 1.0 if msg.seq != self._last_seen_seq[port] else 0.0
+                self._last_seen_seq[port] = msg.seq
+                stale = age > inp.max_age_s
+                if not stale:
+                    fresh[port] = msg
+            self._stale[port] = 1.0 if stale else 0.0
+            if stale:
+                self.counters[f"in/{inp.topic}/stale_ticks"] += 1
+                if not self._was_stale[port] and msg is not None:
+                    self.events.append(("WARN", f"input {port} ({inp.topic}) stale at t={t:.6f}: age "
+                                                f"{self._ages[port]:.3f} ms > {inp.max_age_s * 1e3:.3f} ms; fallback"))
+            elif self._was_stale[port]:
+                self.events.append(("INFO", f"input {port} ({inp.topic}) fresh again at t={t:.6f}"))
+            self._was_stale[port] = stale if msg is not None else False
+        try:
+            outputs = self.node.step(t, fresh)
+        except Exception:
+            self.counters["errors"] += 1
+            self.events.append(("ERROR", f"node {self.spec.name} raised at t={t:.6f}:\n{traceback.format_exc()}"))
+            raise
+        if outputs is None:
+            outputs = {}
+        source = fresh.get(self.spec.stamp_from) if self.spec.stamp_from else None
+        stamp, wall_stamp = (source.stamp_s, source.wall_stamp_s) if source is not None else (t, wall_now)
+        published = []
+        for port, data in outputs.items():
+            if port not in self._out_schema:
+                if port in type(self.node).OUTPUTS:
+                    continue  # declared by the class but not wired in this config
+                raise ValueError(f"node {self.spec.name}: step returned unknown output port {port!r}")
+            seq = self._out_seq[port]
+            self._out_seq[port] = seq + 1
+            self.last_outputs_seq[self.spec.outputs[port]] = seq
+            published.append((self.spec.outputs[port],
+                               encode(self._out_schema[port], seq, stamp, wall_stamp, data)))
+        return published
+
+    def record(self, t: float, wall_s: float, compute_s: float, period_s: float, lateness_s: float,
+               miss: bool) -> TelemetryBatch | None:
+        """Append this tick's row; returns a batch when the buffer is full (ship it)."""
+        self.counters["ticks"] += 1
+        if miss:
+            self.counters["deadline_misses"] += 1
+        row = self.telemetry.row()
+        row[0] = t
+        row[1] = wall_s
+        row[2] = compute_s * 1e3
+        row[3] = period_s * 1e3
+        row[4] = lateness_s * 1e3
+        row[5] = 1.0 if miss else 0.0
+        for port, i_age, i_fresh, i_stale in self._in_cols:
+            row[i_age] = self._ages[port]
+            row[i_fresh] = self._fresh[port]
+            row[i_stale] = self._stale[port]
+        if self._scalar_cols:
+            values = self.node.scalars()
+            for name, i in self._scalar_cols:
+                row[i] = float(values.get(name, np.nan))
+        self.telemetry.commit()
+        if self.telemetry.full():
+            return self.take_batch()
+        return None
+
+    def take_batch(self) -> TelemetryBatch | None:
+        return self.telemetry.take(self.counters)
+
+    def drain_events(self) -> list[tuple[str, str]]:
+        ev, self.events = self.events, []
+        return ev

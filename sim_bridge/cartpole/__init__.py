@@ -1,0 +1,1 @@
+"""The runtime demo's plant: a MuJoCo cart-pole built in code (mjSpec) from configs/cartpole.toml."""
