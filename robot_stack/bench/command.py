@@ -12,6 +12,7 @@ import importlib
 # name -> (module, one-line help)
 BENCHMARKS: dict[str, tuple[str, str]] = {
     "learning": ("robot_stack.bench.learning", "error-model training and Kalman adaptation on the paper's regression problems"),
+    "latency": ("robot_stack.bench.latency", "Zenoh one-way latency (small/large messages) and the plant->controller->plant loop"),
 }
 
 

@@ -220,6 +220,13 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                 raise ConfigError(f"{cfg.source}: topic {inp.topic!r}: '{pub_node}.{pub_port}' sends "
                                   f"{sent.key} but '{n.name}.{port}' reads {read.key}")
 
+    hb_period = health.positive("heartbeat_period_s")
+    hb_timeout = health.positive("heartbeat_timeout_s")
+    slowest = max(nodes, key=lambda n: 1.0 / n.rate_hz)
+    if hb_timeout <= hb_period + 1.0 / slowest.rate_hz:
+        raise ConfigError(f"{cfg.source}: key 'health.heartbeat_timeout_s' ({hb_timeout} s) must exceed "
+                          f"heartbeat_period_s plus the longest node period ({slowest.name}: "
+                          f"{1.0 / slowest.rate_hz} s), or healthy nodes would be declared hung")
     return LaunchSpec(
         name=launch.string("name"),
         source=cfg.source,
@@ -228,8 +235,8 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         mode=launch.string("mode", "realtime", choices=MODES),
         prefix=transport.string("prefix", "robot_stack"),
         zenoh_config=zenoh_config,
-        heartbeat_period_s=health.positive("heartbeat_period_s"),
-        heartbeat_timeout_s=health.positive("heartbeat_timeout_s"),
+        heartbeat_period_s=hb_period,
+        heartbeat_timeout_s=hb_timeout,
         startup_timeout_s=health.positive("startup_timeout_s"),
         stop_timeout_s=health.positive("stop_timeout_s"),
         spin_s=timing.number("spin_s", min=0.0),

@@ -1,0 +1,348 @@
+"""The launcher: validates a launch spec, starts one process per node, watches them, records, stops them.
+
+Health: a node is failed when its process exits, its liveliness token vanishes (a kill
+is seen within milliseconds), its control loop's heartbeat is older than
+`health.heartbeat_timeout_s` (a frozen or spinning process), or it reports an error.
+The first failure is logged to the recording with the time it was noticed, and the set
+is stopped: `ctl/stop`, then SIGTERM, then SIGKILL after `health.stop_timeout_s`.
+Dependent nodes see the failed node's topics go stale after their `max_age_s` and take
+their fallbacks meanwhile. SIGINT/SIGTERM on the launcher stop the set the same way;
+the recording is completed in every case.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from robot_stack.config import Config
+from robot_stack.runtime.launch_config import LaunchSpec
+from robot_stack.runtime.lockstep import run_lockstep, schedule, write_header
+from robot_stack.runtime.node import build_node, load_node_class
+from robot_stack.runtime.realtime_clock import set_normal_policy, set_realtime_policy
+from robot_stack.runtime.recording import Recorder
+from robot_stack.runtime.telemetry import TelemetryBatch
+from robot_stack.runtime.zenoh_transport import Keys, endpoint, free_tcp_ports, session_config
+
+START_DELAY_S = 0.2        # the common t0 lies this far after the start command
+MONITOR_PERIOD_S = 0.002   # the launcher's watch loop
+RECORD_FLUSH_PERIOD_S = 1.0
+LOCKSTEP_TICK_TIMEOUT_S = 10.0
+EXIT_FAILED, EXIT_SIGINT, EXIT_SIGTERM = 1, 130, 143
+
+
+@dataclass
+class Failure:
+    node: str
+    reason: str
+    noticed_monotonic: float
+
+
+@dataclass
+class RunResult:
+    exit_code: int
+    failure: Failure | None = None
+    pids: dict[str, int] = field(default_factory=dict)
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+    counters: dict[str, dict] = field(default_factory=dict)
+    signal: int | None = None
+
+
+def preflight(spec: LaunchSpec) -> None:
+    """Build (then drop) every node in this process, so bad params fail before any process starts."""
+    for ns in spec.nodes:
+        node = build_node(load_node_class(ns.class_path),
+                          Config.from_dict(ns.params, source=f"{spec.source} [nodes.{ns.name}.params]"),
+                          ns.seed, ns.rate_hz)
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+
+
+def launch(spec: LaunchSpec, mode: str, duration_s: float, record_path: str | None = None,
+           *, announce=print) -> RunResult:
+    """Run the set in `mode` for `duration_s` seconds; returns the exit code and what happened."""
+    if mode == "lockstep":
+        res = run_lockstep(spec, duration_s, record_path)
+        return RunResult(res.exit_code, counters=res.counters)
+    preflight(spec)
+    return ProcessSet(spec, mode, record_path, announce).run(duration_s)
+
+
+class ProcessSet:
+    """One run of a launch spec as separate processes (real time or distributed lockstep)."""
+
+    def __init__(self, spec: LaunchSpec, mode: str, record_path: str | None, announce) -> None:
+        self.spec = spec
+        self.mode = mode
+        self.record_path = record_path
+        self.announce = announce
+        self.run_id = uuid.uuid4().hex[:12]
+        self.keys = Keys(spec.prefix, self.run_id)
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.failure: Failure | None = None
+        self.signal: int | None = None
+        self.last_hb: dict[str, float] = {}
+        self.alive: set[str] = set()
+        self.counters: dict[str, dict] = {}
+        self.child_exit: dict[str, int | None] = {}
+        self.recorder: Recorder | None = None
+        self.t0 = 0.0
+
+    # -- plumbing ----------------------------------------------------------------
+    def _on_signal(self, signum, frame) -> None:
+        self.signal = signum
+
+    def _event(self, level: str, text: str) -> None:
+        wall = time.monotonic() - self.t0 if self.t0 else 0.0
+        if self.recorder:
+            self.recorder.event("/launch/events", level, text, wall)
+        self.announce(f"[launch] {level}: {text}")
+
+    def _fail(self, node: str, reason: str) -> None:
+        if self.failure is None and self.signal is None:
+            now = time.monotonic()
+            self.failure = Failure(node, reason, now)
+            pid = self.procs[node].pid if node in self.procs else 0
+            self._event("ERROR", f"node {node} (pid {pid}) failed: {reason}; noticed at monotonic {now:.6f}; "
+                                 f"stopping the set")
+
+    def _drain(self) -> None:
+        """Handle everything the processes sent: heartbeats, liveliness, events, telemetry; poll exits."""
+        now = time.monotonic()
+        while (s := self.hb_sub.try_recv()) is not None:
+            self.last_hb[Keys.last(str(s.key_expr))] = now
+        while (s := self.alive_sub.try_recv()) is not None:
+            node = Keys.last(str(s.key_expr))
+            if str(s.kind) == "SampleKind.PUT":
+                self.alive.add(node)
+                self.last_hb[node] = now
+            else:
+                self.alive.discard(node)
+                if not self.stopping:
+                    self._fail(node, "liveliness token vanished (process died)")
+        while (s := self.event_sub.try_recv()) is not None:
+            self._on_node_event(json.loads(s.payload.to_bytes()))
+        while (s := self.tel_sub.try_recv()) is not None:
+            try:
+                batch = TelemetryBatch.from_bytes(s.payload.to_bytes())
+            except ValueError:
+                continue
+            self.counters[batch.node] = batch.counters
+            if self.recorder:
+                self.recorder.add(batch)
+        for name, p in self.procs.items():
+            rc = p.poll()
+            if rc is not None and name not in self.child_exit:
+                self.child_exit[name] = rc
+                if not self.stopping:
+                    self._fail(name, f"process exited with code {rc}")
+        if not self.stopping and self.started:
+            for name, t in self.last_hb.items():
+                if now - t > self.spec.heartbeat_timeout_s and name in self.procs and name not in self.child_exit:
+                    self._fail(name, f"no heartbeat for {1e3 * (now - t):.1f} ms (hung); SIGKILL")
+                    self.procs[name].kill()
+
+    def _on_node_event(self, ev: dict) -> None:
+        node, level, text = ev.get("node", "?"), ev.get("level", "INFO"), ev.get("text", "")
+        if level == "SUMMARY":
+            self.counters[node] = dict(ev.get("counters", {}))
+            self.child_exit.setdefault(node, ev.get("exit_code"))
+            return
+        if self.recorder:
+            self.recorder.event(f"/nodes/{node}/errors", level, text, ev.get("wall", self.t0) - self.t0)
+        if level == "ERROR":
+            self.announce(f"[{node}] {text}")
+            if not self.stopping:
+                self._fail(node, "reported an error (see /nodes/%s/errors)" % node)
+
+    # -- the run -------------------------------------------------------------------
+    def run(self, duration_s: float) -> RunResult:
+        import zenoh
+
+        spec = self.spec
+        names = [n.name for n in spec.nodes]
+        ports = free_tcp_ports(len(names) + 1)
+        eps = {"_launcher": endpoint(ports[0])}
+        eps.update({n: endpoint(p) for n, p in zip(names, ports[1:])})
+        # Each node connects to the launcher and to the nodes started before it: a full mesh.
+        eps["_connect"] = {n: [eps["_launcher"]] + [eps[m] for m in names[:i]] for i, n in enumerate(names)}
+        run_dir = Path(tempfile.mkdtemp(prefix=f"robot_stack_{self.run_id}_"))
+        run_json = run_dir / "run.json"
+        run_json.write_text(json.dumps({"spec": spec.to_dict(), "run_id": self.run_id, "mode": self.mode,
+                                        "endpoints": eps, "launcher_pid": os.getpid()}))
+        self.stopping = False
+        self.started = False
+        old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        if self.record_path:
+            self.recorder = Recorder(self.record_path, self.run_id)  # its threads keep the normal policy
+        # The watchdog runs below every node's priority but above the rest of the machine.
+        fifo = self.mode == "realtime" and spec.realtime_policy == "fifo" and \
+            set_realtime_policy("fifo", max(1, spec.realtime_priority - 1)) is None
+        session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config))
+        try:
+            big = zenoh.handlers.FifoChannel(100000)
+            self.hb_sub = session.declare_subscriber(self.keys.heartbeat(), zenoh.handlers.FifoChannel(100000))
+            self.alive_sub = session.liveliness().declare_subscriber(self.keys.alive(), zenoh.handlers.FifoChannel(1000),
+                                                                     history=True)
+            self.event_sub = session.declare_subscriber(self.keys.event(), zenoh.handlers.FifoChannel(10000))
+            self.tel_sub = session.declare_subscriber(self.keys.telemetry(), big)
+            self.done_q: queue.SimpleQueue = queue.SimpleQueue()
+            self.done_sub = session.declare_subscriber(
+                self.keys.ctl("done/*"), lambda s: self.done_q.put((Keys.last(str(s.key_expr)), s.payload.to_bytes())))
+            block = zenoh.CongestionControl.BLOCK
+            self.ctl_pub = {k: session.declare_publisher(self.keys.ctl(k), congestion_control=block)
+                            for k in ["start", "stop"] + [f"tick/{n}" for n in names]}
+            env = dict(os.environ)
+            root = str(Path(__file__).resolve().parents[2])
+            env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+            for n in names:
+                self.procs[n] = subprocess.Popen([sys.executable, "-m", "robot_stack.runtime.node_process",
+                                                  str(run_json), n], stdin=subprocess.DEVNULL, env=env)
+            self.announce(f"[launch] {spec.name}: {len(names)} processes, mode {self.mode}, run {self.run_id}, "
+                          f"pids " + " ".join(f"{n}={p.pid}" for n, p in self.procs.items()))
+            if self.recorder:
+                write_header(self.recorder, spec, self.mode, {n: p.pid for n, p in self.procs.items()})
+            if self._wait_ready():
+                self.t0 = time.monotonic() + START_DELAY_S
+                self.ctl_pub["start"].put(json.dumps({"t0": self.t0}))
+                self.started = True
+                self._event("INFO", f"started: t0 = monotonic {self.t0:.6f}, duration {duration_s} s")
+                self.announce("[launch] READY " + json.dumps({
+                    "run_id": self.run_id, "launcher_endpoint": eps["_launcher"], "prefix": spec.prefix,
+                    "pids": {n: p.pid for n, p in self.procs.items()}, "t0": self.t0}))
+                if self.mode == "realtime":
+                    self._watch_realtime(duration_s)
+                else:
+                    self._drive_lockstep(duration_s)
+            self._stop_all()
+        finally:
+            for s, h in old_handlers.items():
+                signal.signal(s, h)
+            for p in self.procs.values():
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+            if self.recorder:
+                summaries = {n: {"pid": p.pid, "exit_code": self.child_exit.get(n, p.returncode)}
+                             for n, p in self.procs.items()}
+                for n, c in self.counters.items():
+                    summaries.setdefault(n, {}).update(c)
+                self.recorder.close(summaries)
+            session.close()
+            if fifo:
+                set_normal_policy()
+            shutil.rmtree(run_dir, ignore_errors=True)
+        if self.signal is not None:
+            code = EXIT_SIGINT if self.signal == signal.SIGINT else EXIT_SIGTERM
+        elif self.failure is not None:
+            code = EXIT_FAILED
+        else:
+            code = 0 if all(rc == 0 for rc in self.child_exit.values()) else EXIT_FAILED
+        return RunResult(code, self.failure, {n: p.pid for n, p in self.procs.items()}, dict(self.child_exit),
+                         self.counters, self.signal)
+
+    def _wait_ready(self) -> bool:
+        give_up = time.monotonic() + self.spec.startup_timeout_s
+        while len(self.alive) < len(self.procs):
+            self._drain()
+            if self.failure or self.signal is not None:
+                return False
+            if time.monotonic() > give_up:
+                missing = sorted(set(self.procs) - self.alive)
+                self._fail(missing[0], f"not ready within {self.spec.startup_timeout_s} s (waiting for {missing})")
+                return False
+            time.sleep(MONITOR_PERIOD_S)
+        return True
+
+    def _watch_realtime(self, duration_s: float) -> None:
+        end = self.t0 + duration_s
+        next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
+        while time.monotonic() < end and self.failure is None and self.signal is None:
+            time.sleep(MONITOR_PERIOD_S)
+            self._drain()
+            if self.recorder and time.monotonic() >= next_flush:
+                self.recorder.flush()
+                next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
+        if self.signal is not None:
+            self._event("INFO", f"signal {signal.Signals(self.signal).name}: stopping the set")
+
+    def _drive_lockstep(self, duration_s: float) -> None:
+        """The simulated clock of distributed lockstep: tick one node at a time, in the in-process order."""
+        published: dict[str, int] = {}
+        node_inputs = {n.name: [i.topic for i in n.inputs.values()] for n in self.spec.nodes}
+        next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
+        for t_ns, i in schedule(self.spec, duration_s):
+            name = self.spec.nodes[i].name
+            expect = {topic: published[topic] for topic in node_inputs[name] if topic in published}
+            self.ctl_pub[f"tick/{name}"].put(json.dumps({"t_ns": t_ns, "expect": expect}))
+            give_up = time.monotonic() + LOCKSTEP_TICK_TIMEOUT_S
+            while True:
+                try:
+                    who, payload = self.done_q.get(timeout=MONITOR_PERIOD_S)
+                except queue.Empty:
+                    self._drain()
+                    if self.failure or self.signal is not None:
+                        return
+                    if time.monotonic() > give_up:
+                        self._fail(name, f"no reply to tick t={t_ns * 1e-9:.6f} within {LOCKSTEP_TICK_TIMEOUT_S} s")
+                        return
+                    continue
+                if who == name:
+                    break
+            reply = json.loads(payload)
+            if reply.get("error"):
+                self._drain()
+                self._fail(name, "raised during its tick")
+                return
+            published.update(reply["published"])
+            if time.monotonic() >= next_flush:
+                self._drain()
+                if self.recorder:
+                    self.recorder.flush()
+                next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
+                if self.failure or self.signal is not None:
+                    return
+
+    def _stop_all(self) -> None:
+        """ctl/stop, then SIGTERM, then SIGKILL; keeps draining so the final telemetry is recorded."""
+        self.stopping = True
+        self.ctl_pub["stop"].put(b"stop")
+        deadline = time.monotonic() + self.spec.stop_timeout_s
+        terminated = False
+        while any(p.poll() is None for p in self.procs.values()):
+            self._drain()
+            now = time.monotonic()
+            if now > deadline and not terminated:
+                for p in self.procs.values():
+                    if p.poll() is None:
+                        p.terminate()
+                terminated = True
+                deadline = now + self.spec.stop_timeout_s
+            elif now > deadline and terminated:
+                for n, p in self.procs.items():
+                    if p.poll() is None:
+                        self._event("WARN", f"node {n} ignored SIGTERM; SIGKILL")
+                        p.kill()
+                break
+            time.sleep(MONITOR_PERIOD_S)
+        for p in self.procs.values():
+            p.wait()
+        # Telemetry published just before exit may still be in flight on loopback.
+        settle = time.monotonic() + 0.1
+        while time.monotonic() < settle:
+            self._drain()
+            time.sleep(MONITOR_PERIOD_S)
+        for n, p in self.procs.items():
+            self.child_exit.setdefault(n, p.returncode)
+        self._event("INFO", "stopped: exit codes " + ", ".join(f"{n}={self.child_exit.get(n)}" for n in self.procs))

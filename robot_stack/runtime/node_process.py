@@ -1,0 +1,280 @@
+"""One node as an OS process: `python -m robot_stack.runtime.node_process RUN_JSON NODE`.
+
+Started by the launcher. Opens a Zenoh session, declares its liveliness token once its
+node is built and its ports are declared (that is its "ready"), waits for `ctl/start`,
+then runs either the real-time loop (its own rate on the wall clock, inputs read as
+latest values with `RingChannel(1)` + `try_recv` at the top of each tick) or, in
+distributed lockstep, one tick per `ctl/tick/<node>` command. The control loop itself
+publishes the heartbeat, so a hung loop goes silent even if Zenoh's threads live on.
+SIGTERM/SIGINT or `ctl/stop` end the loop; the final telemetry batch and counters are
+sent and the session closed before exit. The process dies with its launcher
+(PR_SET_PDEATHSIG).
+
+Exit codes: 0 clean stop, 2 node could not be built, 3 node raised, 4 lockstep protocol error.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import queue
+import signal
+import sys
+import time
+import traceback
+
+from robot_stack.config import Config
+from robot_stack.runtime.launch_config import LaunchSpec
+from robot_stack.runtime.node import build_node, load_node_class
+from robot_stack.runtime.node_runner import NodeRunner
+from robot_stack.runtime.realtime_clock import set_affinity, set_realtime_policy, sleep_until
+from robot_stack.runtime.zenoh_transport import Keys, session_config
+
+EXIT_OK, EXIT_BUILD, EXIT_RAISED, EXIT_PROTOCOL = 0, 2, 3, 4
+_PR_SET_PDEATHSIG = 1
+LOCKSTEP_INPUT_TIMEOUT_S = 5.0
+
+
+class _Stop:
+    requested = False
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+    if os.getppid() != parent_pid:
+        sys.exit(EXIT_OK)
+
+
+def main(argv: list[str]) -> int:
+    run_json, name = argv[0], argv[1]
+    with open(run_json, encoding="utf-8") as f:
+        run = json.load(f)
+    _die_with_parent(int(run["launcher_pid"]))
+    stop = _Stop()
+
+    def on_signal(signum, frame):
+        stop.requested = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+
+    import zenoh
+
+    spec = LaunchSpec.from_dict(run["spec"])
+    ns = spec.node(name)
+    keys = Keys(spec.prefix, run["run_id"])
+    set_affinity(ns.cpus)  # before the session opens: Zenoh's threads inherit it
+    realtime = run["mode"] == "realtime"
+    # Zenoh's threads inherit SCHED_FIFO at the base priority (so a busy machine cannot delay
+    # delivery); the control thread is raised above them once the loop starts.
+    warning = set_realtime_policy(spec.realtime_policy, spec.realtime_priority) if realtime else None
+    endpoints = run["endpoints"]
+    session = zenoh.open(session_config([endpoints[name]], endpoints["_connect"][name], spec.zenoh_config))
+    block = zenoh.CongestionControl.BLOCK
+    ev_pub = session.declare_publisher(keys.event(name), congestion_control=block)
+
+    def event(level: str, text: str, **extra) -> None:
+        ev_pub.put(json.dumps({"node": name, "level": level, "text": text, "wall": time.monotonic(), **extra}))
+
+    code = EXIT_OK
+    runner = None
+    token = None
+    try:
+        try:
+            cls = load_node_class(ns.class_path)
+            node = build_node(cls, Config.from_dict(ns.params, source=f"{spec.source} [nodes.{name}.params]"),
+                              ns.seed, ns.rate_hz)
+        except Exception:
+            event("ERROR", f"node {name} could not be built:\n{traceback.format_exc()}")
+            return EXIT_BUILD
+        capacity = max(16, int(2 * ns.rate_hz * spec.telemetry_period_s) + 1)
+        runner = NodeRunner(ns, node, capacity)
+        pubs = {topic: session.declare_publisher(keys.data(topic)) for topic in set(ns.outputs.values())}
+        subs = [(port, session.declare_subscriber(keys.data(inp.topic), zenoh.handlers.RingChannel(1)))
+                for port, inp in ns.inputs.items()]
+        hb_pub = session.declare_publisher(keys.heartbeat(name))
+        tel_pub = session.declare_publisher(keys.telemetry(name), congestion_control=block)
+        ctl = queue.SimpleQueue()
+        ctl_subs = [session.declare_subscriber(keys.ctl(k), lambda s, k=k: ctl.put((k, s.payload.to_bytes())))
+                    for k in ("start", "stop", f"tick/{name}")]
+        done_pub = session.declare_publisher(keys.ctl(f"done/{name}"), congestion_control=block)
+        token = session.liveliness().declare_token(keys.alive(name))
+
+        def ship(batch) -> None:
+            if batch is not None:
+                tel_pub.put(batch.to_bytes())
+            for level, text in runner.drain_events():
+                event(level, text)
+
+        # Wait for the start command, heart beating.
+        t0 = None
+        while t0 is None and not stop.requested:
+            try:
+                kind, payload = ctl.get(timeout=spec.heartbeat_period_s)
+            except queue.Empty:
+                hb_pub.put(b"")
+                continue
+            if kind == "start":
+                t0 = float(json.loads(payload)["t0"])
+            elif kind == "stop":
+                stop.requested = True
+        if stop.requested:
+            return EXIT_OK
+        if realtime and warning is None:
+            warning = set_realtime_policy(spec.realtime_policy, ns_priority(spec, name))
+        if warning:
+            event("WARN", warning)
+        event("INFO", f"node {name} started", pid=os.getpid())
+        if run["mode"] == "realtime":
+            code = realtime_loop(spec, ns, runner, subs, pubs, hb_pub, ship, ctl, stop, t0)
+        else:
+            code = lockstep_loop(spec, ns, runner, subs, pubs, hb_pub, done_pub, ship, ctl, stop)
+    except Exception:
+        event("ERROR", f"node process {name} failed:\n{traceback.format_exc()}")
+        code = EXIT_PROTOCOL
+    finally:
+        if runner is not None:
+            try:
+                batch = runner.take_batch()
+                if batch is not None:
+                    tel_pub.put(batch.to_bytes())
+                for level, text in runner.drain_events():
+                    event(level, text)
+                event("SUMMARY", f"node {name} exits with code {code}", counters=runner.counters,
+                      exit_code=code, pid=os.getpid())
+            except Exception:
+                pass
+            close = getattr(runner.node, "close", None)
+            if callable(close):
+                close()
+        if token is not None:
+            token.undeclare()
+        session.close()
+    return code
+
+
+def ns_priority(spec: LaunchSpec, name: str) -> int:
+    """Rate-monotonic SCHED_FIFO priority: above the base (Zenoh's threads) by 1 + the rank of the rate."""
+    rates = sorted({n.rate_hz for n in spec.nodes})
+    return spec.realtime_priority + 1 + rates.index(spec.node(name).rate_hz)
+
+
+def realtime_loop(spec, ns, runner, subs, pubs, hb_pub, ship, ctl, stop, t0: float) -> int:
+    """Tick at the node's rate on the wall clock from t0 (time.monotonic) until stopped."""
+    period = ns.period_ns * 1e-9
+    offset = ns.offset_ns * 1e-9
+    spin = spec.spin_s
+    hb_period = spec.heartbeat_period_s
+    tel_period = spec.telemetry_period_s
+    k = 0
+    prev_wake = None
+    next_hb = 0.0
+    next_ship = t0 + tel_period
+    while time.monotonic() < t0 + offset - hb_period and not stop.requested:  # beat until the start
+        hb_pub.put(b"")
+        time.sleep(hb_period / 2)
+    while not stop.requested:
+        scheduled = t0 + offset + k * period
+        sleep_until(scheduled, spin)
+        wake = time.monotonic()
+        late_start = False
+        if wake - scheduled >= period:  # lost the CPU for more than a period: skip to the current tick
+            k_now = int((wake - t0 - offset) / period)
+            runner.counters["skipped_ticks"] += k_now - k
+            k = k_now
+            scheduled = t0 + offset + k * period
+            late_start = True
+        for port, sub in subs:
+            sample = sub.try_recv()
+            if sample is not None:
+                runner.offer(port, sample.payload.to_bytes())
+        if not ctl.empty():
+            kind, _ = ctl.get_nowait()
+            if kind == "stop":
+                break
+        t = offset + k * period
+        try:
+            published = runner.tick(t, wake - t0, wake)
+        except Exception:
+            ship(runner.take_batch())
+            return EXIT_RAISED
+        for topic, payload in published:
+            pubs[topic].put(payload)
+        end = time.monotonic()
+        miss = late_start or end > scheduled + period
+        batch = runner.record(t, wake - t0, end - wake, period if prev_wake is None else wake - prev_wake,
+                              wake - scheduled, miss)
+        if batch is not None or end >= next_ship or runner.events:
+            ship(batch if batch is not None else runner.take_batch())
+            next_ship = end + tel_period
+        if end >= next_hb:
+            hb_pub.put(b"")
+            next_hb = end + hb_period
+        prev_wake = wake
+        k += 1
+    return EXIT_OK
+
+
+def lockstep_loop(spec, ns, runner, subs, pubs, hb_pub, done_pub, ship, ctl, stop) -> int:
+    """One tick per `ctl/tick/<node>` command, after the inputs it expects (by seq) have arrived."""
+    port_topic = {p: i.topic for p, i in ns.inputs.items()}
+    wall0 = time.monotonic()
+    last_t = None
+    n_ticks = 0
+    next_hb = 0.0
+    while not stop.requested:
+        if time.monotonic() >= next_hb:
+            hb_pub.put(b"")
+            next_hb = time.monotonic() + spec.heartbeat_period_s
+        try:
+            kind, payload = ctl.get(timeout=spec.heartbeat_period_s)
+        except queue.Empty:
+            continue
+        if kind == "stop":
+            break
+        if kind != f"tick/{ns.name}":
+            continue
+        cmd = json.loads(payload)
+        t = cmd["t_ns"] * 1e-9
+        expect = cmd["expect"]
+        give_up = time.monotonic() + LOCKSTEP_INPUT_TIMEOUT_S
+        for port, sub in subs:
+            want = expect.get(port_topic[port], -1)
+            while True:
+                sample = sub.try_recv()
+                if sample is not None:
+                    runner.offer(port, sample.payload.to_bytes())
+                if runner.latest_seq(port) >= want:
+                    break
+                if time.monotonic() > give_up or stop.requested:
+                    runner.events.append(("ERROR", f"lockstep: input {port} seq {want} never arrived"))
+                    ship(runner.take_batch())
+                    return EXIT_PROTOCOL
+                time.sleep(2e-5)
+        start = time.monotonic()
+        try:
+            published = runner.tick(t, t, start)
+        except Exception:
+            ship(runner.take_batch())
+            done_pub.put(json.dumps({"error": True}))
+            return EXIT_RAISED
+        for topic, data in published:
+            pubs[topic].put(data)
+        end = time.monotonic()
+        done_pub.put(json.dumps({"published": runner.last_outputs_seq}))
+        period = ns.period_ns * 1e-9 if last_t is None else t - last_t
+        last_t = t
+        batch = runner.record(t, start - wall0, end - start, period, 0.0, False)
+        n_ticks += 1
+        if batch is not None or runner.events or n_ticks % 256 == 0:
+            ship(batch if batch is not None else runner.take_batch())
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

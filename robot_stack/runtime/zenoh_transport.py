@@ -1,0 +1,90 @@
+"""Zenoh sessions and key names for a process set.
+
+The embedded default needs no router and works in a sandbox: peer mode, explicit
+`tcp/127.0.0.1` listen and connect endpoints (each process listens on its own port and
+connects to the launcher and to the processes started before it), multicast scouting
+off. A Zenoh config file (`transport.zenoh_config`) replaces it entirely, e.g. to go
+through a router or span several hosts.
+
+Keys, under `<prefix>/<run_id>/`:
+    data/<topic>         node messages (latest value: subscribers use RingChannel(1))
+    hb/<node>            heartbeats from each control loop
+    alive/<node>         liveliness tokens (vanish within milliseconds when a process dies)
+    telemetry/<node>     timing batches for the recorder
+    event/<node>         warnings, errors with tracebacks, final counters (JSON)
+    ctl/start, ctl/stop  launcher commands; ctl/tick/<node>, ctl/done/<node> in distributed lockstep
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from dataclasses import dataclass
+
+
+def free_tcp_ports(n: int) -> list[int]:
+    """`n` distinct free TCP ports on 127.0.0.1 (bound then released)."""
+    socks, ports = [], []
+    try:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.bind(("127.0.0.1", 0))
+            socks.append(s)
+            ports.append(s.getsockname()[1])
+    finally:
+        for s in socks:
+            s.close()
+    return ports
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def session_config(listen: list[str], connect: list[str], config_file: str | None = None):
+    """A zenoh.Config: from `config_file` if given, else the embedded loopback peer config."""
+    import zenoh
+
+    if config_file:
+        return zenoh.Config.from_file(config_file)
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps("peer"))
+    cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    cfg.insert_json5("connect/endpoints", json.dumps(connect))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    return cfg
+
+
+@dataclass(frozen=True)
+class Keys:
+    """Key expressions of one run."""
+
+    prefix: str
+    run_id: str
+
+    @property
+    def root(self) -> str:
+        return f"{self.prefix}/{self.run_id}"
+
+    def data(self, topic: str) -> str:
+        return f"{self.root}/data/{topic}"
+
+    def heartbeat(self, node: str = "*") -> str:
+        return f"{self.root}/hb/{node}"
+
+    def alive(self, node: str = "*") -> str:
+        return f"{self.root}/alive/{node}"
+
+    def telemetry(self, node: str = "*") -> str:
+        return f"{self.root}/telemetry/{node}"
+
+    def event(self, node: str = "*") -> str:
+        return f"{self.root}/event/{node}"
+
+    def ctl(self, what: str) -> str:
+        return f"{self.root}/ctl/{what}"
+
+    @staticmethod
+    def last(key: str) -> str:
+        """The last segment of a key (the node name for hb/alive/telemetry/event keys)."""
+        return key.rsplit("/", 1)[1]
