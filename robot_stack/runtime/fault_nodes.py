@@ -1,0 +1,40 @@
+"""Nodes for exercising the runtime's fault handling (used by tests; handy for trying a launch config).
+
+`TickSource` publishes its tick count; `RaiseAfter` reads it and raises after `ticks` ticks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_stack.config import Config
+from robot_stack.runtime.messages import Message, Schema
+
+COUNT = Schema("fault/count", 1, {"n": (1,)})
+
+
+class TickSource:
+    INPUTS: dict = {}
+    OUTPUTS = {"count": COUNT}
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        self.n = 0
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        self.n += 1
+        return {"count": {"n": np.array([float(self.n)])}}
+
+
+class RaiseAfter:
+    INPUTS = {"count": COUNT}
+    OUTPUTS: dict = {}
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        self.limit = params.integer("ticks", min=1)
+        self.n = 0
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        self.n += 1
+        if self.n > self.limit:
+            raise RuntimeError(f"RaiseAfter: deliberate failure at tick {self.n}")
+        return {}
