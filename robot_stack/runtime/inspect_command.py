@@ -24,7 +24,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"robot-stack inspect: {exc}", file=sys.stderr)
         return 2
     if args.json:
+        import numpy as np
+
         def clean(o):
+            if isinstance(o, np.generic):
+                o = o.item()
             if isinstance(o, float) and not math.isfinite(o):
                 return None
             if isinstance(o, dict):

@@ -127,6 +127,8 @@ def inspect_recording(path: str | Path) -> dict:
             checks.append({"check": f"latency_p99_ms[{topic}] <= budget", "value": value, "limit": limit,
                            "ok": bool(value <= limit)})
         checks.append({"check": "no errors", "value": len(errors), "limit": 0, "ok": not errors})
+        for c in checks:
+            c["ok"], c["value"] = bool(c["ok"]), float(c["value"])
         met = all(c["ok"] for c in checks)
         all_met = all_met and met
         nodes.append({

@@ -5,7 +5,9 @@ Schema (TOML; every key is validated before any process starts):
     [launch]      name = "demo", seed = 0, duration_s = 10.0, mode = "realtime"
     [transport]   prefix = "robot_stack", zenoh_config = "path.json5" (optional: replaces the
                   embedded peer-on-127.0.0.1 config; relative to the launch file)
-    [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s
+    [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s,
+                  on_failure = "stop" (stop the set) | "continue" (keep the others running on
+                  their fallbacks until the duration ends; the exit code still reports it)
     [timing]      spin_s (busy-wait before each deadline), realtime_policy = "fifo" | "other",
                   realtime_priority, telemetry_period_s
     [budgets]     max_deadline_miss_fraction
@@ -77,6 +79,7 @@ class LaunchSpec:
     heartbeat_timeout_s: float
     startup_timeout_s: float
     stop_timeout_s: float
+    on_failure: str
     spin_s: float
     realtime_policy: str
     realtime_priority: int
@@ -239,6 +242,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         heartbeat_timeout_s=hb_timeout,
         startup_timeout_s=health.positive("startup_timeout_s"),
         stop_timeout_s=health.positive("stop_timeout_s"),
+        on_failure=health.string("on_failure", "stop", choices=("stop", "continue")),
         spin_s=timing.number("spin_s", min=0.0),
         realtime_policy=timing.string("realtime_policy", choices=("fifo", "other")),
         realtime_priority=timing.integer("realtime_priority", min=1),

@@ -12,6 +12,7 @@ the recording is completed in every case.
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import queue
@@ -91,6 +92,8 @@ class ProcessSet:
         self.keys = Keys(spec.prefix, self.run_id)
         self.procs: dict[str, subprocess.Popen] = {}
         self.failure: Failure | None = None
+        self.failed: set[str] = set()
+        self.stop_requested = False
         self.signal: int | None = None
         self.last_hb: dict[str, float] = {}
         self.alive: set[str] = set()
@@ -110,12 +113,18 @@ class ProcessSet:
         self.announce(f"[launch] {level}: {text}")
 
     def _fail(self, node: str, reason: str) -> None:
-        if self.failure is None and self.signal is None:
-            now = time.monotonic()
+        if node in self.failed or self.signal is not None:
+            return
+        now = time.monotonic()
+        self.failed.add(node)
+        if self.failure is None:
             self.failure = Failure(node, reason, now)
-            pid = self.procs[node].pid if node in self.procs else 0
-            self._event("ERROR", f"node {node} (pid {pid}) failed: {reason}; noticed at monotonic {now:.6f}; "
-                                 f"stopping the set")
+        pid = self.procs[node].pid if node in self.procs else 0
+        keep_going = self.spec.on_failure == "continue" and self.started
+        if not keep_going:
+            self.stop_requested = True
+        self._event("ERROR", f"node {node} (pid {pid}) failed: {reason}; noticed at monotonic {now:.6f}; "
+                             + ("the others continue on their fallbacks" if keep_going else "stopping the set"))
 
     def _drain(self) -> None:
         """Handle everything the processes sent: heartbeats, liveliness, events, telemetry; poll exits."""
@@ -149,7 +158,8 @@ class ProcessSet:
                     self._fail(name, f"process exited with code {rc}")
         if not self.stopping and self.started:
             for name, t in self.last_hb.items():
-                if now - t > self.spec.heartbeat_timeout_s and name in self.procs and name not in self.child_exit:
+                if now - t > self.spec.heartbeat_timeout_s and name in self.procs and name not in self.child_exit \
+                        and name not in self.failed:
                     self._fail(name, f"no heartbeat for {1e3 * (now - t):.1f} ms (hung); SIGKILL")
                     self.procs[name].kill()
 
@@ -214,6 +224,8 @@ class ProcessSet:
             if self.recorder:
                 write_header(self.recorder, spec, self.mode, {n: p.pid for n, p in self.procs.items()})
             if self._wait_ready():
+                gc.collect()
+                gc.freeze()  # no long full collections in the watch loop
                 self.t0 = time.monotonic() + START_DELAY_S
                 self.ctl_pub["start"].put(json.dumps({"t0": self.t0}))
                 self.started = True
@@ -256,7 +268,7 @@ class ProcessSet:
         give_up = time.monotonic() + self.spec.startup_timeout_s
         while len(self.alive) < len(self.procs):
             self._drain()
-            if self.failure or self.signal is not None:
+            if self.stop_requested or self.signal is not None:
                 return False
             if time.monotonic() > give_up:
                 missing = sorted(set(self.procs) - self.alive)
@@ -268,7 +280,7 @@ class ProcessSet:
     def _watch_realtime(self, duration_s: float) -> None:
         end = self.t0 + duration_s
         next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
-        while time.monotonic() < end and self.failure is None and self.signal is None:
+        while time.monotonic() < end and not self.stop_requested and self.signal is None:
             time.sleep(MONITOR_PERIOD_S)
             self._drain()
             if self.recorder and time.monotonic() >= next_flush:
@@ -292,7 +304,7 @@ class ProcessSet:
                     who, payload = self.done_q.get(timeout=MONITOR_PERIOD_S)
                 except queue.Empty:
                     self._drain()
-                    if self.failure or self.signal is not None:
+                    if self.failure or self.signal is not None:  # lockstep cannot go on without a node
                         return
                     if time.monotonic() > give_up:
                         self._fail(name, f"no reply to tick t={t_ns * 1e-9:.6f} within {LOCKSTEP_TICK_TIMEOUT_S} s")

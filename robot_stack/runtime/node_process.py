@@ -16,6 +16,7 @@ Exit codes: 0 clean stop, 2 node could not be built, 3 node raised, 4 lockstep p
 from __future__ import annotations
 
 import ctypes
+import gc
 import json
 import os
 import queue
@@ -34,6 +35,8 @@ from robot_stack.runtime.zenoh_transport import Keys, session_config
 EXIT_OK, EXIT_BUILD, EXIT_RAISED, EXIT_PROTOCOL = 0, 2, 3, 4
 _PR_SET_PDEATHSIG = 1
 LOCKSTEP_INPUT_TIMEOUT_S = 5.0
+TELEMETRY_MESSAGE_BYTES = 2048
+TELEMETRY_HEADER_SLACK_BYTES = 256  # counters grow a few digits during a run
 
 
 class _Stop:
@@ -92,8 +95,8 @@ def main(argv: list[str]) -> int:
         except Exception:
             event("ERROR", f"node {name} could not be built:\n{traceback.format_exc()}")
             return EXIT_BUILD
-        capacity = max(16, int(2 * ns.rate_hz * spec.telemetry_period_s) + 1)
-        runner = NodeRunner(ns, node, capacity)
+        runner = NodeRunner(ns, node, 1)
+        runner.set_telemetry_capacity(telemetry_rows_per_message(runner))
         pubs = {topic: session.declare_publisher(keys.data(topic)) for topic in set(ns.outputs.values())}
         subs = [(port, session.declare_subscriber(keys.data(inp.topic), zenoh.handlers.RingChannel(1)))
                 for port, inp in ns.inputs.items()]
@@ -130,6 +133,10 @@ def main(argv: list[str]) -> int:
         if warning:
             event("WARN", warning)
         event("INFO", f"node {name} started", pid=os.getpid())
+        # A full collection over everything imported so far takes tens of ms: do it now, then
+        # exclude those objects from every later collection (the loop's garbage is young).
+        gc.collect()
+        gc.freeze()
         if run["mode"] == "realtime":
             code = realtime_loop(spec, ns, runner, subs, pubs, hb_pub, ship, ctl, stop, t0)
         else:
@@ -156,6 +163,17 @@ def main(argv: list[str]) -> int:
             token.undeclare()
         session.close()
     return code
+
+
+def telemetry_rows_per_message(runner: NodeRunner) -> int:
+    """Rows per telemetry message so that it stays under TELEMETRY_MESSAGE_BYTES.
+
+    Measured with zenoh 1.10 on this VM: a put of a few kB or more sometimes blocks the
+    calling thread for 5-50 ms, while puts of 3 kB or less stay at 10-40 us.
+    """
+    header = len(runner.take_batch_template().to_bytes()) + TELEMETRY_HEADER_SLACK_BYTES
+    row = 8 * len(runner.telemetry.columns)
+    return max(1, (TELEMETRY_MESSAGE_BYTES - header) // row)
 
 
 def ns_priority(spec: LaunchSpec, name: str) -> int:

@@ -160,6 +160,15 @@ class NodeRunner:
             return self.take_batch()
         return None
 
+    def set_telemetry_capacity(self, rows: int) -> None:
+        """Rows per shipped batch (the buffer is emptied)."""
+        self.telemetry = TelemetryBuffer(self.spec.name, self.telemetry.columns, rows)
+
+    def take_batch_template(self) -> TelemetryBatch:
+        """An empty batch with this node's columns and counters (to size messages)."""
+        return TelemetryBatch(self.spec.name, self.telemetry.columns,
+                              np.zeros((0, len(self.telemetry.columns))), dict(self.counters))
+
     def take_batch(self) -> TelemetryBatch | None:
         return self.telemetry.take(self.counters)
 

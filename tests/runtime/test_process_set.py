@@ -1,0 +1,144 @@
+"""The demo set as four processes over Zenoh (loopback only, bounded in time): recording and inspect,
+bad messages survived, a killed / frozen process noticed within 100 ms, clean stops, no orphans."""
+
+import json
+import os
+import re
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from robot_stack.demo_process_set.messages import PLAN
+from robot_stack.runtime.messages import encode
+from tests.runtime.process_set import DEMO, LauncherProcess, inspect_json, node_processes, pid_alive
+
+DETECTION_BOUND_S = 0.1
+
+
+def _noticed_at(line: str) -> float:
+    return float(re.search(r"noticed at monotonic ([0-9.]+)", line).group(1))
+
+
+def _inject(ready: dict, topic: str, payloads: list[bytes], interval_s: float) -> None:
+    """Publish raw payloads on a data topic of the running set, from a separate Zenoh session."""
+    import zenoh
+
+    from robot_stack.runtime.zenoh_transport import Keys, session_config
+
+    s = zenoh.open(session_config(["tcp/127.0.0.1:0"], [ready["launcher_endpoint"]]))
+    try:
+        pub = s.declare_publisher(Keys(ready["prefix"], ready["run_id"]).data(topic))
+        time.sleep(0.2)
+        for p in payloads:
+            pub.put(p)
+            time.sleep(interval_s)
+    finally:
+        s.close()
+
+
+def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_messages(tmp_path):
+    rrd = tmp_path / "run.rrd"
+    launcher = LauncherProcess(str(DEMO), "--duration", "3", "--record", str(rrd))
+    try:
+        ready = launcher.ready()
+        wrong_version = encode(PLAN.__class__(PLAN.name, 9, PLAN.fields), 0, 0.0, 0.0, {
+            "t0": np.zeros(1), "dt": np.ones(1), "x_ref": np.zeros((2, 4)), "u_ref": np.zeros((1, 1)),
+            "K": np.zeros((1, 4))})
+        _inject(ready, "cartpole/plan", [b"not a message", wrong_version] * 4, 0.05)
+        assert launcher.finish(timeout=60) == 0, "\n".join(launcher.lines)
+    finally:
+        launcher.kill()
+    pids = ready["pids"]
+    assert not any(pid_alive(p) for p in pids.values())
+    rc, report = inspect_json(rrd)
+    assert rc in (0, 1)  # 0 = budgets met; a busy shared machine may miss one, the run is still valid
+    assert isinstance(report["budgets_met"], bool)
+    nodes = {n["name"]: n for n in report["nodes"]}
+    assert set(nodes) == {"plant", "estimator", "mpc", "controller"}
+    assert len({n["pid"] for n in nodes.values()}) == 4
+    assert {n: nodes[n]["pid"] for n in nodes} == pids
+    for n in nodes.values():
+        assert n["rate_hz"] >= 0.9 * n["target_hz"], n
+        assert n["ticks"] >= 0.9 * 3.0 * n["target_hz"], n
+        assert 0 < n["compute_ms"]["p50"] <= n["compute_ms"]["p99"] <= n["compute_ms"]["max"]
+        assert n["exit_code"] == 0
+    plan_input = next(i for i in nodes["controller"]["inputs"] if i["topic"] == "cartpole/plan")
+    assert 1 <= plan_input["rejected_by_reason"]["rejected_malformed"] <= 4
+    assert 1 <= plan_input["rejected_by_reason"]["rejected_version"] <= 4
+    assert plan_input["messages"] > 150  # real plans kept arriving at 70 Hz
+    assert nodes["controller"]["errors"] == []
+
+
+@pytest.mark.parametrize("how", ["kill", "freeze"])
+def test_a_dead_or_frozen_process_is_noticed_within_100_ms_and_the_set_stops_cleanly(tmp_path, how):
+    rrd = tmp_path / "fault.rrd"
+    launcher = LauncherProcess(str(DEMO), "--duration", "30", "--record", str(rrd))
+    try:
+        ready = launcher.ready()
+        time.sleep(0.8)
+        victim = ready["pids"]["estimator"]
+        t_fault = time.monotonic()
+        os.kill(victim, signal.SIGKILL if how == "kill" else signal.SIGSTOP)
+        line = launcher.wait_for("failed:", timeout=10)
+        assert "node estimator" in line
+        assert ("liveliness" in line or "exited" in line) if how == "kill" else "no heartbeat" in line
+        assert _noticed_at(line) - t_fault < DETECTION_BOUND_S, line
+        assert launcher.finish(timeout=30) == 1
+    finally:
+        launcher.kill()
+    assert not any(pid_alive(p) for p in ready["pids"].values())
+    stopped = launcher.wait_for("stopped: exit codes", 1)
+    for name in ("plant", "mpc", "controller"):
+        assert f"{name}=0" in stopped  # the others stopped cleanly
+    rc, report = inspect_json(rrd)
+    assert rc == 1 and not report["budgets_met"]
+    assert any("node estimator" in e and "failed" in e for e in report["events"])
+    assert all(n["ticks"] > 500 for n in report["nodes"] if n["target_hz"] >= 400)
+
+
+def test_sigterm_on_the_launcher_stops_every_process_and_completes_the_recording(tmp_path):
+    rrd = tmp_path / "term.rrd"
+    launcher = LauncherProcess(str(DEMO), "--duration", "30", "--record", str(rrd))
+    try:
+        ready = launcher.ready()
+        time.sleep(1.0)
+        launcher.proc.send_signal(signal.SIGTERM)
+        assert launcher.finish(timeout=30) == 143
+    finally:
+        launcher.kill()
+    assert not any(pid_alive(p) for p in ready["pids"].values())
+    assert not set(ready["pids"].values()) & set(node_processes())
+    stopped = launcher.wait_for("stopped: exit codes", 1)
+    assert all(f"{n}=0" in stopped for n in ready["pids"])
+    rc, report = inspect_json(rrd)
+    for n in report["nodes"]:
+        assert n["exit_code"] == 0
+        assert n["ticks"] >= 0.8 * n["target_hz"]  # about a second of rows, flushed at the stop
+
+
+def test_with_on_failure_continue_dependents_take_their_fallback(tmp_path):
+    """Kill the planner: the controller's plan goes stale and it balances on its own gain."""
+    rrd = tmp_path / "continue.rrd"
+    launcher = LauncherProcess(str(DEMO), "--duration", "2.5", "--record", str(rrd),
+                               "--set", "health.on_failure=\"continue\"")
+    try:
+        ready = launcher.ready()
+        time.sleep(1.0)
+        os.kill(ready["pids"]["mpc"], signal.SIGKILL)
+        launcher.wait_for("continue on their fallbacks", timeout=10)
+        assert launcher.finish(timeout=30) == 1
+    finally:
+        launcher.kill()
+    from robot_stack.runtime.inspect_recording import read_recording
+
+    data = read_recording(rrd)
+    fallback = data.scalars["/nodes/controller/scalars/plan_fallback"]
+    theta = data.scalars["/nodes/plant/scalars/theta"]
+    t_end = fallback["wall_time"][-1]
+    assert np.all(fallback["value"][fallback["wall_time"] > t_end - 0.5] == 1.0)
+    early = fallback["value"][(fallback["wall_time"] > 0.2) & (fallback["wall_time"] < 0.9)]
+    assert early.size > 100 and np.all(early == 0.0)  # while the planner lived, plans were fresh
+    late = theta["value"][theta["wall_time"] > t_end - 0.5]
+    assert late.size > 100 and np.max(np.abs(late)) < 0.1  # still balanced without plans
