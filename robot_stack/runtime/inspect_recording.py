@@ -145,8 +145,9 @@ def inspect_recording(path: str | Path) -> dict:
             "inputs": inputs, "errors": errors, "checks": checks, "budgets_met": met,
         })
     events = [text for _, text in data.logs.get("/launch/events", [])]
-    return {"recording": str(path), "mode": mode, "config": spec["source"], "budgets_met": all_met,
-            "nodes": nodes, "events": events}
+    failures = [text for level, text in data.logs.get("/launch/events", []) if level in ("ERROR", "CRITICAL")]
+    return {"recording": str(path), "mode": mode, "config": spec["source"],
+            "budgets_met": all_met and not failures, "nodes": nodes, "failures": failures, "events": events}
 
 
 def format_report(report: dict) -> str:
