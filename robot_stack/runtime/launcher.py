@@ -2,7 +2,8 @@
 
 Health: a node is failed when its process exits, its liveliness token vanishes (a kill
 is seen within milliseconds), its control loop's heartbeat is older than
-`health.heartbeat_timeout_s` (a frozen or spinning process), or it reports an error.
+`health.heartbeat_timeout_s` (a frozen or spinning process; real time only — in
+distributed lockstep a tick unanswered for LOCKSTEP_TICK_TIMEOUT_S), or it reports an error.
 The first failure is logged to the recording with the time it was noticed, and the set
 is stopped: `ctl/stop`, then SIGTERM, then SIGKILL after `health.stop_timeout_s`.
 Dependent nodes see the failed node's topics go stale after their `max_age_s` and take
@@ -156,7 +157,9 @@ class ProcessSet:
                 self.child_exit[name] = rc
                 if not self.stopping:
                     self._fail(name, f"process exited with code {rc}")
-        if not self.stopping and self.started:
+        # Heartbeats judge real time only: in distributed lockstep a node is idle until ticked,
+        # and a hung one is caught by the tick timeout instead.
+        if not self.stopping and self.started and self.mode == "realtime":
             for name, t in self.last_hb.items():
                 if now - t > self.spec.heartbeat_timeout_s and name in self.procs and name not in self.child_exit \
                         and name not in self.failed:

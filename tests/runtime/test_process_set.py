@@ -142,3 +142,30 @@ def test_with_on_failure_continue_dependents_take_their_fallback(tmp_path):
     assert early.size > 100 and np.mean(early) < 0.05  # while the planner lived, plans were fresh
     late = theta["value"][theta["wall_time"] > t_end - 0.5]
     assert late.size > 100 and np.max(np.abs(late)) < 0.1  # still balanced without plans
+
+
+def test_distributed_lockstep_equals_in_process_lockstep_bit_for_bit(tmp_path):
+    """Four processes on simulated time give exactly the in-process trajectory: distribution changes nothing."""
+    from robot_stack.runtime.inspect_recording import read_recording
+    from robot_stack.runtime.launch_config import load_launch_config
+    from robot_stack.runtime.lockstep import run_lockstep
+
+    duration = 0.25
+    rrd = tmp_path / "dl.rrd"
+    launcher = LauncherProcess(str(DEMO), "--mode", "distributed-lockstep", "--duration", str(duration),
+                               "--record", str(rrd))
+    try:
+        ready = launcher.ready()
+        assert launcher.finish(timeout=120) == 0, "\n".join(launcher.lines)
+    finally:
+        launcher.kill()
+    assert len(set(ready["pids"].values())) == 4
+    reference = run_lockstep(load_launch_config(DEMO), duration)
+    data = read_recording(rrd)
+    for node, name in [("plant", "x"), ("plant", "theta"), ("plant", "force"), ("estimator", "theta_hat"),
+                       ("controller", "force"), ("mpc", "target")]:
+        series = data.scalars[f"/nodes/{node}/scalars/{name}"]
+        order = np.argsort(series["sim_time"], kind="stable")
+        ref = reference.columns[node][f"scalar/{name}"]
+        np.testing.assert_array_equal(series["sim_time"][order], reference.columns[node]["t_s"])
+        assert series["value"][order].tobytes() == ref.tobytes(), (node, name)
