@@ -98,14 +98,18 @@ def test_a_dead_or_frozen_process_is_noticed_within_100_ms_and_the_set_stops_cle
     assert all(n["ticks"] > 0.3 * n["target_hz"] for n in report["nodes"])  # rows up to the fault (~0.6 s)
 
 
-def test_sigterm_on_the_launcher_stops_every_process_and_completes_the_recording(tmp_path):
+@pytest.mark.parametrize("how", ["sigterm", "ctrl-c"])
+def test_sigterm_or_ctrl_c_stops_every_process_and_completes_the_recording(tmp_path, how):
     rrd = tmp_path / "term.rrd"
     launcher = LauncherProcess(str(DEMO), "--duration", "30", "--record", str(rrd))
     try:
         ready = launcher.ready()
         time.sleep(1.0)
-        launcher.proc.send_signal(signal.SIGTERM)
-        assert launcher.finish(timeout=30) == 143
+        if how == "sigterm":
+            launcher.proc.send_signal(signal.SIGTERM)  # to the launcher only
+        else:
+            os.killpg(launcher.proc.pid, signal.SIGINT)  # a terminal's Ctrl-C reaches the whole group
+        assert launcher.finish(timeout=30) == (143 if how == "sigterm" else 130)
     finally:
         launcher.kill()
     assert not any(pid_alive(p) for p in ready["pids"].values())
@@ -169,3 +173,16 @@ def test_distributed_lockstep_equals_in_process_lockstep_bit_for_bit(tmp_path):
         ref = reference.columns[node][f"scalar/{name}"]
         np.testing.assert_array_equal(series["sim_time"][order], reference.columns[node]["t_s"])
         assert series["value"][order].tobytes() == ref.tobytes(), (node, name)
+
+
+@pytest.mark.slow
+def test_run_demo_launches_records_and_reports(tmp_path, capsys):
+    from robot_stack.runtime.demo import run_demo
+
+    rrd = tmp_path / "demo.rrd"
+    code = run_demo(3.0, str(rrd))
+    out = capsys.readouterr().out
+    assert code in (0, 1)  # 1 only if a budget was missed on a busy machine
+    assert "budgets met:" in out and rrd.is_file()
+    for name in ("plant", "estimator", "mpc", "controller"):
+        assert name in out

@@ -1,0 +1,63 @@
+"""Zenoh transport: the embedded config, a config file, and latest-value delivery between two sessions."""
+
+import json
+import time
+
+import numpy as np
+
+from robot_stack.config import ConfigError, repo_configs_dir
+from robot_stack.runtime.launch_config import load_launch_config
+from robot_stack.runtime.messages import Schema, decode, encode
+from robot_stack.runtime.zenoh_transport import Keys, endpoint, free_tcp_ports, session_config
+
+STATE = Schema("test/state", 1, {"x": (4,)})
+
+
+def test_embedded_config_is_loopback_peer_without_multicast():
+    cfg = session_config([endpoint(7001)], [endpoint(7002)])
+    assert json.loads(cfg.get_json("mode")) == "peer"
+    assert json.loads(cfg.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7001"]
+    assert json.loads(cfg.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7002"]
+    assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False
+
+
+def test_a_zenoh_config_file_replaces_the_embedded_one(tmp_path):
+    path = repo_configs_dir() / "launch" / "zenoh_router_client.json5"
+    cfg = session_config([endpoint(7001)], [], str(path))
+    assert json.loads(cfg.get_json("mode")) == "client"
+    assert json.loads(cfg.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
+    demo = (repo_configs_dir() / "launch" / "demo.toml").read_text()
+    ok = tmp_path / "with_file.toml"
+    ok.write_text(demo.replace('# zenoh_config = "zenoh_router_client.json5"', f'zenoh_config = "{path}"'))
+    assert load_launch_config(ok).zenoh_config == str(path)
+    bad = tmp_path / "missing_file.toml"
+    bad.write_text(demo.replace('# zenoh_config = "zenoh_router_client.json5"', 'zenoh_config = "nope.json5"'))
+    try:
+        load_launch_config(bad)
+    except ConfigError as exc:
+        assert "transport.zenoh_config" in str(exc) and "not found" in str(exc)
+    else:
+        raise AssertionError("a missing Zenoh config file must be a ConfigError")
+
+
+def test_ring_channel_subscriber_sees_only_the_newest_message():
+    import zenoh
+
+    p1, p2 = free_tcp_ports(2)
+    a = zenoh.open(session_config([endpoint(p1)], []))
+    b = zenoh.open(session_config([endpoint(p2)], [endpoint(p1)]))
+    try:
+        key = Keys("test", "run").data("state")
+        sub = b.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+        pub = a.declare_publisher(key)
+        time.sleep(0.3)
+        for seq in range(20):
+            pub.put(encode(STATE, seq, seq * 1e-3, 0.0, {"x": np.full(4, float(seq))}))
+        time.sleep(0.2)
+        sample = sub.try_recv()
+        msg = decode(STATE, sample.payload.to_bytes())
+        assert msg.seq == 19 and np.all(msg["x"] == 19.0)  # a backlog is never read
+        assert sub.try_recv() is None
+    finally:
+        b.close()
+        a.close()
