@@ -140,7 +140,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
     nodes_table = cfg.table("nodes")
     if not nodes_table.keys():
         raise ConfigError(f"{cfg.source}: key 'nodes' has no nodes")
-    n_cpus = os.cpu_count() or 1
+    n_cpus = os.cpu_count() or 1  # CPUs outside this process's cpuset are dropped at run time, with a warning
     nodes: list[NodeSpec] = []
     classes: dict[str, type] = {}
     for index, name in enumerate(nodes_table.keys()):

@@ -95,6 +95,7 @@ class ProcessSet:
         self.failure: Failure | None = None
         self.failed: set[str] = set()
         self.stop_requested = False
+        self.last_drain = time.monotonic()
         self.signal: int | None = None
         self.last_hb: dict[str, float] = {}
         self.alive: set[str] = set()
@@ -158,8 +159,14 @@ class ProcessSet:
                 if not self.stopping:
                     self._fail(name, f"process exited with code {rc}")
         # Heartbeats judge real time only: in distributed lockstep a node is idle until ticked,
-        # and a hung one is caught by the tick timeout instead.
-        if not self.stopping and self.started and self.mode == "realtime":
+        # and a hung one is caught by the tick timeout instead. If this loop itself was held up
+        # for half the timeout, heartbeats may still be in flight: judge on the next round.
+        held_up = now - self.last_drain > 0.5 * self.spec.heartbeat_timeout_s
+        self.last_drain = now
+        if held_up:
+            for name in self.last_hb:
+                self.last_hb[name] = max(self.last_hb[name], now - 0.5 * self.spec.heartbeat_timeout_s)
+        if not self.stopping and not self.stop_requested and self.started and self.mode == "realtime":
             for name, t in self.last_hb.items():
                 if now - t > self.spec.heartbeat_timeout_s and name in self.procs and name not in self.child_exit \
                         and name not in self.failed:

@@ -128,16 +128,17 @@ def encode_into(buffer: bytearray | memoryview, schema: Schema, seq: int, stamp_
 
 
 def encode(schema: Schema, seq: int, stamp_s: float, wall_stamp_s: float,
-           data: Mapping[str, np.ndarray], *, check: bool = True) -> bytes:
-    """The encoded message as bytes; `check` validates field names and shapes first."""
+           data: Mapping[str, np.ndarray], *, check: bool = True) -> bytearray:
+    """The encoded message (each array copied once, into the buffer Zenoh sends); `check`
+    validates field names and shapes first."""
     if check:
         schema.check(data)
     buffer = bytearray(encoded_size(schema, data))
     encode_into(buffer, schema, seq, stamp_s, wall_stamp_s, data)
-    return bytes(buffer)
+    return buffer
 
 
-def peek_header(payload: bytes) -> tuple[int, int, int, float, float]:
+def peek_header(payload: bytes | bytearray) -> tuple[int, int, int, float, float]:
     """(schema version, name hash, seq, stamp_s, wall_stamp_s) of a payload; MalformedMessage if unreadable."""
     if len(payload) < _HEADER.size:
         raise MalformedMessage(f"payload of {len(payload)} bytes is shorter than the {_HEADER.size}-byte header")
@@ -149,7 +150,7 @@ def peek_header(payload: bytes) -> tuple[int, int, int, float, float]:
     return version, name_hash, seq, stamp, wall
 
 
-def decode(schema: Schema, payload: bytes) -> Message:
+def decode(schema: Schema, payload: bytes | bytearray) -> Message:
     """Decode `payload` as a `schema` message; arrays are read-only views into `payload`."""
     version, name_hash, seq, stamp, wall = peek_header(payload)
     if name_hash != schema.name_hash:
@@ -177,7 +178,9 @@ def decode(schema: Schema, payload: bytes) -> Message:
         nbytes = count * _DTYPE.itemsize
         if offset + nbytes > size:
             raise MalformedMessage(f"{schema.key}: field {fname!r} truncated")
-        data[fname] = np.frombuffer(payload, dtype=_DTYPE, count=count, offset=offset).reshape(dims)
+        view = np.frombuffer(payload, dtype=_DTYPE, count=count, offset=offset).reshape(dims)
+        view.flags.writeable = False  # one payload may feed several in-process subscribers
+        data[fname] = view
         offset += nbytes
     if offset != size:
         raise MalformedMessage(f"{schema.key}: {size - offset} trailing bytes")

@@ -71,7 +71,7 @@ def main(argv: list[str]) -> int:
     spec = LaunchSpec.from_dict(run["spec"])
     ns = spec.node(name)
     keys = Keys(spec.prefix, run["run_id"])
-    set_affinity(ns.cpus)  # before the session opens: Zenoh's threads inherit it
+    affinity_warning = set_affinity(ns.cpus)  # before the session opens: Zenoh's threads inherit it
     realtime = run["mode"] == "realtime"
     # Zenoh's threads inherit SCHED_FIFO at the base priority (so a busy machine cannot delay
     # delivery); the control thread is raised above them once the loop starts.
@@ -130,8 +130,9 @@ def main(argv: list[str]) -> int:
             return EXIT_OK
         if realtime and warning is None:
             warning = set_realtime_policy(spec.realtime_policy, ns_priority(spec, name))
-        if warning:
-            event("WARN", warning)
+        for w in (warning, affinity_warning):
+            if w:
+                event("WARN", w)
         event("INFO", f"node {name} started", pid=os.getpid())
         # A full collection over everything imported so far takes tens of ms: do it now, then
         # exclude those objects from every later collection (the loop's garbage is young).

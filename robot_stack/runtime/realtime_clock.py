@@ -15,10 +15,22 @@ def sleep_until(deadline: float, spin_s: float) -> None:
         pass
 
 
-def set_affinity(cpus: tuple[int, ...]) -> None:
-    """Pin this thread (and threads it starts later) to `cpus`; no-op for an empty tuple."""
-    if cpus:
-        os.sched_setaffinity(0, set(cpus))
+def set_affinity(cpus: tuple[int, ...]) -> str | None:
+    """Pin this thread (and threads it starts later) to `cpus`; no-op for an empty tuple.
+
+    CPUs this process may not use (a container's cpuset) are dropped; if none is left the
+    thread stays unpinned. Returns a warning in those cases.
+    """
+    if not cpus:
+        return None
+    allowed = os.sched_getaffinity(0)
+    usable = set(cpus) & allowed
+    if not usable:
+        return f"CPUs {sorted(cpus)} are not available (allowed: {sorted(allowed)}); running unpinned"
+    os.sched_setaffinity(0, usable)
+    if usable != set(cpus):
+        return f"CPUs {sorted(set(cpus) - usable)} are not available; pinned to {sorted(usable)}"
+    return None
 
 
 def set_realtime_policy(policy: str, priority: int) -> str | None:

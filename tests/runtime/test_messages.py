@@ -41,13 +41,17 @@ def test_free_length_fields_and_non_contiguous_input():
 
 def test_decode_does_not_copy_and_views_are_read_only():
     payload = encode(PLAN, 1, 0.0, 0.0, _data(np.random.default_rng(2)))
+    assert isinstance(payload, bytearray)  # Zenoh's put takes it as is
     msg = decode(PLAN, payload)
     arr = msg["x_ref"]
     assert not arr.flags.writeable
-    base = arr
-    while isinstance(base, np.ndarray) and base.base is not None:
-        base = base.base
-    assert base is payload
+    with pytest.raises(ValueError):
+        arr[0, 0] = 1.0
+    # The decoded array is a view of the payload: changing the buffer changes what the message shows.
+    offset = bytes(payload).index(np.float64(arr[0, 0]).tobytes())
+    payload[offset:offset + 8] = np.float64(123.25).tobytes()
+    assert arr[0, 0] == 123.25
+    assert decode(PLAN, bytes(payload))["x_ref"][0, 0] == 123.25  # bytes payloads decode the same
 
 
 def test_wrong_version_wrong_schema_and_garbage_are_rejected():

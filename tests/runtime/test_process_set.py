@@ -186,3 +186,52 @@ def test_run_demo_launches_records_and_reports(tmp_path, capsys):
     assert "budgets met:" in out and rrd.is_file()
     for name in ("plant", "estimator", "mpc", "controller"):
         assert name in out
+
+
+FAULT_SET = """
+[launch]
+name = "fault"
+duration_s = 20.0
+[health]
+heartbeat_period_s = 0.01
+heartbeat_timeout_s = 0.06
+startup_timeout_s = 30.0
+stop_timeout_s = 2.0
+[timing]
+spin_s = 0.00005
+realtime_policy = "fifo"
+realtime_priority = 50
+telemetry_period_s = 0.1
+[budgets]
+max_deadline_miss_fraction = 0.005
+[nodes.source]
+class = "robot_stack.runtime.fault_nodes:TickSource"
+rate_hz = 200.0
+outputs.count = "count"
+[nodes.sink]
+class = "robot_stack.runtime.fault_nodes:RaiseAfter"
+rate_hz = 200.0
+offset_s = 0.001
+inputs.count = { topic = "count", max_age_s = 0.05 }
+params = { ticks = 100 }
+"""
+
+
+def test_a_node_that_raises_is_logged_with_its_traceback_and_the_set_stops(tmp_path):
+    cfg = tmp_path / "fault.toml"
+    cfg.write_text(FAULT_SET)
+    rrd = tmp_path / "fault.rrd"
+    launcher = LauncherProcess(str(cfg), "--record", str(rrd))
+    try:
+        ready = launcher.ready()
+        assert launcher.finish(timeout=30) == 1
+    finally:
+        launcher.kill()
+    assert not any(pid_alive(p) for p in ready["pids"].values())
+    stopped = launcher.wait_for("stopped: exit codes", 1)
+    assert "sink=3" in stopped and "source=0" in stopped
+    rc, report = inspect_json(rrd)
+    assert rc == 1 and not report["budgets_met"]
+    sink = next(n for n in report["nodes"] if n["name"] == "sink")
+    assert sink["ticks"] == 100
+    assert any("Traceback" in e and "deliberate failure at tick 101" in e for e in sink["errors"])
