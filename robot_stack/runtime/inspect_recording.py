@@ -1,5 +1,11 @@
 """Read a run's `.rrd` back with Rerun's own reader and judge it against the budgets stored in it.
 
+Per node: achieved rate (ticks over the span of the wall-time timeline; simulated time in
+lockstep), compute time percentiles, deadline misses = ticks that finished after their
+deadline (or started more than a period late) + ticks skipped after such a stall, as a
+fraction of the deadlines that passed, and per input the latency (age of each message when
+first seen, from the stamp of its source data), stale ticks and rejected messages.
+
 Only the file is needed: the launch spec (rates, budgets) and each node's identity are
 static documents in the recording (see recording.py for the entity paths).
 """
@@ -89,7 +95,9 @@ def inspect_recording(path: str | Path) -> dict:
                             np.zeros(0))
         rate = (ticks - 1) / (clock[-1] - clock[0]) if ticks > 1 and clock[-1] > clock[0] else 0.0
         miss = data.scalars.get(f"{base}/timing/deadline_miss", {}).get("value", np.zeros(0))
-        misses = int(np.nansum(miss))
+        late_ticks = int(np.nansum(miss))
+        skipped = int(summary.get("skipped_ticks", 0))
+        misses = late_ticks + skipped  # a skipped tick is a deadline that passed without a tick
         lateness = data.scalars.get(f"{base}/timing/lateness_ms", {}).get("value", np.zeros(0))
         period = data.scalars.get(f"{base}/timing/period_ms", {}).get("value", np.zeros(0))
         inputs = []
@@ -113,7 +121,7 @@ def inspect_recording(path: str | Path) -> dict:
         if budget.get("min_rate_hz"):
             checks.append({"check": "rate_hz >= min_rate_hz", "value": rate, "limit": budget["min_rate_hz"],
                            "ok": rate >= budget["min_rate_hz"]})
-        miss_fraction = misses / ticks if ticks else 1.0
+        miss_fraction = misses / (ticks + skipped) if ticks else 1.0
         max_miss = budget.get("max_deadline_miss_fraction", spec["max_deadline_miss_fraction"])
         checks.append({"check": "deadline_miss_fraction <= max", "value": miss_fraction, "limit": max_miss,
                        "ok": ticks > 0 and miss_fraction <= max_miss})
@@ -140,7 +148,7 @@ def inspect_recording(path: str | Path) -> dict:
             "lateness_ms": {"p50": _pct(lateness, 50), "p99": _pct(lateness, 99),
                             "max": float(lateness.max()) if lateness.size else math.nan},
             "deadline_misses": misses, "deadline_miss_fraction": miss_fraction,
-            "skipped_ticks": int(summary.get("skipped_ticks", 0)),
+            "late_ticks": late_ticks, "skipped_ticks": skipped,
             "exit_code": summary.get("exit_code"),
             "inputs": inputs, "errors": errors, "checks": checks, "budgets_met": met,
         })
@@ -154,14 +162,14 @@ def format_report(report: dict) -> str:
     """A human-readable table of an `inspect_recording` report."""
     lines = [f"recording: {report['recording']}  (mode {report['mode']}, config {report['config']})"]
     header = (f"{'node':<12} {'pid':>7} {'target':>8} {'rate':>9} {'ticks':>7} {'compute p50/p99/max ms':>24} "
-              f"{'misses':>8} {'late p99':>9}  verdict")
+              f"{'misses (late+skipped)':>22} {'late p99':>9}  verdict")
     lines.append(header)
     lines.append("-" * len(header))
     for n in report["nodes"]:
         c = n["compute_ms"]
         lines.append(f"{n['name']:<12} {n['pid']:>7} {n['target_hz']:>8.1f} {n['rate_hz']:>9.2f} {n['ticks']:>7} "
                      f"{c['p50']:>8.3f}/{c['p99']:.3f}/{c['max']:.3f} "
-                     f"{n['deadline_misses']:>5} ({100 * n['deadline_miss_fraction']:.2f}%) "
+                     f"{n['late_ticks']:>5}+{n['skipped_ticks']:<5} ({100 * n['deadline_miss_fraction']:5.2f}%) "
                      f"{n['lateness_ms']['p99']:>7.3f}  {'ok' if n['budgets_met'] else 'MISSED'}")
         for i in n["inputs"]:
             lat = i["latency_ms"]

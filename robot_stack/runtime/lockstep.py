@@ -9,6 +9,7 @@ same encode/decode as over Zenoh.
 from __future__ import annotations
 
 import heapq
+import os
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -71,7 +72,7 @@ def run_lockstep(spec: LaunchSpec, duration_s: float, record_path: str | None = 
     recorder = None
     if record_path:
         recorder = Recorder(record_path, str(uuid.uuid4()))
-        write_header(recorder, spec, "lockstep", {r.spec.name: 0 for r in runners})
+        write_header(recorder, spec, "lockstep", {r.spec.name: os.getpid() for r in runners})
     result = LockstepResult()
     batches: dict[str, list] = {r.spec.name: [] for r in runners}
     last_t = [None] * len(runners)

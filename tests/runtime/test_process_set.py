@@ -69,6 +69,18 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
     assert 1 <= plan_input["rejected_by_reason"]["rejected_version"] <= 4
     assert plan_input["messages"] > 150  # real plans kept arriving at 70 Hz
     assert nodes["controller"]["errors"] == []
+    # One recording holds every process, on both timelines, under the documented entity paths.
+    from robot_stack.runtime.inspect_recording import read_recording
+
+    data = read_recording(rrd)
+    compute = data.scalars["/nodes/controller/timing/compute_ms"]
+    steps = np.diff(np.sort(compute["sim_time"]))
+    assert np.median(steps) == pytest.approx(0.0025, abs=1e-6)  # ticks on the 400 Hz grid of the set clock
+    assert np.all(np.diff(compute["wall_time"]) >= 0) and compute["wall_time"][-1] > 2.5
+    for path in ("/nodes/plant/inputs/cartpole/force/age_ms", "/nodes/estimator/inputs/cartpole/measurement/latency_ms",
+                 "/nodes/mpc/timing/lateness_ms", "/nodes/plant/timing/deadline_miss", "/nodes/plant/scalars/theta"):
+        assert data.scalars[path]["value"].size > 0, path
+    assert "/launch/config" in data.documents and "/nodes/mpc/info" in data.documents
 
 
 @pytest.mark.parametrize("how", ["kill", "freeze"])
