@@ -23,6 +23,8 @@ def set_affinity(cpus: tuple[int, ...]) -> str | None:
     """
     if not cpus:
         return None
+    if not hasattr(os, "sched_setaffinity"):
+        return "CPU affinity is not supported on this OS; running unpinned"
     allowed = os.sched_getaffinity(0)
     usable = set(cpus) & allowed
     if not usable:
@@ -37,6 +39,8 @@ def set_realtime_policy(policy: str, priority: int) -> str | None:
     """SCHED_FIFO at `priority` for this thread if `policy` is 'fifo'; returns a warning if not permitted."""
     if policy != "fifo":
         return None
+    if not hasattr(os, "SCHED_FIFO"):
+        return "SCHED_FIFO is not supported on this OS; running with the normal policy"
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (PermissionError, OSError) as exc:
@@ -46,6 +50,8 @@ def set_realtime_policy(policy: str, priority: int) -> str | None:
 
 def set_normal_policy() -> None:
     """Back to SCHED_OTHER for this thread (no-op if that fails)."""
+    if not hasattr(os, "SCHED_OTHER"):
+        return
     try:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (PermissionError, OSError):

@@ -61,3 +61,22 @@ def test_ring_channel_subscriber_sees_only_the_newest_message():
     finally:
         b.close()
         a.close()
+
+
+def test_latency_benchmark_runs_and_reports_every_row():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, "-m", "robot_stack.bench.latency", "--count", "50", "--rate", "500",
+                           "--large", "8192", "--policy", "other", "--json"],
+                          cwd=root, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["machine"].startswith("machine:") and "500 Hz" in out["config"]
+    rows = out["results"]
+    assert set(rows) == {"one-way small (64 B)", "one-way large (8192 B)", "loop plant->controller->plant"}
+    for r in rows.values():
+        assert r["n"] == 45 and 0 < r["median_us"] <= r["p99_us"] <= r["max_us"]
+    assert rows["loop plant->controller->plant"]["lost"] == 0
