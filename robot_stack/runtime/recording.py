@@ -6,8 +6,9 @@ Entity paths:
     /launch/events                         launcher events (start, node died/hung, stop)
     /nodes/<node>/info                     pid, class, target rate, ports, budgets (JSON, static)
     /nodes/<node>/timing/{compute_ms, period_ms, lateness_ms, deadline_miss}
-    /nodes/<node>/inputs/<topic>/{age_ms, latency_ms, stale}
-                                           age every tick; latency = age when a message is first seen
+    /nodes/<node>/inputs/<topic>/{age_ms, latency_ms, stale, rejected}
+                                           age every tick; latency = age when a message is first seen;
+                                           rejected = malformed/wrong-version messages so far
     /nodes/<node>/scalars/<name>           the node's own scalars
     /nodes/<node>/errors                   warnings and errors with tracebacks (TextLog)
     /nodes/<node>/summary                  final counters (JSON): ticks, misses, rejected, stale
@@ -65,7 +66,8 @@ class Recorder:
             col = {c: rows[:, i] for i, c in enumerate(columns)}
             t, wall = col["t_s"], col["wall_s"]
 
-            def send(entity: str, values: np.ndarray, mask: np.ndarray | None = None) -> None:
+            def send(entity: str, values: np.ndarray, mask: np.ndarray | None = None, t: np.ndarray = t,
+                     wall: np.ndarray = wall) -> None:
                 if mask is None:
                     mask = np.isfinite(values)
                 if not mask.any():
@@ -88,6 +90,14 @@ class Recorder:
                     send(f"{base}/inputs/{topic}/stale", col[f"in/{topic}/stale"])
                 elif c.startswith("scalar/"):
                     send(f"{base}/scalars/{c[len('scalar/'):]}", col[c])
+            # Cumulative counters, one point per batch (at its last row): rejected messages per input.
+            ends = np.array([[b.rows[-1, 0], b.rows[-1, 1]] for b in same if b.rows.shape[0]])
+            if ends.size:
+                topics = {k.split("/rejected_")[0][3:] for k in same[-1].counters if "/rejected_" in k}
+                for topic in sorted(topics):
+                    total = np.array([sum(v for k, v in b.counters.items() if k.startswith(f"in/{topic}/rejected_"))
+                                      for b in same if b.rows.shape[0]], dtype=float)
+                    send(f"{base}/inputs/{topic}/rejected", total, t=ends[:, 0], wall=ends[:, 1])
 
     def close(self, summaries: dict[str, dict] | None = None) -> None:
         """Flush, write the per-node summaries, and finish the file."""

@@ -81,6 +81,8 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
                  "/nodes/mpc/timing/lateness_ms", "/nodes/plant/timing/deadline_miss", "/nodes/plant/scalars/theta"):
         assert data.scalars[path]["value"].size > 0, path
     assert "/launch/config" in data.documents and "/nodes/mpc/info" in data.documents
+    rejected = data.scalars["/nodes/controller/inputs/cartpole/plan/rejected"]["value"]
+    assert rejected[-1] == plan_input["rejected"] and np.all(np.diff(rejected) >= 0)  # cumulative, over time
 
 
 @pytest.mark.parametrize("how", ["kill", "freeze"])
