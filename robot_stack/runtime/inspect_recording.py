@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +41,11 @@ def read_recording(path: str | Path) -> RecordingData:
         raise FileNotFoundError(f"recording not found: {p}")
     out = RecordingData()
     parts: dict[str, dict[str, list[np.ndarray]]] = defaultdict(lambda: defaultdict(list))
-    for chunk in RrdReader(str(p)).stream():
+    with warnings.catch_warnings():
+        # A file whose writer was killed has no footer; it is still read whole (see `complete`).
+        warnings.filterwarnings("ignore", message="RRD file has no footer")
+        reader = RrdReader(str(p))
+    for chunk in reader.stream():
         batch = chunk.to_record_batch()
         names = batch.schema.names
         entity = str(chunk.entity_path)
@@ -135,6 +140,8 @@ def inspect_recording(path: str | Path) -> dict:
             checks.append({"check": f"latency_p99_ms[{topic}] <= budget", "value": value, "limit": limit,
                            "ok": bool(value <= limit)})
         checks.append({"check": "no errors", "value": len(errors), "limit": 0, "ok": not errors})
+        checks.append({"check": "recording complete (final counters present)", "value": float(bool(summary)),
+                       "limit": 1, "ok": bool(summary)})
         for c in checks:
             c["ok"], c["value"] = bool(c["ok"]), float(c["value"])
         met = all(c["ok"] for c in checks)

@@ -249,3 +249,23 @@ def test_a_node_that_raises_is_logged_with_its_traceback_and_the_set_stops(tmp_p
     sink = next(n for n in report["nodes"] if n["name"] == "sink")
     assert sink["ticks"] == 100
     assert any("Traceback" in e and "deliberate failure at tick 101" in e for e in sink["errors"])
+
+
+def test_node_processes_die_with_a_killed_launcher():
+    """Even SIGKILL on the launcher leaves no orphans: each node has PR_SET_PDEATHSIG."""
+    launcher = LauncherProcess(str(DEMO), "--duration", "30")
+    ready = {"pids": {}}
+    try:
+        ready = launcher.ready()
+        time.sleep(0.3)
+        launcher.proc.kill()
+        launcher.proc.wait()
+        give_up = time.monotonic() + 10
+        while any(pid_alive(p) for p in ready["pids"].values()) and time.monotonic() < give_up:
+            time.sleep(0.05)
+        assert not any(pid_alive(p) for p in ready["pids"].values())
+    finally:
+        launcher.kill()
+        for p in ready["pids"].values():
+            if pid_alive(p):
+                os.kill(p, signal.SIGKILL)
