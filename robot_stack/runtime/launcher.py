@@ -26,6 +26,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from robot_stack.config import Config
 from robot_stack.runtime.launch_config import LaunchSpec
@@ -72,7 +73,7 @@ def preflight(spec: LaunchSpec) -> None:
 
 
 def launch(spec: LaunchSpec, mode: str, duration_s: float, record_path: str | None = None,
-           *, announce=print) -> RunResult:
+           *, announce: Callable[[str], None] = print) -> RunResult:
     """Run the set in `mode` for `duration_s` seconds; returns the exit code and what happened."""
     if mode == "lockstep":
         res = run_lockstep(spec, duration_s, record_path)
@@ -84,7 +85,8 @@ def launch(spec: LaunchSpec, mode: str, duration_s: float, record_path: str | No
 class ProcessSet:
     """One run of a launch spec as separate processes (real time or distributed lockstep)."""
 
-    def __init__(self, spec: LaunchSpec, mode: str, record_path: str | None, announce) -> None:
+    def __init__(self, spec: LaunchSpec, mode: str, record_path: str | None,
+                 announce: Callable[[str], None]) -> None:
         self.spec = spec
         self.mode = mode
         self.record_path = record_path
@@ -211,12 +213,11 @@ class ProcessSet:
             set_realtime_policy("fifo", max(1, spec.realtime_priority - 1)) is None
         session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config))
         try:
-            big = zenoh.handlers.FifoChannel(100000)
             self.hb_sub = session.declare_subscriber(self.keys.heartbeat(), zenoh.handlers.FifoChannel(100000))
             self.alive_sub = session.liveliness().declare_subscriber(self.keys.alive(), zenoh.handlers.FifoChannel(1000),
                                                                      history=True)
             self.event_sub = session.declare_subscriber(self.keys.event(), zenoh.handlers.FifoChannel(10000))
-            self.tel_sub = session.declare_subscriber(self.keys.telemetry(), big)
+            self.tel_sub = session.declare_subscriber(self.keys.telemetry(), zenoh.handlers.FifoChannel(100000))
             self.done_q: queue.SimpleQueue = queue.SimpleQueue()
             self.done_sub = session.declare_subscriber(
                 self.keys.ctl("done/*"), lambda s: self.done_q.put((Keys.last(str(s.key_expr)), s.payload.to_bytes())))

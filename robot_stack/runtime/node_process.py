@@ -24,9 +24,10 @@ import signal
 import sys
 import time
 import traceback
+from typing import Callable
 
 from robot_stack.config import Config
-from robot_stack.runtime.launch_config import LaunchSpec
+from robot_stack.runtime.launch_config import LaunchSpec, NodeSpec
 from robot_stack.runtime.node import build_node, load_node_class
 from robot_stack.runtime.node_runner import NodeRunner
 from robot_stack.runtime.realtime_clock import set_affinity, set_realtime_policy, sleep_until
@@ -183,7 +184,8 @@ def ns_priority(spec: LaunchSpec, name: str) -> int:
     return spec.realtime_priority + 1 + rates.index(spec.node(name).rate_hz)
 
 
-def realtime_loop(spec, ns, runner, subs, pubs, hb_pub, ship, ctl, stop, t0: float) -> int:
+def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list, pubs: dict, hb_pub,
+                  ship: Callable, ctl: queue.SimpleQueue, stop: _Stop, t0: float) -> int:
     """Tick at the node's rate on the wall clock from t0 (time.monotonic) until stopped."""
     period = ns.period_ns * 1e-9
     offset = ns.offset_ns * 1e-9
@@ -239,7 +241,8 @@ def realtime_loop(spec, ns, runner, subs, pubs, hb_pub, ship, ctl, stop, t0: flo
     return EXIT_OK
 
 
-def lockstep_loop(spec, ns, runner, subs, pubs, hb_pub, done_pub, ship, ctl, stop) -> int:
+def lockstep_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list, pubs: dict, hb_pub, done_pub,
+                  ship: Callable, ctl: queue.SimpleQueue, stop: _Stop) -> int:
     """One tick per `ctl/tick/<node>` command, after the inputs it expects (by seq) have arrived."""
     port_topic = {p: i.topic for p, i in ns.inputs.items()}
     wall0 = time.monotonic()

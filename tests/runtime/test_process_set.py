@@ -1,7 +1,6 @@
 """The demo set as four processes over Zenoh (loopback only, bounded in time): recording and inspect,
 bad messages survived, a killed / frozen process noticed within 100 ms, clean stops, no orphans."""
 
-import json
 import os
 import re
 import signal
