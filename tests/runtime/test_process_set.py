@@ -11,7 +11,7 @@ import pytest
 
 from robot_stack.demo_process_set.messages import PLAN
 from robot_stack.runtime.messages import encode
-from tests.runtime.process_set import DEMO, LauncherProcess, inspect_json, node_processes, pid_alive
+from .process_set import DEMO, LauncherProcess, inspect_json, node_processes, pid_alive
 
 DETECTION_BOUND_S = 0.1
 
