@@ -35,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.record:
         print(f"recording: {args.record} (robot-stack inspect {args.record})")
-    for name, c in result.counters.items():
+    for name in [n.name for n in spec.nodes if n.name in result.counters]:
+        c = result.counters[name]
         rejected = sum(v for k, v in c.items() if "/rejected_" in k)
         print(f"  {name:<12} ticks {int(c.get('ticks', 0)):>7}  deadline misses {int(c.get('deadline_misses', 0)):>5}"
               f"  skipped {int(c.get('skipped_ticks', 0)):>5}  rejected messages {int(rejected)}")

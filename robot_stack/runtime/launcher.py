@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from robot_stack.config import Config
+from robot_stack.config import Config, ConfigError
 from robot_stack.runtime.launch_config import LaunchSpec
 from robot_stack.runtime.lockstep import run_lockstep, schedule, write_header
 from robot_stack.runtime.node import build_node, load_node_class
@@ -64,9 +64,15 @@ class RunResult:
 def preflight(spec: LaunchSpec) -> None:
     """Build (then drop) every node in this process, so bad params fail before any process starts."""
     for ns in spec.nodes:
-        node = build_node(load_node_class(ns.class_path),
-                          Config.from_dict(ns.params, source=f"{spec.source} [nodes.{ns.name}.params]"),
-                          ns.seed, ns.rate_hz)
+        try:
+            node = build_node(load_node_class(ns.class_path),
+                              Config.from_dict(ns.params, source=f"{spec.source} [nodes.{ns.name}.params]"),
+                              ns.seed, ns.rate_hz)
+        except ConfigError:
+            raise
+        except Exception as exc:
+            raise ConfigError(f"{spec.source}: node '{ns.name}' ({ns.class_path}) could not be built from its "
+                              f"params: {type(exc).__name__}: {exc}") from exc
         close = getattr(node, "close", None)
         if callable(close):
             close()

@@ -80,3 +80,16 @@ def test_bad_node_params_fail_in_preflight_before_any_process(tmp_path):
     spec = _parse(data)
     with pytest.raises(ConfigError, match="w_force"):
         preflight(spec)
+
+
+def test_a_node_constructor_error_is_reported_as_a_config_error():
+    from robot_stack.runtime.launcher import preflight
+
+    data = _demo_dict()
+    data["nodes"]["plant"]["params"]["model"] = "no_such_model.toml"
+    with pytest.raises(ConfigError, match="no_such_model.toml"):
+        preflight(_parse(data))
+    data = _demo_dict()
+    data["nodes"]["estimator"]["params"]["process_noise_std"] = [1.0, 1.0]
+    with pytest.raises(ConfigError, match="process_noise_std"):
+        preflight(_parse(data))
