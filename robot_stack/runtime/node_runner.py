@@ -112,13 +112,17 @@ class NodeRunner:
                 self.events.append(("INFO", f"input {port} ({inp.topic}) fresh again at t={t:.6f}"))
             self._was_stale[port] = stale if msg is not None else False
         try:
-            outputs = self.node.step(t, fresh)
+            return self._publish(t, wall_now, fresh, self.node.step(t, fresh))
         except Exception:
             self.counters["errors"] += 1
             self.events.append(("ERROR", f"node {self.spec.name} raised at t={t:.6f}:\n{traceback.format_exc()}"))
             raise
+
+    def _publish(self, t: float, wall_now: float, fresh: dict[str, Message],
+                 outputs: dict | None) -> list[tuple[str, bytes]]:
+        """Sequence, stamp and encode the step's outputs (ValueError for an unknown port or a bad shape)."""
         if outputs is None:
-            outputs = {}
+            return []
         source = fresh.get(self.spec.stamp_from) if self.spec.stamp_from else None
         stamp, wall_stamp = (source.stamp_s, source.wall_stamp_s) if source is not None else (t, wall_now)
         published = []
@@ -128,10 +132,10 @@ class NodeRunner:
                     continue  # declared by the class but not wired in this config
                 raise ValueError(f"node {self.spec.name}: step returned unknown output port {port!r}")
             seq = self._out_seq[port]
-            self._out_seq[port] = seq + 1
-            self.last_outputs_seq[self.spec.outputs[port]] = seq
             published.append((self.spec.outputs[port],
                                encode(self._out_schema[port], seq, stamp, wall_stamp, data)))
+            self._out_seq[port] = seq + 1
+            self.last_outputs_seq[self.spec.outputs[port]] = seq
         return published
 
     def record(self, t: float, wall_s: float, compute_s: float, period_s: float, lateness_s: float,

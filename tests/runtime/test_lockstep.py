@@ -105,3 +105,21 @@ def test_a_raising_node_ends_the_run_with_its_traceback_in_the_recording(tmp_pat
     sink = next(n for n in report["nodes"] if n["name"] == "sink")
     assert not report["budgets_met"] and not sink["budgets_met"]
     assert any("deliberate failure at tick 6" in e and "Traceback" in e for e in sink["errors"])
+
+
+def test_an_output_of_the_wrong_shape_is_a_node_error_naming_the_field():
+    from robot_stack.runtime.fault_nodes import TickSource
+    from robot_stack.runtime.launch_config import NodeSpec
+
+    class BadShape(TickSource):
+        def step(self, t, inputs):
+            return {"count": {"n": np.zeros(3)}}
+
+    ns = NodeSpec(name="bad", class_path="x:BadShape", rate_hz=10.0, offset_s=0.0, cpus=(), inputs={},
+                  outputs={"count": "count"}, stamp_from=None, params={}, seed=0, min_rate_hz=0.0,
+                  compute_p99_ms=None, latency_p99_ms={})
+    r = NodeRunner(ns, BadShape(Config.from_dict({}), np.random.default_rng(0), 10.0), 8)
+    with pytest.raises(ValueError, match="field 'n' has shape"):
+        r.tick(0.0, 0.0, 0.0)
+    (level, text), = r.drain_events()
+    assert level == "ERROR" and "Traceback" in text and r.counters["errors"] == 1
