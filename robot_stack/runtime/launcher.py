@@ -183,9 +183,8 @@ class ProcessSet:
 
     def _on_node_event(self, ev: dict) -> None:
         node, level, text = ev.get("node", "?"), ev.get("level", "INFO"), ev.get("text", "")
-        if level == "SUMMARY":
+        if level == "SUMMARY":  # final counters; the exit code is taken from the process itself
             self.counters[node] = dict(ev.get("counters", {}))
-            self.child_exit.setdefault(node, ev.get("exit_code"))
             return
         if self.recorder:
             self.recorder.event(f"/nodes/{node}/errors", level, text, ev.get("wall", self.t0) - self.t0)
