@@ -16,6 +16,7 @@ version raises a `MessageError` subclass; subscribers count these and carry on.
 
 from __future__ import annotations
 
+import math
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -152,12 +153,17 @@ def peek_header(payload: bytes | bytearray) -> tuple[int, int, int, float, float
 
 def decode(schema: Schema, payload: bytes | bytearray) -> Message:
     """Decode `payload` as a `schema` message; arrays are read-only views into `payload`."""
-    version, name_hash, seq, stamp, wall = peek_header(payload)
+    if len(payload) < _HEADER.size:
+        raise MalformedMessage(f"payload of {len(payload)} bytes is shorter than the {_HEADER.size}-byte header")
+    magic, wire, version, name_hash, n_fields, seq, stamp, wall = _HEADER.unpack_from(payload, 0)
+    if magic != MAGIC:
+        raise MalformedMessage(f"bad magic {magic!r}")
+    if wire != WIRE_FORMAT:
+        raise UnknownVersion(f"wire format {wire} (this build reads {WIRE_FORMAT})")
     if name_hash != schema.name_hash:
         raise WrongSchema(f"payload is not a {schema.name!r} message (name hash {name_hash:#x})")
     if version != schema.version:
         raise UnknownVersion(f"{schema.name!r} version {version}; this subscriber reads version {schema.version}")
-    n_fields = _HEADER.unpack_from(payload, 0)[4]
     if n_fields != len(schema.fields):
         raise MalformedMessage(f"{schema.key}: {n_fields} fields, schema has {len(schema.fields)}")
     offset = _HEADER.size
@@ -170,11 +176,11 @@ def decode(schema: Schema, payload: bytes | bytearray) -> Message:
         offset += _FIELD.size
         if ndim != len(shape) or offset + _DIM.size * ndim > size:
             raise MalformedMessage(f"{schema.key}: field {fname!r} has {ndim} dims, schema says {len(shape)}")
-        dims = tuple(_DIM.unpack_from(payload, offset + _DIM.size * i)[0] for i in range(ndim))
+        dims = struct.unpack_from(f"<{ndim}Q", payload, offset) if ndim else ()
         offset += _DIM.size * ndim
         if any(d != ANY and d != n for d, n in zip(shape, dims)):
             raise MalformedMessage(f"{schema.key}: field {fname!r} has shape {dims}, schema says {shape}")
-        count = int(np.prod(dims)) if dims else 1
+        count = math.prod(dims)
         nbytes = count * _DTYPE.itemsize
         if offset + nbytes > size:
             raise MalformedMessage(f"{schema.key}: field {fname!r} truncated")
