@@ -44,7 +44,10 @@ def read_recording(path: str | Path) -> RecordingData:
     with warnings.catch_warnings():
         # A file whose writer was killed has no footer; it is still read whole (see `complete`).
         warnings.filterwarnings("ignore", message="RRD file has no footer")
-        reader = RrdReader(str(p))
+        try:
+            reader = RrdReader(str(p))
+        except RuntimeError as exc:
+            raise ValueError(f"{p}: not a readable Rerun recording: {exc}") from exc
     for chunk in reader.stream():
         batch = chunk.to_record_batch()
         names = batch.schema.names

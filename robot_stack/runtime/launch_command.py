@@ -18,6 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import sys
+    from pathlib import Path
 
     from robot_stack.config import ConfigError
     from robot_stack.runtime.launch_config import load_launch_config
@@ -27,6 +28,8 @@ def run(args: argparse.Namespace) -> int:
         spec = load_launch_config(args.config, args.set)
         if args.duration is not None and not args.duration > 0:
             raise ConfigError(f"--duration must be > 0, got {args.duration}")
+        if args.record and not Path(args.record).resolve().parent.is_dir():
+            raise ConfigError(f"--record {args.record}: directory {Path(args.record).resolve().parent} does not exist")
         mode = args.mode or spec.mode
         duration = args.duration if args.duration is not None else spec.duration_s
         result = launch(spec, mode, duration, args.record, announce=lambda s: print(s, flush=True))

@@ -93,3 +93,14 @@ def test_a_node_constructor_error_is_reported_as_a_config_error():
     data["nodes"]["estimator"]["params"]["process_noise_std"] = [1.0, 1.0]
     with pytest.raises(ConfigError, match="process_noise_std"):
         preflight(_parse(data))
+
+
+def test_inspect_and_launch_reject_unreadable_paths(tmp_path):
+    garbage = tmp_path / "garbage.rrd"
+    garbage.write_text("not a recording")
+    for args in (["robot_stack.runtime.inspect_command", str(garbage)],
+                 ["robot_stack.runtime.inspect_command", str(tmp_path / "missing.rrd")],
+                 ["robot_stack.runtime.launch_command", str(DEMO), "--record", str(tmp_path / "no" / "dir.rrd")]):
+        proc = subprocess.run([sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.startswith("robot-stack ") and "Traceback" not in proc.stderr
