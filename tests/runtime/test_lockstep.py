@@ -123,3 +123,36 @@ def test_an_output_of_the_wrong_shape_is_a_node_error_naming_the_field():
         r.tick(0.0, 0.0, 0.0)
     (level, text), = r.drain_events()
     assert level == "ERROR" and "Traceback" in text and r.counters["errors"] == 1
+
+
+def test_inspect_json_schema_and_verdict_from_the_budgets_stored_in_the_recording(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    ok, missed = tmp_path / "ok.rrd", tmp_path / "missed.rrd"
+    run_lockstep(load_launch_config(DEMO), 0.5, str(ok))
+    # A budget no run can meet: the verdict must fail from what the file holds alone.
+    run_lockstep(load_launch_config(DEMO, ["nodes.mpc.budget.min_rate_hz=71.0"]), 0.5, str(missed))
+
+    def inspect(path):
+        proc = subprocess.run([sys.executable, "-m", "robot_stack.runtime.inspect_command", str(path), "--json"],
+                              cwd=root, capture_output=True, text=True, timeout=60)
+        return proc.returncode, json.loads(proc.stdout)
+
+    rc, report = inspect(ok)
+    assert rc == 0 and report["budgets_met"] is True and report["mode"] == "lockstep"
+    for n in report["nodes"]:
+        assert {"name", "pid", "target_hz", "rate_hz", "compute_ms", "deadline_misses", "ticks"} <= set(n)
+        assert set(n["compute_ms"]) == {"p50", "p99", "max"}
+        assert n["rate_hz"] == pytest.approx(n["target_hz"], rel=0.01)  # simulated time in lockstep
+    # 70 Hz runs on a 14 285 714 ns grid: its 36th tick falls at 499.99999 ms, inside the 0.5 s.
+    assert [n["ticks"] for n in report["nodes"]] == [500, 500, 36, 200]
+    rc, report = inspect(missed)
+    assert rc == 1 and report["budgets_met"] is False
+    mpc = next(n for n in report["nodes"] if n["name"] == "mpc")
+    assert not mpc["budgets_met"]
+    assert [c["check"] for c in mpc["checks"] if not c["ok"]] == ["rate_hz >= min_rate_hz"]
+    assert all(n["budgets_met"] for n in report["nodes"] if n["name"] != "mpc")
