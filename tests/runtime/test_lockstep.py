@@ -133,9 +133,11 @@ def test_inspect_json_schema_and_verdict_from_the_budgets_stored_in_the_recordin
 
     root = Path(__file__).resolve().parents[2]
     ok, missed = tmp_path / "ok.rrd", tmp_path / "missed.rrd"
-    run_lockstep(load_launch_config(DEMO), 0.5, str(ok))
+    # Compute times are wall-clock: lift those budgets so the verdict depends on rates alone.
+    lax = ["nodes.mpc.budget.compute_p99_ms=1e6", "nodes.controller.budget.compute_p99_ms=1e6"]
+    run_lockstep(load_launch_config(DEMO, lax), 0.5, str(ok))
     # A budget no run can meet: the verdict must fail from what the file holds alone.
-    run_lockstep(load_launch_config(DEMO, ["nodes.mpc.budget.min_rate_hz=71.0"]), 0.5, str(missed))
+    run_lockstep(load_launch_config(DEMO, lax + ["nodes.mpc.budget.min_rate_hz=71.0"]), 0.5, str(missed))
 
     def inspect(path):
         proc = subprocess.run([sys.executable, "-m", "robot_stack.runtime.inspect_command", str(path), "--json"],
