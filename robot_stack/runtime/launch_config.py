@@ -12,6 +12,7 @@ Schema (TOML; every key is validated before any process starts):
                   realtime_priority, telemetry_period_s
     [budgets]     max_deadline_miss_fraction
     [nodes.NAME]  class = "package.module:Class", rate_hz > 0, offset_s in [0, 1/rate_hz),
+                  tick_grid_s (optional: floor each tick onto this grid, e.g. the plant's period),
                   cpus = [core, ...] (optional), stamp_from = "port" (optional),
                   inputs.PORT = { topic = "...", max_age_s = ... }, outputs.PORT = "topic",
                   params = { ... } (the node's own table; file paths relative to configs/),
@@ -56,6 +57,7 @@ class NodeSpec:
     min_rate_hz: float
     compute_p99_ms: float | None
     latency_p99_ms: dict[str, float]
+    tick_grid_s: float = 0.0
 
     @property
     def period_ns(self) -> int:
@@ -64,6 +66,23 @@ class NodeSpec:
     @property
     def offset_ns(self) -> int:
         return int(round(self.offset_s * 1e9))
+
+    @property
+    def grid_ns(self) -> int:
+        return int(round(self.tick_grid_s * 1e9))
+
+    def tick_ns(self, k: int) -> int:
+        """Time [ns] of tick k: offset + k * period, floored onto the tick grid when one is set.
+
+        A 400 Hz node with a 1 ms grid ticks at 0, 2, 5, 7, 10 ... ms: on average at its rate,
+        always in the same phase after the 1 kHz plant's ticks, so it never acts on an
+        estimate one plant period older than it could (the plant holds commands between its
+        own ticks anyway).
+        """
+        nominal = k * self.period_ns
+        if self.grid_ns:
+            nominal = (nominal // self.grid_ns) * self.grid_ns
+        return self.offset_ns + nominal
 
 
 @dataclass(frozen=True)
@@ -158,6 +177,9 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         offset_s = nt.number("offset_s", 0.0, min=0.0)
         if offset_s >= 1.0 / rate_hz:
             raise ConfigError(f"{cfg.source}: key 'nodes.{name}.offset_s' must be < the period {1.0 / rate_hz} s")
+        tick_grid_s = nt.number("tick_grid_s", 0.0, min=0.0)
+        if tick_grid_s > 1.0 / rate_hz:
+            raise ConfigError(f"{cfg.source}: key 'nodes.{name}.tick_grid_s' must be <= the period {1.0 / rate_hz} s")
         cpus = tuple(nt.get("cpus", [], type=list))
         for c in cpus:
             if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c < n_cpus:
@@ -194,7 +216,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                                   f"node {name!r} does not read topic {topic!r}")
         compute_p99 = budget.get("compute_p99_ms", None)
         nodes.append(NodeSpec(
-            name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, cpus=cpus,
+            name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, tick_grid_s=tick_grid_s, cpus=cpus,
             inputs=inputs, outputs=outputs, stamp_from=stamp_from,
             params=nt.table("params", {}).to_dict(), seed=seed * 1000 + index,
             min_rate_hz=budget.number("min_rate_hz", 0.0, min=0.0),

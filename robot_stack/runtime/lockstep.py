@@ -1,6 +1,6 @@
 """In-process lockstep on simulated time: deterministic, fast, no transport, same nodes and bytes.
 
-Ticks are scheduled in integer nanoseconds (`offset + k * period`), ties broken by the
+Ticks are scheduled in integer nanoseconds (`NodeSpec.tick_ns(k)`: offset + k * period, on the node's grid), ties broken by the
 node order in the config, and every published payload is delivered before the next
 tick starts, so the same seed gives bit-identical results. Messages go through the
 same encode/decode as over Zenoh.
@@ -49,7 +49,7 @@ def build_runners(spec: LaunchSpec) -> list[NodeRunner]:
 def schedule(spec: LaunchSpec, duration_s: float):
     """Yield (t_ns, node index) of every tick in [0, duration_s), in execution order."""
     end_ns = int(round(duration_s * 1e9))
-    heap = [(ns.offset_ns, i) for i, ns in enumerate(spec.nodes)]
+    heap = [(ns.tick_ns(0), i) for i, ns in enumerate(spec.nodes)]
     heapq.heapify(heap)
     counts = [0] * len(spec.nodes)
     while heap:
@@ -59,7 +59,7 @@ def schedule(spec: LaunchSpec, duration_s: float):
         yield t_ns, i
         counts[i] += 1
         ns = spec.nodes[i]
-        heapq.heappush(heap, (ns.offset_ns + counts[i] * ns.period_ns, i))
+        heapq.heappush(heap, (ns.tick_ns(counts[i]), i))
 
 
 def run_lockstep(spec: LaunchSpec, duration_s: float, record_path: str | None = None) -> LockstepResult:

@@ -189,6 +189,10 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
     """Tick at the node's rate on the wall clock from t0 (time.monotonic) until stopped."""
     period = ns.period_ns * 1e-9
     offset = ns.offset_ns * 1e-9
+
+    def tick_time(k: int) -> float:  # seconds after t0 of tick k (see NodeSpec.tick_ns)
+        return ns.tick_ns(k) * 1e-9
+
     spin = spec.spin_s
     hb_period = spec.heartbeat_period_s
     tel_period = spec.telemetry_period_s
@@ -200,15 +204,17 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         hb_pub.put(b"")
         time.sleep(hb_period / 2)
     while not stop.requested:
-        scheduled = t0 + offset + k * period
+        scheduled = t0 + tick_time(k)
         sleep_until(scheduled, spin)
         wake = time.monotonic()
         late_start = False
         if wake - scheduled >= period:  # lost the CPU for more than a period: skip to the current tick
-            k_now = int((wake - t0 - offset) / period)
+            k_now = k
+            while t0 + tick_time(k_now + 1) <= wake:
+                k_now += 1
             runner.counters["skipped_ticks"] += k_now - k
             k = k_now
-            scheduled = t0 + offset + k * period
+            scheduled = t0 + tick_time(k)
             late_start = True
         for port, sub in subs:
             sample = sub.try_recv()
@@ -218,7 +224,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
             kind, _ = ctl.get_nowait()
             if kind == "stop":
                 break
-        t = offset + k * period
+        t = tick_time(k)
         try:
             published = runner.tick(t, wake - t0, wake)
         except Exception:
@@ -227,7 +233,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         for topic, payload in published:
             pubs[topic].put(payload)
         end = time.monotonic()
-        miss = late_start or end > scheduled + period
+        miss = late_start or end > t0 + tick_time(k + 1)
         batch = runner.record(t, wake - t0, end - wake, period if prev_wake is None else wake - prev_wake,
                               wake - scheduled, miss)
         if batch is not None or end >= next_ship or runner.events:
