@@ -1,0 +1,355 @@
+"""Floating-base state estimation of a legged robot from its IMU and joint encoders.
+
+A linear Kalman filter on the world-frame state
+
+    s = (p, v, p_f1, ..., p_fn)   [m, m/s, m]   base origin position, base origin velocity,
+                                                 the n foot-centre positions (world)
+
+with the IMU's specific force as the process input (the IMU orientation makes the
+filter linear):
+
+    a = R_wi f_imu + g - omega x (omega x r_imu)      (base origin acceleration, world)
+    p+ = p + dt v + dt^2/2 a,   v+ = v + dt a,   p_f+ = p_f  (random walk; large in swing),
+
+with white acceleration noise of PSD `accel_psd` (exact discretisation for each dt) and
+foot random walks (`stance_foot_psd`, `swing_foot_psd`). The angular acceleration term of
+a lever-arm IMU is neglected (B1's IMU sits on the base origin, where it is zero).
+
+Measurements, per stance foot i (r_i, dr_i: foot centre position and velocity relative to
+the base, in the base frame, from Pinocchio forward kinematics with the encoder angles and
+rates and the gyro):
+
+    p_fi - p = R r_i                       (3 rows, `kinematic_position_var`)
+    v        = -R dr_i                     (3 rows, stance foot at rest; `kinematic_velocity_var`)
+    p_fi.z   = foot_contact_height         (1 row, flat ground; optional, `use_foot_height`)
+
+Orientation R (world <- base) and the base angular velocity come from the IMU through the
+model's IMU placement; joint angles straight from the encoders, joint rates optionally
+low-passed. Output q, v in Pinocchio's convention for the model (free flyer q[3:7]
+quat_xyzw; v[0:3] = R^T v_world, v[3:6] = omega_local).
+
+Stance: `contact.rule` "all" (every foot), "input" (inputs["stance_mask"], bool per foot in
+`feet` order) or "height" (the predicted foot centre below `foot_contact_height +
+height_threshold`).
+
+Bad input (a missing key, a wrong shape, NaN/inf, time going back): with `on_invalid =
+"raise"` a ValueError naming the key and no change to the filter; with `"hold"` the
+previous estimate is returned unchanged (same stamp, so its age shows) and `rejected` is
+incremented (the first call must be valid: there is nothing to hold).
+
+The x, y position and the yaw are unobservable from these sensors: x, y drift as a random
+walk (bounded by the stance-foot kinematics, not by an absolute reference); yaw is the IMU's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from robot_stack.config import Config
+from robot_stack.estimation.lowpass import LowPass
+from robot_stack.models.state_conversion import quat_wxyz_from_rotation, quat_wxyz_to_xyzw, rotation_from_quat_wxyz
+
+CONTACT_RULES = ("all", "input", "height")
+INVALID_POLICIES = ("raise", "hold")
+SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
+
+
+@dataclass(frozen=True)
+class BaseEstimatorSettings:
+    """Every tuning number of the estimator (units in configs/estimation/b1_z1_base.toml)."""
+
+    imu_frame: str
+    feet: tuple[str, ...]
+    initial_base_xy: tuple[float, float]
+    on_invalid: str
+    accel_psd: float
+    stance_foot_psd: float
+    swing_foot_psd: float
+    kinematic_position_var: float
+    kinematic_velocity_var: float
+    use_foot_height: bool
+    foot_contact_height: float
+    foot_height_var: float
+    initial_position_z_var: float
+    initial_position_xy_var: float
+    initial_velocity_var: float
+    initial_foot_var: float
+    contact_rule: str
+    height_threshold: float
+    joint_v_cutoff_hz: float
+    gyro_cutoff_hz: float
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> "BaseEstimatorSettings":
+        """From the [base_estimator] table."""
+        proc, meas, init = cfg.table("process"), cfg.table("measurement"), cfg.table("initial")
+        contact, lp = cfg.table("contact"), cfg.table("lowpass")
+        feet = cfg.get("feet", type=list)
+        if not feet or not all(isinstance(f, str) for f in feet):
+            raise ValueError(f"{cfg.source}: key '{cfg.path}.feet' must be a non-empty list of frame names")
+        xy = cfg.vector("initial_base_xy", length=2)
+        return cls(
+            imu_frame=cfg.string("imu_frame"), feet=tuple(feet), initial_base_xy=(xy[0], xy[1]),
+            on_invalid=cfg.string("on_invalid", choices=INVALID_POLICIES),
+            accel_psd=proc.positive("accel_psd"), stance_foot_psd=proc.positive("stance_foot_psd"),
+            swing_foot_psd=proc.positive("swing_foot_psd"),
+            kinematic_position_var=meas.positive("kinematic_position_var"),
+            kinematic_velocity_var=meas.positive("kinematic_velocity_var"),
+            use_foot_height=meas.get("use_foot_height", type=bool),
+            foot_contact_height=meas.number("foot_contact_height"),
+            foot_height_var=meas.positive("foot_height_var"),
+            initial_position_z_var=init.positive("position_z_var"),
+            initial_position_xy_var=init.positive("position_xy_var"),
+            initial_velocity_var=init.positive("velocity_var"), initial_foot_var=init.positive("foot_var"),
+            contact_rule=contact.string("rule", choices=CONTACT_RULES),
+            height_threshold=contact.number("height_threshold", min=0.0),
+            joint_v_cutoff_hz=lp.number("joint_v_cutoff_hz", min=0.0),
+            gyro_cutoff_hz=lp.number("gyro_cutoff_hz", min=0.0))
+
+
+def _vector(inputs: dict, key: str, size: int) -> np.ndarray:
+    if key not in inputs:
+        raise ValueError(f"inputs lack {key!r}")
+    try:
+        a = np.asarray(inputs[key], dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"inputs[{key!r}] must be numeric") from err
+    if a.shape != (size,):
+        raise ValueError(f"inputs[{key!r}] must have shape ({size},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"inputs[{key!r}] must be finite (no NaN/inf), got {a}")
+    return a
+
+
+class FloatingBaseEstimator:
+    """Kalman filter on base position/velocity and foot positions (see the module docstring).
+
+    `step(t, sensors)` with the plant's sensor dict (keys imu_quat_wxyz, imu_gyro_body,
+    imu_accel_body, joint_q, joint_v in the model's joint order; optional stance_mask)
+    returns {"stamp", "q", "v", "base_pos_world", "base_vel_world", "foot_pos_world" (n, 3),
+    "stance" (n,) bool, "base_pos_std", "base_vel_std"}.
+    """
+
+    def __init__(self, model: pin.Model, settings: BaseEstimatorSettings) -> None:
+        if model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise ValueError("model: the first joint must be a free flyer")
+        self.model = model
+        self.data = model.createData()
+        self.settings = s = settings
+        self.n_joints = model.nv - 6
+        if model.nq - 7 != self.n_joints:
+            raise ValueError("model: only 1-DoF joints after the free flyer are supported")
+        if not model.existFrame(s.imu_frame):
+            raise ValueError(f"model has no IMU frame {s.imu_frame!r}")
+        imu = model.frames[model.getFrameId(s.imu_frame)]
+        if imu.parentJoint != 1:
+            raise ValueError(f"IMU frame {s.imu_frame!r} must be fixed to the base (joint 1), "
+                             f"it hangs on joint {model.names[imu.parentJoint]!r}")
+        # frame placement on the base joint: X_base<-imu (the base frame is the free flyer's)
+        self.R_base_imu = imu.placement.rotation.copy()
+        self.r_imu_base = imu.placement.translation.copy()   # IMU position in the base frame [m]
+        for f in s.feet:
+            if not model.existFrame(f):
+                raise ValueError(f"model has no foot frame {f!r}")
+        self.foot_ids = [model.getFrameId(f) for f in s.feet]
+        self.n_feet = len(s.feet)
+        self.gravity = np.asarray(model.gravity.linear, dtype=float).copy()
+        self.n_state = 6 + 3 * self.n_feet
+        self._joint_v_filter = LowPass(s.joint_v_cutoff_hz)
+        self._gyro_filter = LowPass(s.gyro_cutoff_hz)
+        self.rejected = 0
+        self.reset()
+
+    @classmethod
+    def from_config(cls, cfg: Config | str, model: pin.Model | None = None) -> "FloatingBaseEstimator":
+        """From a config (a path or a Config holding [base_estimator]); model defaults to robot("b1_z1")."""
+        if not isinstance(cfg, Config):
+            cfg = Config.load(cfg)
+        if model is None:
+            from robot_stack.models.robots import robot
+
+            model = robot("b1_z1")
+        return cls(model, BaseEstimatorSettings.from_config(cfg.table("base_estimator")))
+
+    def reset(self) -> None:
+        """Forget the estimate; the next step initialises from its measurements."""
+        self.stamp: float | None = None
+        self.state = np.zeros(self.n_state)
+        self.covariance = np.zeros((self.n_state, self.n_state))
+        self.stance = np.ones(self.n_feet, dtype=bool)
+        self._last: dict[str, np.ndarray] | None = None
+        self._joint_v_filter.reset()
+        self._gyro_filter.reset()
+
+    # -- kinematics --------------------------------------------------------------------
+    def _leg_kinematics(self, joint_q: np.ndarray, joint_v: np.ndarray,
+                        omega_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Foot positions r (n, 3) and velocities dr (n, 3) relative to the base, base frame."""
+        q = np.zeros(self.model.nq)
+        q[6] = 1.0
+        q[7:] = joint_q
+        v = np.zeros(self.model.nv)
+        v[3:6] = omega_base
+        v[6:] = joint_v
+        pin.forwardKinematics(self.model, self.data, q, v)
+        r = np.empty((self.n_feet, 3))
+        dr = np.empty((self.n_feet, 3))
+        for i, fid in enumerate(self.foot_ids):
+            r[i] = pin.updateFramePlacement(self.model, self.data, fid).translation
+            dr[i] = pin.getFrameVelocity(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED).linear
+        return r, dr
+
+    # -- inputs ------------------------------------------------------------------------
+    def _read(self, t: float, inputs: dict) -> tuple:
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite, got {t}")
+        if self.stamp is not None and t < self.stamp:
+            raise ValueError(f"t = {t} s is before the estimator's time {self.stamp} s (time must not go back)")
+        quat = _vector(inputs, "imu_quat_wxyz", 4)
+        if not np.linalg.norm(quat) > 0.0:
+            raise ValueError("inputs['imu_quat_wxyz'] is zero (no orientation)")
+        gyro = _vector(inputs, "imu_gyro_body", 3)
+        accel = _vector(inputs, "imu_accel_body", 3)
+        jq = _vector(inputs, "joint_q", self.n_joints)
+        jv = _vector(inputs, "joint_v", self.n_joints)
+        mask = None
+        if self.settings.contact_rule == "input":
+            if "stance_mask" not in inputs:
+                raise ValueError("contact rule 'input' needs inputs['stance_mask']")
+            mask = np.asarray(inputs["stance_mask"])
+            if mask.shape != (self.n_feet,):
+                raise ValueError(f"inputs['stance_mask'] must have shape ({self.n_feet},), got {mask.shape}")
+            if mask.dtype != bool:
+                if not np.all(np.isin(mask, (0, 1))):
+                    raise ValueError(f"inputs['stance_mask'] must be booleans, got {mask}")
+                mask = mask.astype(bool)
+        return t, quat, gyro, accel, jq, jv, mask
+
+    # -- the node ----------------------------------------------------------------------
+    def step(self, t: float, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One estimator tick at time t [s] with the sensor readings (see the class docstring)."""
+        try:
+            t, quat, gyro, accel, jq, jv, mask = self._read(t, inputs)
+        except ValueError:
+            if self.settings.on_invalid == "raise" or self._last is None:
+                raise
+            self.rejected += 1
+            return {k: v.copy() for k, v in self._last.items()}
+        R_wi = rotation_from_quat_wxyz(quat)
+        R = R_wi @ self.R_base_imu.T                 # world <- base
+        omega = self.R_base_imu @ gyro               # base angular velocity, base frame
+        r, dr = self._leg_kinematics(jq, jv, omega)
+        if self.stamp is None:
+            dt = 0.0
+            self._initialise(t, R, r, dr, mask)
+        else:
+            dt = t - self.stamp
+            self._predict(dt, R, R_wi @ accel, omega)
+            self.stance = self._stance(R, r, mask)
+            self._correct(R, r, dr)
+            self.stamp = t
+        joint_v = self._joint_v_filter(jv, dt)
+        omega_out = self._gyro_filter(omega, dt)
+        self._last = self._outputs(R, jq, joint_v, omega_out)
+        return {k: v.copy() for k, v in self._last.items()}
+
+    def _stance(self, R: np.ndarray, r: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+        s = self.settings
+        if s.contact_rule == "all":
+            return np.ones(self.n_feet, dtype=bool)
+        if s.contact_rule == "input":
+            return mask.copy()
+        foot_z = self.state[2] + (r @ R.T)[:, 2]
+        return foot_z < s.foot_contact_height + s.height_threshold
+
+    def _initialise(self, t: float, R: np.ndarray, r: np.ndarray, dr: np.ndarray, mask) -> None:
+        s = self.settings
+        stance = np.ones(self.n_feet, dtype=bool) if s.contact_rule != "input" else mask.copy()
+        if not stance.any():
+            raise ValueError("the first estimator step needs at least one stance foot to place the base")
+        r_world = r @ R.T
+        p = np.array([s.initial_base_xy[0], s.initial_base_xy[1],
+                      s.foot_contact_height - float(np.mean(r_world[stance, 2]))])
+        v = -np.mean((dr @ R.T)[stance], axis=0)
+        self.state[0:3] = p
+        self.state[3:6] = v
+        self.state[6:] = (p + r_world).reshape(-1)
+        self.covariance[:] = 0.0
+        self.covariance[0, 0] = self.covariance[1, 1] = s.initial_position_xy_var
+        self.covariance[2, 2] = s.initial_position_z_var
+        self.covariance[3:6, 3:6] = np.eye(3) * s.initial_velocity_var
+        self.covariance[6:, 6:] = np.eye(3 * self.n_feet) * s.initial_foot_var
+        self.stance = stance
+        self.stamp = t
+
+    def _predict(self, dt: float, R: np.ndarray, f_world: np.ndarray, omega_base: np.ndarray) -> None:
+        if dt <= 0.0:
+            return
+        s = self.settings
+        omega_world = R @ omega_base
+        lever = R @ self.r_imu_base
+        a = f_world + self.gravity - np.cross(omega_world, np.cross(omega_world, lever))
+        x = self.state
+        x[0:3] += dt * x[3:6] + 0.5 * dt * dt * a
+        x[3:6] += dt * a
+        n = self.n_state
+        F = np.eye(n)
+        F[0:3, 3:6] = np.eye(3) * dt
+        Q = np.zeros((n, n))
+        I3 = np.eye(3)
+        Q[0:3, 0:3] = I3 * (s.accel_psd * dt ** 3 / 3.0)
+        Q[0:3, 3:6] = Q[3:6, 0:3] = I3 * (s.accel_psd * dt ** 2 / 2.0)
+        Q[3:6, 3:6] = I3 * (s.accel_psd * dt)
+        for i in range(self.n_feet):
+            psd = s.stance_foot_psd if self.stance[i] else s.swing_foot_psd
+            Q[6 + 3 * i:9 + 3 * i, 6 + 3 * i:9 + 3 * i] = I3 * (psd * dt)
+        self.covariance = F @ self.covariance @ F.T + Q
+
+    def _correct(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray) -> None:
+        s = self.settings
+        feet = np.flatnonzero(self.stance)
+        if feet.size == 0:
+            return
+        rows_per_foot = 7 if s.use_foot_height else 6
+        m = rows_per_foot * feet.size
+        H = np.zeros((m, self.n_state))
+        y = np.empty(m)
+        rvar = np.empty(m)
+        I3 = np.eye(3)
+        for k, i in enumerate(feet):
+            o = rows_per_foot * k
+            fi = 6 + 3 * i
+            H[o:o + 3, 0:3] = -I3
+            H[o:o + 3, fi:fi + 3] = I3
+            y[o:o + 3] = R @ r[i]
+            rvar[o:o + 3] = s.kinematic_position_var
+            H[o + 3:o + 6, 3:6] = I3
+            y[o + 3:o + 6] = -R @ dr[i]
+            rvar[o + 3:o + 6] = s.kinematic_velocity_var
+            if s.use_foot_height:
+                H[o + 6, fi + 2] = 1.0
+                y[o + 6] = s.foot_contact_height
+                rvar[o + 6] = s.foot_height_var
+        P = self.covariance
+        PHt = P @ H.T
+        S = H @ PHt + np.diag(rvar)
+        K = np.linalg.solve(S, PHt.T).T
+        self.state = self.state + K @ (y - H @ self.state)
+        I_KH = np.eye(self.n_state) - K @ H
+        P = I_KH @ P @ I_KH.T + (K * rvar) @ K.T   # Joseph form
+        self.covariance = 0.5 * (P + P.T)
+
+    def _outputs(self, R: np.ndarray, joint_q: np.ndarray, joint_v: np.ndarray,
+                 omega_base: np.ndarray) -> dict[str, np.ndarray]:
+        p, v_world = self.state[0:3], self.state[3:6]
+        q = np.concatenate([p, quat_wxyz_to_xyzw(quat_wxyz_from_rotation(R)), joint_q])
+        v = np.concatenate([R.T @ v_world, omega_base, joint_v])
+        d = np.diag(self.covariance)
+        return {"stamp": np.array(self.stamp), "q": q, "v": v, "base_pos_world": p.copy(),
+                "base_vel_world": v_world.copy(), "foot_pos_world": self.state[6:].reshape(self.n_feet, 3).copy(),
+                "stance": self.stance.copy(), "base_pos_std": np.sqrt(d[0:3]), "base_vel_std": np.sqrt(d[3:6])}

@@ -1,0 +1,185 @@
+"""Error measurements y = a_hat - f_n(x, u): the learned error's training targets and online data.
+
+`ErrorMeasurement(nominal, input_names, output_names)` turns the acceleration estimate
+a_hat of the object (from `ConstantAccelerationFilter`) and the nominal object model's
+acceleration f_n(x, u) into one sample (t, z, y): z the named input locations of the
+error model, y (n_e,) the error in the units of a_hat (m/s^2 for the load, rad/s^2 for
+the door). The same samples feed `robot_stack.learning.KalmanAdapter.update(z, y)`
+online and, collected by `ErrorLog`, become a `robot_stack.learning.TaskData` for training.
+
+The nominal model is a Python callable `f(x, u) -> (m,)` or a CasADi Function whose first
+two inputs are x and u (further inputs, e.g. the error `e` of
+`robot_stack.models.object_models.PointMassLoad.function("dynamics")`, are set to zero:
+the nominal model has no error). `output_rows` picks the acceleration rows of its output
+(e.g. (3, 4, 5) or (5,) of the load's x_dot = [v; v_dot], (1,) of the door's
+[alpha_dot; alpha_ddot]).
+
+Input locations: `locations(x, u) -> z` (a callable; e.g. `lambda x, u: x[2:3]` for the
+load height), or z passed to `measure` directly.
+
+Every input with NaN/inf or the wrong shape raises a ValueError naming it; nothing is
+recorded then.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ErrorSample:
+    """One error measurement: stamp t [s], z (d,), y (n_e,)."""
+
+    t: float
+    z: np.ndarray
+    y: np.ndarray
+
+
+def _finite_vector(x, name: str, size: int | None = None) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be numeric, got {x!r}") from err
+    if size is not None and a.size != size:
+        raise ValueError(f"{name} must have {size} entries, got shape {np.shape(x)}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite (no NaN/inf), got {a}")
+    return a
+
+
+class ErrorMeasurement:
+    """y = a_hat - f_n(x, u) at the named input locations z (see the module docstring)."""
+
+    def __init__(self, nominal, input_names: Sequence[str], output_names: Sequence[str],
+                 locations: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                 output_rows: Sequence[int] | None = None) -> None:
+        self.input_names = [str(n) for n in input_names]
+        self.output_names = [str(n) for n in output_names]
+        if not self.input_names or not self.output_names:
+            raise ValueError("input_names and output_names must each name at least one column")
+        for names, what in ((self.input_names, "input_names"), (self.output_names, "output_names")):
+            if len(set(names)) != len(names):
+                raise ValueError(f"{what} must be unique, got {names}")
+        if locations is not None and not callable(locations):
+            raise ValueError(f"locations must be a callable (x, u) -> z, got {type(locations).__name__}")
+        self.locations = locations
+        self.output_rows = None if output_rows is None else [int(r) for r in output_rows]
+        if self.output_rows is not None and len(self.output_rows) != len(self.output_names):
+            raise ValueError(f"output_rows has {len(self.output_rows)} rows for {len(self.output_names)} outputs")
+        self._nominal = self._wrap_nominal(nominal)
+
+    @staticmethod
+    def _wrap_nominal(nominal) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        try:
+            import casadi as ca
+        except ImportError:  # pragma: no cover - casadi is a dependency
+            ca = None
+        if ca is not None and isinstance(nominal, ca.Function):
+            if nominal.n_in() < 2 or nominal.n_out() < 1:
+                raise ValueError(f"nominal CasADi Function {nominal.name()!r} must take (x, u, ...) "
+                                 f"and return the acceleration; it has {nominal.n_in()} inputs")
+            extra = [np.zeros(nominal.size_in(i)) for i in range(2, nominal.n_in())]
+            shapes = [nominal.size_in(0), nominal.size_in(1)]
+
+            def call(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+                for a, shape, name in ((x, shapes[0], "x"), (u, shapes[1], "u")):
+                    if a.size != shape[0] * shape[1]:
+                        raise ValueError(f"{name} has {a.size} entries; the nominal Function "
+                                         f"{nominal.name()!r} takes {shape}")
+                out = nominal(x.reshape(shapes[0], order="F"), u.reshape(shapes[1], order="F"), *extra)
+                return np.asarray(out[0] if isinstance(out, (list, tuple)) else out, dtype=float).reshape(-1, order="F")
+            return call
+        if not callable(nominal):
+            raise ValueError(f"nominal must be a callable f(x, u) or a casadi.Function, got {type(nominal).__name__}")
+        return lambda x, u: np.asarray(nominal(x, u), dtype=float).reshape(-1)
+
+    @property
+    def input_dim(self) -> int:
+        return len(self.input_names)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.output_names)
+
+    def nominal_acceleration(self, x, u) -> np.ndarray:
+        """f_n(x, u) (n_e,), the selected rows of the nominal model's output."""
+        x = _finite_vector(x, "x")
+        u = _finite_vector(u, "u")
+        out = self._nominal(x, u)
+        if self.output_rows is not None:
+            if max(self.output_rows) >= out.size:
+                raise ValueError(f"output_rows {self.output_rows} exceed the nominal model's {out.size} outputs")
+            out = out[self.output_rows]
+        if out.size != self.n_outputs:
+            raise ValueError(f"the nominal model returned {out.size} values for {self.n_outputs} outputs "
+                             f"{self.output_names} (set output_rows)")
+        if not np.all(np.isfinite(out)):
+            raise ValueError(f"the nominal model returned non-finite values {out} at x={x}, u={u}")
+        return out
+
+    def measure(self, t: float, a_hat, x, u, z=None) -> ErrorSample:
+        """One sample at t [s]: y = a_hat (n_e,) - f_n(x, u); z given or from `locations(x, u)`."""
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite, got {t}")
+        a_hat = _finite_vector(a_hat, "a_hat", self.n_outputs)
+        x = _finite_vector(x, "x")
+        u = _finite_vector(u, "u")
+        if z is None:
+            if self.locations is None:
+                raise ValueError("z not given and no locations(x, u) callable set")
+            z = self.locations(x, u)
+        z = _finite_vector(z, "z", self.input_dim)
+        y = a_hat - self.nominal_acceleration(x, u)
+        return ErrorSample(t, z, y)
+
+    def step(self, t: float, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Node form: inputs {"a_hat", "x", "u", optional "z"} -> {"stamp", "z", "y"}."""
+        for key in ("a_hat", "x", "u"):
+            if key not in inputs:
+                raise ValueError(f"inputs must hold {key!r}")
+        s = self.measure(t, inputs["a_hat"], inputs["x"], inputs["u"], inputs.get("z"))
+        return {"stamp": np.array(s.t), "z": s.z, "y": s.y}
+
+
+class ErrorLog:
+    """Collects ErrorSamples in time order and hands them out as a TaskData."""
+
+    def __init__(self, measurement: ErrorMeasurement) -> None:
+        self.measurement = measurement
+        self._t: list[float] = []
+        self._z: list[np.ndarray] = []
+        self._y: list[np.ndarray] = []
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    def append(self, sample: ErrorSample) -> None:
+        """Add one sample (its z and y sizes must match the measurement's names)."""
+        if sample.z.shape != (self.measurement.input_dim,) or sample.y.shape != (self.measurement.n_outputs,):
+            raise ValueError(f"sample has z {sample.z.shape}, y {sample.y.shape}; expected "
+                             f"({self.measurement.input_dim},), ({self.measurement.n_outputs},)")
+        if self._t and sample.t < self._t[-1]:
+            raise ValueError(f"sample at t = {sample.t} s is before the last one ({self._t[-1]} s)")
+        self._t.append(sample.t)
+        self._z.append(sample.z)
+        self._y.append(sample.y)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t (N,), z (N, d), y (N, n_e))."""
+        d, n_e = self.measurement.input_dim, self.measurement.n_outputs
+        if not self._t:
+            return np.zeros(0), np.zeros((0, d)), np.zeros((0, n_e))
+        return np.array(self._t), np.vstack(self._z), np.vstack(self._y)
+
+    def task_data(self, name: str):
+        """The collected samples as a robot_stack.learning.TaskData named `name`."""
+        from robot_stack.learning.task_data import TaskData
+
+        t, z, y = self.arrays()
+        return TaskData(z=z, y=y, name=name, t=t, input_names=self.measurement.input_names,
+                        output_names=self.measurement.output_names)
