@@ -15,13 +15,16 @@ with white acceleration noise of PSD `accel_psd` (exact discretisation for each 
 foot random walks (`stance_foot_psd`, `swing_foot_psd`). The angular acceleration term of
 a lever-arm IMU is neglected (B1's IMU sits on the base origin, where it is zero).
 
-Measurements, per stance foot i (r_i, dr_i: foot centre position and velocity relative to
-the base, in the base frame, from Pinocchio forward kinematics with the encoder angles and
-rates and the gyro):
+Measurements (r_i, dr_i: foot centre position and velocity relative to the base, in the
+base frame, from Pinocchio forward kinematics with the encoder angles and rates and the gyro):
 
     p_fi - p = R r_i                       (3 rows, `kinematic_position_var`)
     v        = -R dr_i                     (3 rows, stance foot at rest; `kinematic_velocity_var`)
     p_fi.z   = foot_contact_height         (1 row, flat ground; optional, `use_foot_height`)
+
+per stance foot; a swing foot is placed at p + R r_i (state and covariance mapped
+linearly, nothing fed back into the base), so that `foot_pos_world` stays meaningful and a
+foot lands where the leg puts it.
 
 Orientation R (world <- base) and the base angular velocity come from the IMU through the
 model's IMU placement; joint angles straight from the encoders, joint rates optionally
@@ -312,18 +315,38 @@ class FloatingBaseEstimator:
 
     def _correct(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray) -> None:
         s = self.settings
-        feet = np.flatnonzero(self.stance)
-        if feet.size == 0:
-            return
+        stance = np.flatnonzero(self.stance)
+        if stance.size:
+            self._correct_stance(R, r, dr, stance)
+        swing = np.flatnonzero(~self.stance)
+        if swing.size:
+            self._place_swing_feet(R, r, swing)
+
+    def _place_swing_feet(self, R: np.ndarray, r: np.ndarray, swing: np.ndarray) -> None:
+        """A swing foot is where the leg puts it: p_fi = p + R r_i (+ kinematic noise), a linear
+        map of the state applied with its covariance; it never feeds back into the base."""
+        T = np.eye(self.n_state)
+        c = np.zeros(self.n_state)
+        noise = np.zeros(self.n_state)
+        for i in swing:
+            fi = 6 + 3 * i
+            T[fi:fi + 3, :] = 0.0
+            T[fi:fi + 3, 0:3] = np.eye(3)
+            c[fi:fi + 3] = R @ r[i]
+            noise[fi:fi + 3] = self.settings.kinematic_position_var
+        self.state = T @ self.state + c
+        self.covariance = T @ self.covariance @ T.T + np.diag(noise)
+
+    def _correct_stance(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray, stance: np.ndarray) -> None:
+        s = self.settings
         rows_per_foot = 7 if s.use_foot_height else 6
-        m = rows_per_foot * feet.size
+        m = rows_per_foot * stance.size
         H = np.zeros((m, self.n_state))
         y = np.empty(m)
         rvar = np.empty(m)
         I3 = np.eye(3)
-        for k, i in enumerate(feet):
-            o = rows_per_foot * k
-            fi = 6 + 3 * i
+        for k, i in enumerate(stance):
+            o, fi = rows_per_foot * k, 6 + 3 * i
             H[o:o + 3, 0:3] = -I3
             H[o:o + 3, fi:fi + 3] = I3
             y[o:o + 3] = R @ r[i]
