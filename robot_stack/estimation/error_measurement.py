@@ -72,6 +72,18 @@ class ErrorMeasurement:
             raise ValueError(f"output_rows has {len(self.output_rows)} rows for {len(self.output_names)} outputs")
         self._nominal = self._wrap_nominal(nominal)
 
+    @classmethod
+    def from_config(cls, cfg, nominal, locations: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                    output_rows: Sequence[int] | None = None) -> "ErrorMeasurement":
+        """Names from a table with `input_names` and `output_names` (lists of strings)."""
+        names = {}
+        for key in ("input_names", "output_names"):
+            value = cfg.get(key, type=list)
+            if not value or not all(isinstance(v, str) for v in value):
+                raise ValueError(f"{cfg.source}: key '{cfg.path}.{key}' must be a non-empty list of strings")
+            names[key] = value
+        return cls(nominal, names["input_names"], names["output_names"], locations, output_rows)
+
     @staticmethod
     def _wrap_nominal(nominal) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
         try:

@@ -1,0 +1,193 @@
+"""ConstantAccelerationFilter: discretisation, consistency with its covariance, exactness, variable dt."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from robot_stack.config import Config, ConfigError, repo_configs_dir
+from robot_stack.estimation import ConstantAccelerationFilter
+from robot_stack.estimation.acceleration_filter import process_noise, transition
+
+LOAD_CONFIG = repo_configs_dir() / "estimation" / "load_acceleration.toml"
+DOOR_CONFIG = repo_configs_dir() / "estimation" / "door_acceleration.toml"
+
+
+@pytest.mark.parametrize("dt", [1e-4, 2.5e-3, 0.1, 1.3])
+def test_discretisation_matches_van_loan_matrix_exponential(dt):
+    """F = exp(A dt), Q = int_0^dt exp(A s) G q G' exp(A s)' ds (Van Loan 1978)."""
+    q = 7.0
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    GqG = np.diag([0.0, 0.0, q])
+    M = np.block([[-A, GqG], [np.zeros((3, 3)), A.T]]) * dt
+    E = scipy.linalg.expm(M)
+    F = E[3:, 3:].T
+    Q = F @ E[0:3, 3:]
+    np.testing.assert_allclose(transition(dt), scipy.linalg.expm(A * dt), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(transition(dt), F, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(process_noise(dt, q), Q, rtol=1e-8, atol=1e-14 * q)
+
+
+def _white_jerk_run(q, r_p, r_v, dt_of_step, steps, rng, n=1):
+    """A trajectory drawn from the filter's own model (exact discretisation), measured with the
+    model's noise: the filter's covariance must then be the true error covariance."""
+    flt = ConstantAccelerationFilter(n, q, r_p, r_v, initial_velocity_var=1.0, initial_acceleration_var=1.0)
+    x = np.zeros((n, 3))
+    x[:, 2] = rng.standard_normal(n)                       # a ~ N(0, initial_acceleration_var)
+    t = 0.0
+    nees = []
+    for k in range(steps):
+        if k:
+            dt = dt_of_step(k)
+            t += dt
+            L = np.linalg.cholesky(process_noise(dt, q) + 1e-30 * np.eye(3))
+            x = x @ transition(dt).T + (L @ rng.standard_normal((3, n))).T
+        p = x[:, 0] + math.sqrt(r_p) * rng.standard_normal(n)
+        v = None if r_v is None else x[:, 1] + math.sqrt(r_v) * rng.standard_normal(n)
+        if k == 0 and r_v is None:
+            x[:, 1] = 0.0                                   # the filter starts with v = 0 ...
+            x[:, 1] += rng.standard_normal(n)               # ... and variance initial_velocity_var = 1
+        est = flt.update(t, p, v)
+        e = np.stack([x[:, 0] - est.position, x[:, 1] - est.velocity, x[:, 2] - est.acceleration], axis=1)
+        nees.append(np.einsum("ni,nij,nj->n", e, np.linalg.inv(flt.covariance), e))
+    return np.array(nees)
+
+
+@pytest.mark.parametrize("r_v", [None, 1e-4])
+def test_nees_on_trajectories_of_its_own_model_is_chi_square_3(r_v):
+    rng = np.random.default_rng(11)
+    nees = _white_jerk_run(10.0, 1e-6, r_v, lambda k: 1e-3, 2000, rng, n=20)
+    # 20 channels x 2000 steps of a chi-square(3) variable: the mean is 3 within a few percent
+    # (samples are correlated in time, so compare loosely)
+    assert np.mean(nees) == pytest.approx(3.0, rel=0.1)
+    assert np.mean(nees < 14.16) > 0.99                    # chi2(3) 99.7 % quantile
+
+
+def test_nees_with_variable_steps():
+    rng = np.random.default_rng(5)
+    steps = rng.uniform(2e-4, 2e-2, 3000)
+    nees = _white_jerk_run(10.0, 1e-6, 1e-4, lambda k: steps[k], 3000, rng, n=10)
+    assert np.mean(nees) == pytest.approx(3.0, rel=0.1)
+
+
+def test_sinusoid_with_noise_stays_within_its_three_sigma_band():
+    """A 5 cm, 1 Hz load motion measured at 1 kHz with the load tasks' noise (1 mm, 1 cm/s), the
+    configured q: the acceleration error is inside the filter's 3-sigma band (a smooth signal has
+    less jerk than the white-jerk model, so the filter is conservative, never overconfident)."""
+    flt = ConstantAccelerationFilter.from_config(Config.load(LOAD_CONFIG).table("filter"), n_channels=1)
+    rng = np.random.default_rng(2)
+    A, w, dt = 0.05, 2 * math.pi * 1.0, 1e-3
+    err, std = [], []
+    for k in range(5000):
+        t = k * dt
+        p = A * math.sin(w * t) + 1e-3 * rng.standard_normal()
+        v = A * w * math.cos(w * t) + 1e-2 * rng.standard_normal()
+        est = flt.update(t, [p], [v])
+        err.append(est.acceleration[0] + A * w * w * math.sin(w * t))
+        std.append(math.sqrt(est.acceleration_var[0]))
+    err, std = np.array(err[1000:]), np.array(std[1000:])
+    assert np.mean(np.abs(err) < 3 * std) > 0.997
+    assert np.mean((err / std) ** 2) < 1.0                 # NEES below 1: conservative
+    # and useful: rms error 0.23 m/s^2 measured on a 2 m/s^2 acceleration amplitude
+    assert math.sqrt(np.mean(err ** 2)) < 0.15 * A * w * w
+
+
+@pytest.mark.parametrize("variable_dt", [False, True])
+def test_exact_on_a_noiseless_quadratic_after_convergence(variable_dt):
+    p0, v0, a0 = np.array([0.3, -1.0, 2.0]), np.array([0.5, 0.0, -0.2]), np.array([-9.81, 1.6, 0.4])
+    flt = ConstantAccelerationFilter(3, 10.0, 1e-6, 1e-4, 1.0, 100.0)
+    rng = np.random.default_rng(0)
+    t = 0.0
+    for k in range(3000):
+        if k:
+            t += rng.uniform(1e-4, 5e-3) if variable_dt else 1e-3
+        est = flt.update(t, p0 + v0 * t + 0.5 * a0 * t * t, v0 + a0 * t)
+    np.testing.assert_allclose(est.acceleration, a0, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(est.velocity, v0 + a0 * t, atol=1e-9)
+    # position only, too
+    flt = ConstantAccelerationFilter(3, 10.0, 1e-6, None, 1.0, 100.0)
+    for k in range(3000):
+        t = k * 1e-3
+        est = flt.update(t, p0 + v0 * t + 0.5 * a0 * t * t)
+    np.testing.assert_allclose(est.acceleration, a0, atol=1e-6)
+
+
+def test_channels_are_independent_and_per_channel_tuning_applies():
+    rng = np.random.default_rng(4)
+    q, rp = [1.0, 50.0], [1e-6, 4e-6]
+    both = ConstantAccelerationFilter(2, q, rp, None, 1.0, 10.0)
+    singles = [ConstantAccelerationFilter(1, q[i], rp[i], None, 1.0, 10.0) for i in range(2)]
+    t = 0.0
+    for _ in range(300):
+        t += rng.uniform(1e-3, 1e-2)
+        z = rng.standard_normal(2)
+        e = both.update(t, z)
+        for i in range(2):
+            s = singles[i].update(t, z[i:i + 1])
+            assert e.acceleration[i] == pytest.approx(s.acceleration[0], rel=1e-12, abs=1e-12)
+            assert e.acceleration_var[i] == pytest.approx(s.acceleration_var[0], rel=1e-12)
+
+
+def test_prediction_and_equal_stamps():
+    flt = ConstantAccelerationFilter(1, 1.0, 1e-6, None, 1.0, 1.0)
+    flt.update(0.0, [0.0])
+    flt.state[0] = [1.0, 2.0, 4.0]
+    e = flt.predict(0.5)
+    assert e.position[0] == pytest.approx(1.0 + 2.0 * 0.5 + 0.5 * 4.0 * 0.25)
+    assert e.velocity[0] == pytest.approx(2.0 + 4.0 * 0.5)
+    P = flt.covariance.copy()
+    flt.update(0.5, [e.position[0]])                       # same stamp: a measurement update only
+    assert flt.covariance[0, 0, 0] < P[0, 0, 0]
+
+
+def test_bad_input():
+    flt = ConstantAccelerationFilter(3, 1.0, 1e-6, 1e-4, 1.0, 1.0)
+    with pytest.raises(ValueError, match="before the first update"):
+        flt.predict(0.0)
+    flt.update(0.0, np.zeros(3), np.zeros(3))
+    before = flt.state.copy()
+    with pytest.raises(ValueError, match="position must be finite"):
+        flt.update(0.1, [0.0, np.nan, 0.0])
+    with pytest.raises(ValueError, match="velocity must have shape"):
+        flt.update(0.1, np.zeros(3), np.zeros(2))
+    with pytest.raises(ValueError, match="time must not go back"):
+        flt.update(-0.1, np.zeros(3))
+    with pytest.raises(ValueError, match="t must be finite"):
+        flt.update(float("nan"), np.zeros(3))
+    np.testing.assert_array_equal(flt.state, before)
+    assert flt.stamp == 0.0
+    with pytest.raises(ValueError, match="no r_velocity"):
+        ConstantAccelerationFilter(1, 1.0, 1e-6, None, 1.0, 1.0).update(0.0, [0.0], [0.0])
+    with pytest.raises(ValueError, match="q_jerk"):
+        ConstantAccelerationFilter(2, [1.0, -1.0], 1e-6, None, 1.0, 1.0)
+    with pytest.raises(ValueError, match="r_position"):
+        ConstantAccelerationFilter(2, 1.0, [1e-6, 1e-6, 1e-6], None, 1.0, 1.0)
+    with pytest.raises(ValueError, match="inputs must hold 'position'"):
+        flt.step(0.2, {"velocity": np.zeros(3)})
+
+
+def test_skip_policy_predicts_and_counts():
+    flt = ConstantAccelerationFilter(1, 1.0, 1e-6, 1e-4, 1.0, 1.0, on_invalid="skip")
+    with pytest.raises(ValueError):                         # nothing to predict from yet
+        flt.update(0.0, [np.nan])
+    flt.update(0.0, [0.0], [1.0])
+    e = flt.update(0.1, [np.inf], [1.0])
+    assert flt.rejected == 1 and e.stamp == 0.1
+    assert e.position[0] == pytest.approx(0.1)              # predicted with v = 1
+
+
+def test_configs_load_and_name_bad_keys():
+    load = ConstantAccelerationFilter.from_config(Config.load(LOAD_CONFIG).table("filter"))
+    door = ConstantAccelerationFilter.from_config(Config.load(DOOR_CONFIG).table("filter"))
+    assert load.n == 3 and door.n == 1 and load.r_velocity is not None
+    out = door.step(0.0, {"position": np.array([0.1]), "velocity": np.array([0.0])})
+    assert set(out) == {"stamp", "position", "velocity", "acceleration", "acceleration_var"}
+    bad = Config.load(LOAD_CONFIG).with_overrides(["filter.q_jerk=-3"]).table("filter")
+    with pytest.raises(ConfigError, match="filter.q_jerk"):
+        ConstantAccelerationFilter.from_config(bad)
+    bad = Config.load(LOAD_CONFIG).with_overrides(["filter.r_position=[1e-6, 1e-6]"]).table("filter")
+    with pytest.raises(ConfigError, match="filter.r_position"):
+        ConstantAccelerationFilter.from_config(bad)
