@@ -57,6 +57,11 @@ from robot_stack.estimation.lowpass import LowPass
 from robot_stack.models.state_conversion import quat_wxyz_from_rotation, quat_wxyz_to_xyzw, rotation_from_quat_wxyz
 
 CONTACT_RULES = ("all", "input", "height")
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors (np.cross costs ~15 us a call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 INVALID_POLICIES = ("raise", "hold")
 SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
 
@@ -165,6 +170,8 @@ class FloatingBaseEstimator:
         self._joint_v_filter = LowPass(s.joint_v_cutoff_hz)
         self._gyro_filter = LowPass(s.gyro_cutoff_hz)
         self.rejected = 0
+        self._diag3 = np.arange(3)
+        self._stance_models: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
 
     @classmethod
@@ -296,22 +303,24 @@ class FloatingBaseEstimator:
         s = self.settings
         omega_world = R @ omega_base
         lever = R @ self.r_imu_base
-        a = f_world + self.gravity - np.cross(omega_world, np.cross(omega_world, lever))
+        a = f_world + self.gravity - _cross(omega_world, _cross(omega_world, lever))
         x = self.state
         x[0:3] += dt * x[3:6] + 0.5 * dt * dt * a
         x[3:6] += dt * a
-        n = self.n_state
-        F = np.eye(n)
-        F[0:3, 3:6] = np.eye(3) * dt
-        Q = np.zeros((n, n))
-        I3 = np.eye(3)
-        Q[0:3, 0:3] = I3 * (s.accel_psd * dt ** 3 / 3.0)
-        Q[0:3, 3:6] = Q[3:6, 0:3] = I3 * (s.accel_psd * dt ** 2 / 2.0)
-        Q[3:6, 3:6] = I3 * (s.accel_psd * dt)
+        # P <- F P F^T + Q with F = I + dt E (E: position rows take the velocity): in place
+        P = self.covariance
+        P[0:3, :] += dt * P[3:6, :]
+        P[:, 0:3] += dt * P[:, 3:6]
+        q = s.accel_psd
+        idx = self._diag3
+        P[idx, idx] += q * dt ** 3 / 3.0
+        P[idx, idx + 3] += q * dt ** 2 / 2.0
+        P[idx + 3, idx] += q * dt ** 2 / 2.0
+        P[idx + 3, idx + 3] += q * dt
         for i in range(self.n_feet):
             psd = s.stance_foot_psd if self.stance[i] else s.swing_foot_psd
-            Q[6 + 3 * i:9 + 3 * i, 6 + 3 * i:9 + 3 * i] = I3 * (psd * dt)
-        self.covariance = F @ self.covariance @ F.T + Q
+            j = idx + 6 + 3 * i
+            P[j, j] += psd * dt
 
     def _correct(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray) -> None:
         s = self.settings
@@ -337,27 +346,37 @@ class FloatingBaseEstimator:
         self.state = T @ self.state + c
         self.covariance = T @ self.covariance @ T.T + np.diag(noise)
 
+    def _stance_model(self, stance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(H, measurement variances, foot index per position/velocity block) for a stance set (cached)."""
+        key = tuple(int(i) for i in stance)
+        if key not in self._stance_models:
+            s = self.settings
+            k = len(key)
+            m = 6 * k + (k if s.use_foot_height else 0)
+            H = np.zeros((m, self.n_state))
+            rvar = np.empty(m)
+            I3 = np.eye(3)
+            for n, i in enumerate(key):
+                fi = 6 + 3 * i
+                H[3 * n:3 * n + 3, 0:3] = -I3                       # p_fi - p = R r_i
+                H[3 * n:3 * n + 3, fi:fi + 3] = I3
+                H[3 * k + 3 * n:3 * k + 3 * n + 3, 3:6] = I3        # v = -R dr_i
+                if s.use_foot_height:
+                    H[6 * k + n, fi + 2] = 1.0                      # p_fi.z = contact height
+            rvar[0:3 * k] = s.kinematic_position_var
+            rvar[3 * k:6 * k] = s.kinematic_velocity_var
+            rvar[6 * k:] = s.foot_height_var
+            self._stance_models[key] = (H, rvar)
+        return self._stance_models[key]
+
     def _correct_stance(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray, stance: np.ndarray) -> None:
         s = self.settings
-        rows_per_foot = 7 if s.use_foot_height else 6
-        m = rows_per_foot * stance.size
-        H = np.zeros((m, self.n_state))
-        y = np.empty(m)
-        rvar = np.empty(m)
-        I3 = np.eye(3)
-        for k, i in enumerate(stance):
-            o, fi = rows_per_foot * k, 6 + 3 * i
-            H[o:o + 3, 0:3] = -I3
-            H[o:o + 3, fi:fi + 3] = I3
-            y[o:o + 3] = R @ r[i]
-            rvar[o:o + 3] = s.kinematic_position_var
-            H[o + 3:o + 6, 3:6] = I3
-            y[o + 3:o + 6] = -R @ dr[i]
-            rvar[o + 3:o + 6] = s.kinematic_velocity_var
-            if s.use_foot_height:
-                H[o + 6, fi + 2] = 1.0
-                y[o + 6] = s.foot_contact_height
-                rvar[o + 6] = s.foot_height_var
+        H, rvar = self._stance_model(stance)
+        k = stance.size
+        y = np.empty(H.shape[0])
+        y[0:3 * k] = (r[stance] @ R.T).reshape(-1)
+        y[3 * k:6 * k] = -(dr[stance] @ R.T).reshape(-1)
+        y[6 * k:] = s.foot_contact_height
         P = self.covariance
         PHt = P @ H.T
         S = H @ PHt + np.diag(rvar)
