@@ -207,15 +207,24 @@ class ConstantAccelerationFilter:
             K[:, :, None] * K[:, None, :])
 
     def _correct_position_velocity(self, p: np.ndarray, v: np.ndarray) -> None:
-        H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-        for i in range(self.n):
-            P = self.covariance[i]
-            R = np.diag([self.r_position[i], self.r_velocity[i]])
-            S = H @ P @ H.T + R
-            K = np.linalg.solve(S, H @ P).T               # (3, 2) = P H^T S^-1 (S, P symmetric)
-            self.state[i] += K @ (np.array([p[i], v[i]]) - H @ self.state[i])
-            I_KH = np.eye(3) - K @ H
-            self.covariance[i] = I_KH @ P @ I_KH.T + K @ R @ K.T
+        # all channels at once: H = [[1, 0, 0], [0, 1, 0]], S (n, 2, 2) inverted in closed form
+        P = self.covariance
+        s00 = P[:, 0, 0] + self.r_position
+        s11 = P[:, 1, 1] + self.r_velocity
+        s01 = P[:, 0, 1]
+        det = s00 * s11 - s01 * s01
+        S_inv = np.empty((self.n, 2, 2))
+        S_inv[:, 0, 0] = s11 / det
+        S_inv[:, 1, 1] = s00 / det
+        S_inv[:, 0, 1] = S_inv[:, 1, 0] = -s01 / det
+        K = P[:, :, 0:2] @ S_inv                                      # (n, 3, 2)
+        innovation = np.stack([p - self.state[:, 0], v - self.state[:, 1]], axis=1)
+        self.state += np.einsum("nij,nj->ni", K, innovation)
+        I_KH = np.broadcast_to(np.eye(3), (self.n, 3, 3)).copy()
+        I_KH[:, :, 0:2] -= K
+        R = np.zeros((self.n, 2, 2))
+        R[:, 0, 0], R[:, 1, 1] = self.r_position, self.r_velocity
+        self.covariance = I_KH @ P @ I_KH.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)  # Joseph form
 
     def estimate(self) -> AccelerationEstimate:
         """The current estimate (copies)."""

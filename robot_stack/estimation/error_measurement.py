@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+import casadi as ca
 import numpy as np
 
 
@@ -86,24 +87,30 @@ class ErrorMeasurement:
 
     @staticmethod
     def _wrap_nominal(nominal) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-        try:
-            import casadi as ca
-        except ImportError:  # pragma: no cover - casadi is a dependency
-            ca = None
-        if ca is not None and isinstance(nominal, ca.Function):
+        if isinstance(nominal, ca.Function):
             if nominal.n_in() < 2 or nominal.n_out() < 1:
                 raise ValueError(f"nominal CasADi Function {nominal.name()!r} must take (x, u, ...) "
                                  f"and return the acceleration; it has {nominal.n_in()} inputs")
-            extra = [np.zeros(nominal.size_in(i)) for i in range(2, nominal.n_in())]
             shapes = [nominal.size_in(0), nominal.size_in(1)]
+            # persistent buffers: the Function reads and writes numpy memory (no DM conversions)
+            args = [np.zeros(nominal.nnz_in(i)) for i in range(nominal.n_in())]  # extra inputs stay 0
+            out = np.zeros(nominal.nnz_out(0))
+            if any(nominal.nnz_in(i) != nominal.numel_in(i) for i in range(2)) or nominal.nnz_out(0) != nominal.numel_out(0):
+                raise ValueError(f"nominal CasADi Function {nominal.name()!r} must have dense x, u and output")
+            buffer, evaluate = nominal.buffer()
+            for i, a in enumerate(args):
+                buffer.set_arg(i, memoryview(a))
+            buffer.set_res(0, memoryview(out))
 
             def call(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-                for a, shape, name in ((x, shapes[0], "x"), (u, shapes[1], "u")):
+                for i, (a, shape, name) in enumerate(((x, shapes[0], "x"), (u, shapes[1], "u"))):
                     if a.size != shape[0] * shape[1]:
                         raise ValueError(f"{name} has {a.size} entries; the nominal Function "
                                          f"{nominal.name()!r} takes {shape}")
-                out = nominal(x.reshape(shapes[0], order="F"), u.reshape(shapes[1], order="F"), *extra)
-                return np.asarray(out[0] if isinstance(out, (list, tuple)) else out, dtype=float).reshape(-1, order="F")
+                    args[i][:] = a  # column-major order of the Function's input
+                evaluate()  # `buffer` must outlive every call: kept alive by this closure below
+                return out.copy()
+            call.buffer = buffer  # type: ignore[attr-defined]
             return call
         if not callable(nominal):
             raise ValueError(f"nominal must be a callable f(x, u) or a casadi.Function, got {type(nominal).__name__}")
