@@ -60,6 +60,7 @@ class Run:
     feet_true: np.ndarray      # (N, n_feet, 3) world
     pos_std: np.ndarray        # (N, 3) the filter's own base-position std
     vel_std: np.ndarray
+    stance: np.ndarray         # (N, n_feet) the estimator's stance decision
     rejected: int
 
     def orientation_error(self) -> np.ndarray:
@@ -102,7 +103,7 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
 
     out = plant.step(0.0)
     n_steps = int(round(duration / plant.dt))
-    rows: dict[str, list] = {k: [] for k in ("t", "qe", "ve", "qt", "vt", "feet", "ps", "vs")}
+    rows: dict[str, list] = {k: [] for k in ("t", "qe", "ve", "qt", "vt", "feet", "ps", "vs", "st")}
     for k in range(1, n_steps + 1):
         s = out["sensors"]
         t = float(s["stamp"])
@@ -118,6 +119,7 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
         rows["feet"].append([data.oMf[i].translation.copy() for i in est.foot_ids])
         rows["ps"].append(e["base_pos_std"])
         rows["vs"].append(e["base_vel_std"])
+        rows["st"].append(e["stance"])
         target = q_home
         if sway:
             d = KNEE_AMPLITUDE * math.sin(2 * math.pi * KNEE_FREQUENCY * t)
@@ -129,4 +131,4 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
         if push_force and push_start <= k * plant.dt < push_start + push_duration:
             plant.data.xfrc_applied[trunk, 1] = push_force
     a = {k: np.array(v) for k, v in rows.items()}
-    return Run(a["t"], a["qe"], a["ve"], a["qt"], a["vt"], a["feet"], a["ps"], a["vs"], est.rejected)
+    return Run(a["t"], a["qe"], a["ve"], a["qt"], a["vt"], a["feet"], a["ps"], a["vs"], a["st"], est.rejected)

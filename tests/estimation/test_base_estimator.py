@@ -81,6 +81,14 @@ def test_orientation_angular_velocity_and_joints_are_the_sensors(pushed_run):
     assert r.rejected == 0
 
 
+def test_height_contact_rule_keeps_all_feet_in_stance_on_the_plant():
+    r = run_standing(1.0, sway=True, overrides=['base_estimator.contact.rule="height"'])
+    after = r.t > SETTLE
+    assert r.stance[after].all()
+    err = r.q_est[after, 2] - r.q_true[after, 2]
+    assert np.abs(err).max() < 2e-3
+
+
 @pytest.mark.slow
 def test_no_drift_over_ten_seconds_of_swaying():
     r = run_standing(10.0, sway=True)
