@@ -62,6 +62,9 @@ class Run:
     vel_std: np.ndarray
     stance: np.ndarray         # (N, n_feet) the estimator's stance decision
     rejected: int
+    object_q: np.ndarray | None = None     # (N, n) measured object position (load / door tasks)
+    object_v: np.ndarray | None = None     # (N, n) measured object velocity
+    object_acc: np.ndarray | None = None   # (N, n) true object acceleration (mean over the last substep)
 
     def orientation_error(self) -> np.ndarray:
         return np.array([rotation_angle(rotation_from_quat_wxyz(quat_xyzw_to_wxyz(a[3:7])),
@@ -76,15 +79,18 @@ class Run:
 
 def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, push_start: float = 1.5,
                  push_duration: float = 0.2, overrides: list[str] | None = None,
-                 sensor_hook=None) -> Run:
+                 sensor_hook=None, task: str = "b1_z1_stand", arm_kd: float | None = None) -> Run:
     """Run b1_z1_stand for `duration` s at the plant rate with the estimator in the loop.
 
     The PD uses the noisy encoders (as a controller would); the estimator gets the noisy
-    sensors; `sensor_hook(k, sensors)` may alter them (bad-input tests).
+    sensors; `sensor_hook(k, sensors)` may alter them (bad-input tests). `arm_kd` [N m s/rad]
+    replaces the scene's arm damping gain: the scene's 5 N m s/rad on the wrist (joint6, 1.4e-3
+    kg m^2) and the gripper (3.2e-4 kg m^2) exceeds 2 I / dt at 1 kHz, so those joints chatter
+    at the Nyquist rate and shake a held load by ~90 m/s^2 rms.
     """
     from robot_stack.config import Config
 
-    plant = Plant("b1_z1_stand")
+    plant = Plant(task)
     cfg = Config.load(BASE_CONFIG).with_overrides(overrides or [])
     est = FloatingBaseEstimator.from_config(cfg)
     names = plant.joint_names
@@ -93,7 +99,7 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
     q_home = np.array([home.number(n) for n in names])
     legs = np.array([n[:2] in LEGS for n in names])
     kp = np.where(legs, pd.number("kp_leg"), pd.number("kp_arm"))
-    kd = np.where(legs, pd.number("kd_leg"), pd.number("kd_arm"))
+    kd = np.where(legs, pd.number("kd_leg"), pd.number("kd_arm") if arm_kd is None else arm_kd)
     thigh = np.array(["thigh" in n for n in names], dtype=float)
     calf = np.array(["calf" in n for n in names], dtype=float)
     hip = np.array(["hip" in n for n in names], dtype=float)
@@ -103,7 +109,7 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
 
     out = plant.step(0.0)
     n_steps = int(round(duration / plant.dt))
-    rows: dict[str, list] = {k: [] for k in ("t", "qe", "ve", "qt", "vt", "feet", "ps", "vs", "st")}
+    rows: dict[str, list] = {k: [] for k in ("t", "qe", "ve", "qt", "vt", "feet", "ps", "vs", "st", "oq", "ov", "oa")}
     for k in range(1, n_steps + 1):
         s = out["sensors"]
         t = float(s["stamp"])
@@ -120,6 +126,10 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
         rows["ps"].append(e["base_pos_std"])
         rows["vs"].append(e["base_vel_std"])
         rows["st"].append(e["stance"])
+        if "object_q" in s:
+            rows["oq"].append(s["object_q"])
+            rows["ov"].append(s["object_v"])
+            rows["oa"].append(g["object_acc"])
         target = q_home
         if sway:
             d = KNEE_AMPLITUDE * math.sin(2 * math.pi * KNEE_FREQUENCY * t)
@@ -131,4 +141,5 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
         if push_force and push_start <= k * plant.dt < push_start + push_duration:
             plant.data.xfrc_applied[trunk, 1] = push_force
     a = {k: np.array(v) for k, v in rows.items()}
-    return Run(a["t"], a["qe"], a["ve"], a["qt"], a["vt"], a["feet"], a["ps"], a["vs"], a["st"], est.rejected)
+    obj = [a[k] if len(a[k]) else None for k in ("oq", "ov", "oa")]
+    return Run(a["t"], a["qe"], a["ve"], a["qt"], a["vt"], a["feet"], a["ps"], a["vs"], a["st"], est.rejected, *obj)

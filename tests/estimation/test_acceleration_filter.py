@@ -95,6 +95,24 @@ def test_sinusoid_with_noise_stays_within_its_three_sigma_band():
     assert math.sqrt(np.mean(err ** 2)) < 0.15 * A * w * w
 
 
+def test_load_acceleration_on_the_plant_matches_ground_truth():
+    """b1_z1_load (task load_sin_w2), the robot swaying: the filter on the plant's noisy load
+    position/velocity (world) estimates the load's true acceleration (object_acc) within its own
+    3-sigma band; measured rms error 0.2 m/s^2 per axis."""
+    from estimation_test_support import run_standing
+
+    run = run_standing(2.0, sway=True, task="load_sin_w2", arm_kd=0.5)
+    flt = ConstantAccelerationFilter.from_config(Config.load(LOAD_CONFIG).table("filter"))
+    est = [flt.update(t, p, v) for t, p, v in zip(run.t, run.object_q, run.object_v)]
+    a_hat = np.array([e.acceleration for e in est])
+    std = np.sqrt(np.array([e.acceleration_var for e in est]))
+    after = run.t > 0.5
+    err = a_hat[after] - run.object_acc[after]
+    assert run.object_acc[after, 2].std() > 0.1                # the load does move
+    assert np.all(np.sqrt(np.mean(err ** 2, axis=0)) < 0.3)
+    assert np.mean(np.abs(err) < 3 * std[after]) > 0.99
+
+
 @pytest.mark.parametrize("variable_dt", [False, True])
 def test_exact_on_a_noiseless_quadratic_after_convergence(variable_dt):
     p0, v0, a0 = np.array([0.3, -1.0, 2.0]), np.array([0.5, 0.0, -0.2]), np.array([-9.81, 1.6, 0.4])

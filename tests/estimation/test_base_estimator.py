@@ -108,7 +108,6 @@ def _settings(**changes) -> BaseEstimatorSettings:
 
 
 def _home_q(model) -> np.ndarray:
-    cfg = Config.load(BASE_CONFIG)  # noqa: F841 (the config is the estimator's; home posture from the scene)
     from sim_bridge import scenes
 
     home = scenes.scene_config("b1_z1").table("robot").table("home")
