@@ -48,6 +48,19 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     return math.acos(max(-1.0, min(1.0, 0.5 * (np.trace(R_a.T @ R_b) - 1.0))))
 
 
+def _sway_target(q_home, thigh, calf, hip, t: float) -> np.ndarray:
+    d = KNEE_AMPLITUDE * math.sin(2 * math.pi * KNEE_FREQUENCY * t)
+    h = HIP_AMPLITUDE * math.sin(2 * math.pi * HIP_FREQUENCY * t)
+    return q_home + d * thigh - 2 * d * calf + h * hip
+
+
+def _push(plant, trunk: int, k: int, force: float, start: float, duration: float) -> None:
+    """A lateral push on the trunk: the plant clears xfrc_applied after each substep, so set it
+    after the step for the next one."""
+    if force and start <= k * plant.dt < start + duration:
+        plant.data.xfrc_applied[trunk, 1] = force
+
+
 @dataclass
 class Run:
     """Per-step arrays (rows = steps): estimate, ground truth, true foot positions."""
@@ -79,14 +92,16 @@ class Run:
 
 def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, push_start: float = 1.5,
                  push_duration: float = 0.2, overrides: list[str] | None = None,
-                 sensor_hook=None, task: str = "b1_z1_stand", arm_kd: float | None = None) -> Run:
+                 sensor_hook=None, task: str = "b1_z1_stand", arm_kd: float | None = None,
+                 estimator_every: int = 1) -> Run:
     """Run b1_z1_stand for `duration` s at the plant rate with the estimator in the loop.
 
     The PD uses the noisy encoders (as a controller would); the estimator gets the noisy
     sensors; `sensor_hook(k, sensors)` may alter them (bad-input tests). `arm_kd` [N m s/rad]
     replaces the scene's arm damping gain: the scene's 5 N m s/rad on the wrist (joint6, 1.4e-3
     kg m^2) and the gripper (3.2e-4 kg m^2) exceeds 2 I / dt at 1 kHz, so those joints chatter
-    at the Nyquist rate and shake a held load by ~90 m/s^2 rms.
+    at the Nyquist rate and shake a held load by ~90 m/s^2 rms. `estimator_every`: the estimator
+    sees every n-th plant reading (a slower estimator; rows are recorded at its rate).
     """
     from robot_stack.config import Config
 
@@ -113,9 +128,15 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
     for k in range(1, n_steps + 1):
         s = out["sensors"]
         t = float(s["stamp"])
-        s_est = sensor_hook(k, dict(s)) if sensor_hook else s
-        e = est.step(t, s_est)
         g = out["ground_truth"]
+        if (k - 1) % estimator_every == 0:
+            s_est = sensor_hook(k, dict(s)) if sensor_hook else s
+            e = est.step(t, s_est)
+        else:
+            target = _sway_target(q_home, thigh, calf, hip, t) if sway else q_home
+            out = plant.step(k * plant.dt, {"tau": ff + kp * (target - s["joint_q"]) - kd * s["joint_v"]})
+            _push(plant, trunk, k, push_force, push_start, push_duration)
+            continue
         pin.framesForwardKinematics(model, data, g["q_pin"])
         rows["t"].append(t)
         rows["qe"].append(e["q"])
@@ -130,16 +151,10 @@ def run_standing(duration: float, sway: bool = True, push_force: float = 0.0, pu
             rows["oq"].append(s["object_q"])
             rows["ov"].append(s["object_v"])
             rows["oa"].append(g["object_acc"])
-        target = q_home
-        if sway:
-            d = KNEE_AMPLITUDE * math.sin(2 * math.pi * KNEE_FREQUENCY * t)
-            h = HIP_AMPLITUDE * math.sin(2 * math.pi * HIP_FREQUENCY * t)
-            target = q_home + d * thigh - 2 * d * calf + h * hip
+        target = _sway_target(q_home, thigh, calf, hip, t) if sway else q_home
         tau = ff + kp * (target - s["joint_q"]) - kd * s["joint_v"]
         out = plant.step(k * plant.dt, {"tau": tau})
-        # a push: the plant clears xfrc_applied after each substep, so set it for the next one
-        if push_force and push_start <= k * plant.dt < push_start + push_duration:
-            plant.data.xfrc_applied[trunk, 1] = push_force
+        _push(plant, trunk, k, push_force, push_start, push_duration)
     a = {k: np.array(v) for k, v in rows.items()}
     obj = [a[k] if len(a[k]) else None for k in ("oq", "ov", "oa")]
     return Run(a["t"], a["qe"], a["ve"], a["qt"], a["vt"], a["feet"], a["ps"], a["vs"], a["st"], est.rejected, *obj)

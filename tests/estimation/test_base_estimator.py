@@ -81,6 +81,21 @@ def test_orientation_angular_velocity_and_joints_are_the_sensors(pushed_run):
     assert r.rejected == 0
 
 
+def test_a_slower_estimator_than_the_plant_still_tracks():
+    """Every 3rd plant reading (333 Hz, near the WBC's 400 Hz): the IMU acceleration is then a sample
+    of the last substep, not the mean over the step; measured 0.9 mm (xy, slip-corrected),
+    0.65 mm (z), 6 / 11 / 2 mm/s rms."""
+    r = run_standing(3.0, sway=True, push_force=100.0, estimator_every=3)
+    after = r.t > SETTLE
+    err = r.q_est[:, 0:3] - r.q_true[:, 0:3]
+    slip = (r.feet_true[:, :, 0:2] - r.feet_true[0:1, :, 0:2]).mean(axis=1)
+    assert np.abs(err[after, 0:2] + slip[after]).max() < 2e-3
+    assert np.abs(err[after, 2]).max() < 2e-3
+    rms = np.sqrt(np.mean((r.v_est[after, 0:3] - r.v_true[after, 0:3]) ** 2, axis=0))
+    assert np.all(rms < 0.015)
+    assert np.median(np.diff(r.t)) == pytest.approx(3e-3)
+
+
 def test_height_contact_rule_keeps_all_feet_in_stance_on_the_plant():
     r = run_standing(1.0, sway=True, overrides=['base_estimator.contact.rule="height"'])
     after = r.t > SETTLE
