@@ -113,6 +113,23 @@ def test_load_acceleration_on_the_plant_matches_ground_truth():
     assert np.mean(np.abs(err) < 3 * std[after]) > 0.99
 
 
+def test_door_acceleration_on_the_plant_matches_ground_truth():
+    """b1_z1_door (task door_human: random pushes from 1 s), the grasping robot swaying: the door
+    filter's angular acceleration against the hinge's true one; measured 0.16 rad/s^2 rms."""
+    from estimation_test_support import run_standing
+
+    run = run_standing(3.0, sway=True, task="door_human", arm_kd=0.5)
+    flt = ConstantAccelerationFilter.from_config(Config.load(DOOR_CONFIG).table("filter"))
+    est = [flt.update(t, p, v) for t, p, v in zip(run.t, run.object_q, run.object_v)]
+    a_hat = np.array([e.acceleration for e in est])
+    std = np.sqrt(np.array([e.acceleration_var for e in est]))
+    after = run.t > 0.5
+    err = a_hat[after] - run.object_acc[after]
+    assert np.ptp(run.object_q[after]) > 0.01                 # rad: the door does move
+    assert math.sqrt(np.mean(err ** 2)) < 0.25
+    assert np.mean(np.abs(err) < 3 * std[after]) > 0.99
+
+
 @pytest.mark.parametrize("variable_dt", [False, True])
 def test_exact_on_a_noiseless_quadratic_after_convergence(variable_dt):
     p0, v0, a0 = np.array([0.3, -1.0, 2.0]), np.array([0.5, 0.0, -0.2]), np.array([-9.81, 1.6, 0.4])
