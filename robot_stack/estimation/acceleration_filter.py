@@ -30,6 +30,8 @@ import numpy as np
 
 from robot_stack.config import Config
 
+DT_REUSE_TOLERANCE = 1e-9  # relative difference of two steps below which F(dt), Q(dt) are reused
+
 
 def transition(dt: float) -> np.ndarray:
     """F(dt) (3, 3) of the constant-acceleration model."""
@@ -94,6 +96,7 @@ class ConstantAccelerationFilter:
         self.initial_acceleration_var = _per_channel(initial_acceleration_var, n, "initial_acceleration_var")
         self.on_invalid = on_invalid
         self.rejected = 0
+        self._cached_dt: float | None = None
         self.reset()
 
     @classmethod
@@ -151,10 +154,15 @@ class ConstantAccelerationFilter:
             raise ValueError("predict() before the first update(): the filter has no state yet")
         dt = t - self.stamp
         if dt > 0.0:
-            F = transition(dt)
+            # fixed-rate loops reuse F and Q (steps equal to DT_REUSE_TOLERANCE relative: float
+            # rounding of t makes them differ in the last bits)
+            if self._cached_dt is None or abs(dt - self._cached_dt) > DT_REUSE_TOLERANCE * dt:
+                self._cached_dt = dt
+                self._F = transition(dt)
+                self._Q = np.stack([process_noise(dt, q) for q in self.q_jerk])
+            F = self._F
             self.state = self.state @ F.T
-            Q = np.stack([process_noise(dt, q) for q in self.q_jerk])
-            self.covariance = F @ self.covariance @ F.T + Q
+            self.covariance = F @ self.covariance @ F.T + self._Q
             self.stamp = t
         return self.estimate()
 
