@@ -15,6 +15,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "scenes": ("robot_stack.bench.scenes", "cost of one mj_step and one plant step for each MuJoCo scene"),
     "dynamics": ("robot_stack.bench.dynamics", "code-generated CasADi forward dynamics / crba / rnea vs Pinocchio's, per call"),
     "latency": ("robot_stack.bench.latency", "Zenoh one-way latency (small/large messages) and the plant->controller->plant loop"),
+    "estimation": ("robot_stack.bench.estimation", "one tick of the base estimator, the acceleration filter and the error measurement"),
 }
 
 
