@@ -219,8 +219,9 @@ class RTISolver:
         if not self._initialised:
             L = self.layout
             return Plan(np.zeros((L.N + 1, L.nx)), np.zeros((L.N, L.nu)), np.zeros((L.N, L.ns)), status)
-        self._after_feedback()
-        return self.plan(status)
+        plan = self.plan(status)  # the iterate: the previous plan, already shifted once
+        self._after_feedback()    # and one more interval for the next call
+        return plan
 
     def _after_feedback(self) -> None:
         self._prepared = False
