@@ -12,6 +12,7 @@ import importlib
 # name -> (module, one-line help)
 BENCHMARKS: dict[str, tuple[str, str]] = {
     "learning": ("robot_stack.bench.learning", "error-model training and Kalman adaptation on the paper's regression problems"),
+    "mpc": ("robot_stack.bench.mpc", "RTI MPC (HPIPM, proxsuite) vs Ipopt and sqpmethod on three OCPs at N = 10..80"),
 }
 
 

@@ -15,7 +15,8 @@ class SolverOptions:
 
     hpipm / proxqp: options handed to the QP solver (see CasADi's conic plugins);
     sqp_max_iter, sqp_tol: full-SQP mode stops when max |dw| < sqp_tol;
-    ipopt: options for the Ipopt reference solve (keys as in casadi nlpsol, e.g. 'ipopt.tol');
+    ipopt: options for the Ipopt reference solve (nlpsol keys, e.g. 'ipopt.tol'; a config's
+        [ipopt] table holds Ipopt's own option names, prefixed on load);
     sqpmethod: options for CasADi's sqpmethod (benchmark comparison).
     """
 
@@ -47,7 +48,7 @@ class SolverOptions:
             proxqp={**d.proxqp, **cfg.table("proxqp", {}).to_dict()},
             sqp_max_iter=cfg.integer("sqp_max_iter", d.sqp_max_iter, min=1),
             sqp_tol=cfg.positive("sqp_tol", d.sqp_tol),
-            ipopt={**d.ipopt, **_flat(cfg.table("ipopt", {}).to_dict())},
+            ipopt={**d.ipopt, **_flat(cfg.table("ipopt", {}).to_dict(), "ipopt.")},
             sqpmethod={**d.sqpmethod, **_flat(cfg.table("sqpmethod", {}).to_dict())},
             codegen=CodegenOptions.from_config(cfg.table("codegen", {})),
         )
