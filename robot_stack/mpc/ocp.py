@@ -14,7 +14,8 @@ parameter blocks (`parameter(name, size)`), and the expressions built from them:
   lb <= h(x, u, p) <= ub, each hard or soft; a soft row gets a slack s >= 0
   (lb - s <= h <= ub + s) priced l1 * s + 0.5 * l2 * s^2, so the QP is always
   feasible; hard terminal constraints lb <= h_N(x_N, p) <= ub;
-- the horizon: N intervals over T seconds, RK4 with `integrator_steps` sub-steps.
+- the horizon: N intervals over T seconds, RK4 with `integrator_steps` sub-steps;
+  `expand` chooses scalar (True) or matrix-valued (False) stage functions.
 
 Soft constraints apply on stages 0..N-1 (their slacks are extra inputs of the
 stage; the QP back-end HPIPM as shipped in CasADi allows no input at stage N).
@@ -114,6 +115,10 @@ class Ocp:
         self.T = 1.0
         self.integrator = "rk4"
         self.integrator_steps = 1
+        # True: every stage function is expanded to scalar operations (fastest for small
+        # models). False: RK4 and its sensitivities stay matrix operations around a scalar
+        # function of the dynamics and its Jacobians (much smaller C for large dense models).
+        self.expand = True
 
     # -- sizes and symbols --------------------------------------------------------
     @property

@@ -31,7 +31,7 @@ import numpy as np
 
 from robot_stack.mpc import codegen
 from robot_stack.mpc.ocp import Ocp
-from robot_stack.mpc.qp_backend import StructuredQP
+from robot_stack.mpc.qp_backend import make_qp
 from robot_stack.mpc.solver_options import SolverOptions
 from robot_stack.mpc.transcription import Transcription, build_nlp, nlp_bounds, transcribe
 
@@ -89,9 +89,10 @@ class RTISolver:
         L = self.layout = self.tr.layout
         self._prep_fun = codegen.load_function(self.tr.prep, self.options.codegen)
         self.n_compilations = codegen.COMPILATIONS - compiled_before
-        self.qp = StructuredQP(L, self.tr.prep.sparsity_out("h"), self.tr.prep.sparsity_out("a"),
-                               self.options.qp_solver,
-                               self.options.hpipm if self.options.qp_solver == "hpipm" else self.options.proxqp)
+        qp_options = self.options.hpipm if self.options.qp_solver == "hpipm" else self.options.proxqp
+        bounded = np.isfinite(self.tr.lbw) | np.isfinite(self.tr.ubw)
+        self.qp = make_qp(L, self.tr.prep.sparsity_out("h"), self.tr.prep.sparsity_out("a"),
+                          self.options.qp_solver, qp_options, bounded)
 
         # Persistent arrays: the iterate, parameters and bounds (inputs of the preparation).
         self.w = np.zeros(L.nv)

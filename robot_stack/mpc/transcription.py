@@ -117,6 +117,29 @@ def rk4(f: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, h: float, steps: int) -> c
     return x
 
 
+def rk4_with_sensitivities(f_jac: ca.Function, x: ca.MX, u: ca.MX, p: ca.MX, h: float,
+                           steps: int) -> tuple[ca.MX, ca.MX, ca.MX]:
+    """RK4 as `rk4` and its exact derivatives d x_end / d x, d x_end / d u (matrix operations).
+
+    f_jac(x, u, p) -> (f, df/dx, df/du) of the continuous dynamics.
+    """
+    nx, nu = x.shape[0], u.shape[0]
+    Sx, Su = ca.MX(ca.DM.eye(nx)), ca.MX(nx, nu)
+    for _ in range(steps):
+        k1, A1, B1 = f_jac(x, u, p)
+        d1x, d1u = ca.mtimes(A1, Sx), ca.mtimes(A1, Su) + B1
+        k2, A2, B2 = f_jac(x + 0.5 * h * k1, u, p)
+        d2x, d2u = ca.mtimes(A2, Sx + 0.5 * h * d1x), ca.mtimes(A2, Su + 0.5 * h * d1u) + B2
+        k3, A3, B3 = f_jac(x + 0.5 * h * k2, u, p)
+        d3x, d3u = ca.mtimes(A3, Sx + 0.5 * h * d2x), ca.mtimes(A3, Su + 0.5 * h * d2u) + B3
+        k4, A4, B4 = f_jac(x + h * k3, u, p)
+        d4x, d4u = ca.mtimes(A4, Sx + h * d3x), ca.mtimes(A4, Su + h * d3u) + B4
+        x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        Sx = Sx + (h / 6.0) * (d1x + 2 * d2x + 2 * d3x + d4x)
+        Su = Su + (h / 6.0) * (d1u + 2 * d2u + 2 * d3u + d4u)
+    return x, Sx, Su
+
+
 def transcribe(ocp: Ocp) -> Transcription:
     """Build the stage functions, the mapped preparation function and the bounds of `ocp`."""
     ocp.check()
@@ -159,8 +182,14 @@ def transcribe(ocp: Ocp) -> Transcription:
 
     # Dynamics, costs, rows as stage functions (the single source for the QP and the NLP).
     f_cont = ca.Function(f"{ocp.name}_f", [x, u, p], [ocp.dynamics()])
-    x_next = rk4(f_cont, x, u, p, dt / ocp.integrator_steps, int(ocp.integrator_steps))
-    F = ca.Function(f"{ocp.name}_F", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"])
+    h_int, n_int = dt / ocp.integrator_steps, int(ocp.integrator_steps)
+    if ocp.expand:
+        x_next = rk4(f_cont, x, u, p, h_int, n_int)
+        F = ca.Function(f"{ocp.name}_F", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"])
+    else:
+        xm, um, pm = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", ocp.n_parameters)
+        F = ca.Function(f"{ocp.name}_F", [xm, um, pm], [rk4(f_cont, xm, um, pm, h_int, n_int)],
+                        ["x", "u", "p"], ["x_next"])
     r, wr = ocp.stage_residual, ocp.stage_weights
     slack_cost = ca.dot(ca.DM(l1), s) + 0.5 * ca.dot(ca.DM(l2), s * s) if ns else ca.SX(0)
     cost = dt * 0.5 * ca.dot(wr, r * r) + slack_cost
@@ -183,12 +212,29 @@ def transcribe(ocp: Ocp) -> Transcription:
     H_xu = dt * ca.mtimes(J.T, ca.mtimes(ca.diag(wr), J))
     H_k = ca.diagcat(H_xu, ca.diag(ca.DM(l2))) if ns else H_xu
     g_k = ca.vertcat(dt * ca.mtimes(J.T, wr * r), ca.DM(l1) + ca.DM(l2) * s) if ns else dt * ca.mtimes(J.T, wr * r)
-    A_k = ca.vertcat(ca.jacobian(x_next, v), ca.jacobian(g_expr, v))
-    gap = xn - x_next
-    lba_k = ca.vertcat(gap, lbg_s - g_expr)
-    uba_k = ca.vertcat(gap, ubg_s - g_expr)
-    qp_stage = ca.Function(f"{ocp.name}_qp_stage", [x, u, s, xn, p, lbg_s, ubg_s],
-                           [H_k, g_k, A_k, lba_k, uba_k])
+    if ocp.expand:
+        A_k = ca.vertcat(ca.jacobian(x_next, v), ca.jacobian(g_expr, v))
+        gap = xn - x_next
+        lba_k = ca.vertcat(gap, lbg_s - g_expr)
+        uba_k = ca.vertcat(gap, ubg_s - g_expr)
+        qp_stage = ca.Function(f"{ocp.name}_qp_stage", [x, u, s, xn, p, lbg_s, ubg_s],
+                               [H_k, g_k, A_k, lba_k, uba_k])
+    else:
+        # Matrix mode: the scalar (SX) parts are the continuous dynamics with its Jacobians,
+        # the cost and the rows; RK4 and its sensitivities are matrix operations (MX), which
+        # keep the generated code small for large dense models.
+        f_jac = ca.Function(f"{ocp.name}_f_jac", [x, u, p],
+                            [ocp.dynamics(), ca.jacobian(ocp.dynamics(), x), ca.jacobian(ocp.dynamics(), u)])
+        stage_sx = ca.Function(f"{ocp.name}_qp_cost_rows", [x, u, s, p, lbg_s, ubg_s],
+                               [H_k, g_k, ca.jacobian(g_expr, v), lbg_s - g_expr, ubg_s - g_expr])
+        X, U, Sm, Xn = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("s", ns), ca.MX.sym("x_next", nx)
+        Pm, LB, UB = ca.MX.sym("p", ocp.n_parameters), ca.MX.sym("lbg", layout.ng), ca.MX.sym("ubg", layout.ng)
+        x_end, Sx, Su = rk4_with_sensitivities(f_jac, X, U, Pm, h_int, n_int)
+        Hm, gm, Jg, lbr, ubr = stage_sx(X, U, Sm, Pm, LB, UB)
+        A_dyn = ca.horzcat(Sx, Su, ca.MX(nx, ns))
+        qp_stage = ca.Function(f"{ocp.name}_qp_stage", [X, U, Sm, Xn, Pm, LB, UB],
+                               [Hm, gm, ca.vertcat(A_dyn, Jg), ca.vertcat(Xn - x_end, lbr),
+                                ca.vertcat(Xn - x_end, ubr)])
     JN = ca.jacobian(rN, x) if rN.shape[0] else ca.SX(0, nx)
     H_N = ca.mtimes(JN.T, ca.mtimes(ca.diag(wN), JN)) if rN.shape[0] else ca.SX(nx, nx)
     g_N = ca.mtimes(JN.T, wN * rN) if rN.shape[0] else ca.SX(nx, 1)

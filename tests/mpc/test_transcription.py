@@ -77,3 +77,22 @@ def test_gauss_newton_hessian_is_psd_and_matches_residual_jacobian(solver):
     block = H[: L.nv_stage, : L.nv_stage]
     l2 = solver.ocp.constraints[0].l2[0]
     np.testing.assert_allclose(np.diag(block), np.concatenate([c.dt * q, c.dt * r, [l2]]), atol=1e-12)
+
+
+def test_matrix_mode_stage_functions_equal_expanded(load_cfg):
+    """ocp.expand = False (RK4 sensitivities as matrix products) gives the same QP to rounding."""
+    cfg = load_cfg.with_overrides(["ocp.N=3", "ocp.integrator_steps=3"])
+    outputs = []
+    for expand in (True, False):
+        ocp = lo.load_object_ocp(cfg)
+        ocp.expand = expand
+        s = RTISolver(ocp, SolverOptions.from_config(cfg.table("solver")))
+        s.set_parameter("K", [3.0, -1.0])
+        w = np.random.default_rng(2).normal(size=s.layout.nv)
+        outs = _prep(s, w)
+        outputs.append({k: np.asarray(ca.densify(v)) for k, v in outs.items() if k in ("h", "g", "a")})
+        outputs[-1]["F"] = np.asarray(s.tr.F(w[:6], w[6:9], s.parameters[:, 0]))
+        lba = np.asarray(outs["lba"]).ravel()
+        outputs[-1]["lba"] = lba[np.isfinite(lba)]
+    for key in outputs[0]:
+        np.testing.assert_allclose(outputs[1][key], outputs[0][key], rtol=1e-12, atol=1e-12, err_msg=key)

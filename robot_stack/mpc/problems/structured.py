@@ -3,7 +3,9 @@
 nx states, nu inputs, n_rows general inequality rows per stage (defaults in the
 config: 32, 33, 16, like the B1+Z1 centroidal MPC). Dynamics: a block-structured
 linear part (position/velocity pairs driven by the inputs through a random B)
-plus a weak smooth nonlinearity, x_dot = A x + B u + eps * sin(C x); rows
+plus a weak smooth nonlinearity, x_dot = A x + B u + eps * sin(C x), with the
+random parts of A, B, C (and the rows' D, E) of a given density, as in a
+robot's centroidal model where each input drives a few states; rows
 lb <= D x + E u + eps * tanh(x_i x_j) <= ub with bounds wide enough to stay
 feasible near the reference; a learned error model (TrigFeatures of a few
 states) on the last n_e velocity states. Everything random comes from the seed.
@@ -33,10 +35,13 @@ def structured_ocp(cfg: Config, N: int | None = None) -> Ocp:
     A[:half, half:] = np.eye(half)
     A[half:, :half] = -m.positive("stiffness") * np.eye(half)
     A[half:, half:] = -m.positive("damping") * np.eye(half)
-    A[half:, :] += m.number("coupling", min=0.0) * rng.standard_normal((half, nx)) / np.sqrt(nx)
+    density = m.number("density", min=0.0, max=1.0)
+    mask = lambda shape: rng.random(shape) < density  # noqa: E731
+    A[half:, :] += m.number("coupling", min=0.0) * mask((half, nx)) * rng.standard_normal((half, nx))
     B = np.zeros((nx, nu))
-    B[half:, :] = rng.standard_normal((half, nu)) / np.sqrt(nu)
-    C = rng.standard_normal((nx, nx)) / np.sqrt(nx)
+    B[half:, :] = mask((half, nu)) * rng.standard_normal((half, nu))
+    B[half + np.arange(nu) % half, np.arange(nu)] += 1.0  # every input drives at least one velocity
+    C = mask((nx, nx)) * rng.standard_normal((nx, nx))
     names_x = [f"x{i}" for i in range(nx)]
     names_u = [f"u{i}" for i in range(nu)]
     ocp = Ocp(o.string("name", "structured"), names_x, names_u)
@@ -56,8 +61,8 @@ def structured_ocp(cfg: Config, N: int | None = None) -> Ocp:
     ocp.set_stage_cost(ca.vertcat(x - x_ref, u), ca.vertcat(q, r))
     ocp.set_terminal_cost(x - x_ref, q_N)
     if n_rows:
-        D = rng.standard_normal((n_rows, nx)) / np.sqrt(nx)
-        E = rng.standard_normal((n_rows, nu)) / np.sqrt(nu)
+        D = mask((n_rows, nx)) * rng.standard_normal((n_rows, nx))
+        E = mask((n_rows, nu)) * rng.standard_normal((n_rows, nu))
         i, j = rng.integers(0, nx, n_rows), rng.integers(0, nx, n_rows)
         h = ca.mtimes(ca.DM(D), x) + ca.mtimes(ca.DM(E), u) + eps * ca.tanh(x[i.tolist()] * x[j.tolist()])
         bound = cfg.table("bounds").positive("row_bound")
@@ -67,4 +72,5 @@ def structured_ocp(cfg: Config, N: int | None = None) -> Ocp:
     ocp.N = N or o.integer("N", min=1)
     ocp.T = o.positive("T_s")
     ocp.integrator_steps = o.integer("integrator_steps", 1, min=1)
+    ocp.expand = o.get("expand", False, type=bool)
     return ocp
