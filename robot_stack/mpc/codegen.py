@@ -21,7 +21,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -48,7 +48,6 @@ class CodegenOptions:
     flags: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
     cache_dir: str | None = None
     timeout_s: float = 600.0
-    extra: dict = field(default_factory=dict)
 
     @classmethod
     def from_config(cls, cfg: Config) -> "CodegenOptions":

@@ -129,15 +129,26 @@ class RTISolver:
         return self.layout.N
 
     def set_parameter(self, name: str, value: np.ndarray | float, stages: slice | list[int] | int | None = None) -> None:
-        """Set parameter block `name` on `stages` (default all 0..N): value (size,) or (n_stages, size)."""
+        """Set parameter block `name` on `stages` (default all 0..N): value (size,) or (n_stages, size).
+
+        Non-finite values are stored and make the next feedback return 'invalid_parameters'.
+        """
         block = self.ocp.parameter_block(name)
         sel = slice(None) if stages is None else stages
         target = self.parameters[block.offset: block.offset + block.size, sel]
+        n_stages = 1 if target.ndim == 1 else target.shape[1]
         value = np.asarray(value, dtype=float)
-        if value.ndim <= 1:
-            target[...] = value.reshape(block.size, *([1] * (target.ndim - 1))) if target.ndim > 1 else value
-        else:
+        if value.size == block.size and (value.ndim <= 1 or n_stages == 1):
+            column = value.reshape(block.size)
+            if target.ndim == 1:
+                target[:] = column
+            else:
+                target[:, :] = column[:, None]
+        elif value.shape == (n_stages, block.size):
             target[...] = value.T
+        else:
+            raise ValueError(f"parameter {name!r}: value must have shape ({block.size},) or "
+                             f"({n_stages}, {block.size}), got {value.shape}")
         self._prepared = False
 
     def get_parameter(self, name: str) -> np.ndarray:

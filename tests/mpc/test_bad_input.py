@@ -118,3 +118,17 @@ def test_ocp_rejects_bad_descriptions():
 def test_wrong_x0_shape_is_a_value_error(solver):
     with pytest.raises(ValueError, match="x0 must have 6 entries"):
         solver.step(np.zeros(5))
+
+
+def test_set_parameter_shapes(solver):
+    solver.set_parameter("x_ref", np.arange(6.0))
+    np.testing.assert_array_equal(solver.get_parameter("x_ref"), np.tile(np.arange(6.0), (solver.N + 1, 1)))
+    per_stage = np.arange(6.0 * (solver.N + 1)).reshape(solver.N + 1, 6)
+    solver.set_parameter("x_ref", per_stage)
+    np.testing.assert_array_equal(solver.get_parameter("x_ref"), per_stage)
+    solver.set_parameter("x_ref", -np.ones(6), stages=2)
+    np.testing.assert_array_equal(solver.get_parameter("x_ref")[2], -np.ones(6))
+    with pytest.raises(ValueError, match="parameter 'x_ref': value must have shape"):
+        solver.set_parameter("x_ref", np.zeros(5))
+    with pytest.raises(KeyError, match="no parameter 'nope'"):
+        solver.set_parameter("nope", 1.0)

@@ -102,3 +102,18 @@ def test_vm_switch_needs_no_compiler(tmp_path):
     opts = SolverOptions(codegen=CodegenOptions(codegen=False, compiler="no-such-cc-robot-stack"))
     plan = RTISolver(pendulum_ocp(), opts).step([0.0, 0.0])
     assert plan.success and codegen.COMPILATIONS == before
+
+
+@pytest.mark.slow
+def test_compiled_closed_loop_equals_vm_closed_loop(load_cfg, tmp_path):
+    """The load's closed loop with generated C (gcc) and with the CasADi VM: same trajectory."""
+    from robot_stack.mpc.problems import load_object as lo
+
+    k = lo.true_coefficients(load_cfg, lo.load_error_model(load_cfg))
+    runs = []
+    for use_codegen in (True, False):
+        opts = SolverOptions.from_config(load_cfg.table("solver"))
+        opts.codegen = CodegenOptions(codegen=use_codegen, cache_dir=str(tmp_path))
+        runs.append(lo.run_closed_loop(load_cfg, RTISolver(lo.load_object_ocp(load_cfg), opts), k))
+    np.testing.assert_allclose(runs[0]["x"], runs[1]["x"], atol=1e-9)
+    assert runs[0]["cost"] == pytest.approx(runs[1]["cost"], rel=1e-9)
