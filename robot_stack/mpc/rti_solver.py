@@ -156,6 +156,27 @@ class RTISolver:
         block = self.ocp.parameter_block(name)
         return self.parameters[block.offset: block.offset + block.size, :].T.copy()
 
+    def set_hard_bounds(self, which: str, lb: np.ndarray, ub: np.ndarray) -> None:
+        """Replace the hard box bounds of 'inputs' (stages 0..N-1) or 'states' (stages 1..N).
+
+        lb, ub have nu (or nx) entries, +-inf for none. With the 'proxqp' back-end the set of
+        finitely bounded entries is fixed at construction; only their values may change.
+        """
+        L = self.layout
+        n = L.nu if which == "inputs" else L.nx if which == "states" else None
+        if n is None:
+            raise ValueError(f"which must be 'inputs' or 'states', got {which!r}")
+        lb = np.broadcast_to(np.asarray(lb, float), (n,))
+        ub = np.broadcast_to(np.asarray(ub, float), (n,))
+        if np.any(np.isnan(lb)) or np.any(np.isnan(ub)) or np.any(lb > ub):
+            raise ValueError(f"{which} bounds must satisfy lb <= ub (no NaN)")
+        stages = range(L.N) if which == "inputs" else range(1, L.N + 1)
+        for k in stages:
+            index = L.u_index(k) if which == "inputs" else L.x_index(k)
+            self.lbw[index] = lb
+            self.ubw[index] = ub
+        self._prepared = False
+
     def set_initial_guess(self, x: np.ndarray, u: np.ndarray | None = None) -> None:
         """Trajectories to start from: x (nx,) held, or (N+1, nx); u (nu,) held or (N, nu) (default 0, clipped)."""
         L = self.layout

@@ -132,3 +132,12 @@ def test_set_parameter_shapes(solver):
         solver.set_parameter("x_ref", np.zeros(5))
     with pytest.raises(KeyError, match="no parameter 'nope'"):
         solver.set_parameter("nope", 1.0)
+
+
+def test_hard_input_bounds_change_without_recompiling(solver):
+    solver.set_hard_bounds("inputs", [-40.0, -40.0, 0.0], [40.0, 40.0, 12.0])
+    plan = solver.solve_to_convergence(X0)
+    assert plan.success and np.max(plan.u[:, 2]) <= 12.0 + 1e-6
+    assert np.max(plan.u[:, 2]) > 12.0 - 1e-3  # the new bound is active (the 0.3 m climb wants more)
+    with pytest.raises(ValueError, match="lb <= ub"):
+        solver.set_hard_bounds("inputs", [1.0, 1.0, 1.0], [0.0, 0.0, 0.0])
