@@ -122,6 +122,9 @@ class ProxsuiteQP:
                 raise ValueError(f"proxqp has no setting {key!r}")
             setattr(self._qp.settings, key, value)
         self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        # 'Automatic' switches to the matrix-free backend on large horizons (N = 80 of the
+        # 32-state problem: minutes per solve); the sparse Cholesky stays fast.
+        self._qp.settings.sparse_backend = proxsuite.proxqp.SparseBackend.SparseCholesky
         self._solved_status = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         self._initialised = False
 

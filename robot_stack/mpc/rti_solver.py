@@ -323,6 +323,8 @@ class RTISolver:
                                                       "error_on_fail": False})
             else:
                 raise ValueError(f"solver must be 'ipopt' or 'sqpmethod', got {solver!r}")
+            # Expanded (scalar) NLP functions evaluate several times faster for small models.
+            opts.setdefault("expand", bool(self.ocp.expand))
             self._nlp_solvers[solver] = ca.nlpsol(f"{self.ocp.name}_{solver}", solver, self._nlp, opts)
         return self._nlp_solvers[solver]
 
