@@ -48,8 +48,9 @@ class Plan:
     x (N+1, nx) planned states (x[0] = the x0 given), u (N, nu) planned inputs,
     s (N, ns) slacks of the soft rows; status one of 'ok', 'qp_failed', 'invalid_x0',
     'invalid_parameters' (RTI) or the NLP solver's return status; qp_status and
-    qp_iterations from the QP solver; times in milliseconds; sqp_iterations and
-    step_norm (max |dw| of the last step) for SQP modes.
+    qp_iterations from the QP solver; times in milliseconds; step_norm is max |dw| of
+    the last step; sqp_iterations and cost (the NLP objective) are set by the SQP and
+    NLP modes (cost is NaN for an RTI plan).
     """
 
     x: np.ndarray

@@ -301,9 +301,9 @@ def _preparation_function(name: str, L: Layout, qp_stage: ca.Function, qp_termin
 def build_nlp(tr: Transcription) -> tuple[dict, ca.Function]:
     """The discretised NLP for `nlpsol` and a function (w, p) -> cost.
 
-    Decision variables w (Layout order); parameters [vec(P) (n_p*(N+1)); lbg rows...]
-    are only vec(P) (column-major (n_p, N+1)). Constraints: [gap_k; g_k] per stage, then
-    g_N, with bounds from `nlp_bounds`.
+    Decision variables w (Layout order); parameter vector vec(P), P (n_p, N+1) column-major
+    (column k = stage k). Constraints: [gap_k; g_k] per stage, then g_N, with the bounds
+    from `nlp_bounds`. Built from the same stage functions as the QP.
     """
     L = tr.layout
     nvk, nx, nu, N = L.nv_stage, L.nx, L.nu, L.N
