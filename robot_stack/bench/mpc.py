@@ -37,7 +37,9 @@ def run(args: argparse.Namespace) -> int:
     from robot_stack.config import Config, repo_configs_dir
 
     path = Path(args.config) if args.config else repo_configs_dir() / DEFAULT_CONFIG
-    cfg = Config.load(path).with_overrides(args.set)
+    cfg = Config.load(path)
+    if args.set:
+        cfg = cfg.with_overrides(args.set)
     plan = _bench_plan(cfg, args.quick)
     out = sys.stderr if args.json else sys.stdout
     print(machine_line(), file=out)
