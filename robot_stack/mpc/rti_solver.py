@@ -13,7 +13,8 @@ One RTI update is split in two phases (Diehl 2005):
 feedback. `solve_to_convergence(x0)` iterates full SQP steps; `ipopt_solve(x0)`
 and `sqpmethod_solve(x0)` solve the same discretised NLP with CasADi's Ipopt and
 sqpmethod (validation, benchmarks). Parameters (error-model coefficients K,
-references, weights) are values in `parameters`; setting them never recompiles.
+references, weights) are values in `parameters` (n_p, N+1), set through
+`set_parameter` (which marks the prepared QP stale); setting them never recompiles.
 
 Bad input: a non-finite x0 or parameter makes `feedback` return status
 'invalid_x0' / 'invalid_parameters' with the previous plan shifted; a failed QP

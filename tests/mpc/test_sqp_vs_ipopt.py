@@ -17,6 +17,7 @@ TIGHT_QP = {
     "hpipm": {"mode": "robust", "iter_max": 200, "res_g_max": 1e-8, "res_b_max": 1e-8,
               "res_d_max": 1e-8, "res_m_max": 1e-8},
     "proxqp": {"eps_abs": 1e-12, "max_iter": 10000},
+    "proxqp-casadi": {"eps_abs": 1e-12, "max_iter": 10000},
 }
 EXACT_IPOPT = {"ipopt.tol": 1e-12, "ipopt.bound_relax_factor": 0.0, "ipopt.max_iter": 1000}
 
@@ -24,12 +25,12 @@ EXACT_IPOPT = {"ipopt.tol": 1e-12, "ipopt.bound_relax_factor": 0.0, "ipopt.max_i
 def _options(cfg: Config, qp: str) -> SolverOptions:
     opts = SolverOptions.from_config(cfg.table("solver"))
     opts.qp_solver = qp
-    opts.hpipm, opts.proxqp, opts.ipopt = TIGHT_QP["hpipm"], TIGHT_QP["proxqp"], EXACT_IPOPT
+    opts.hpipm, opts.proxqp, opts.ipopt = TIGHT_QP["hpipm"], TIGHT_QP.get(qp, TIGHT_QP["proxqp"]), EXACT_IPOPT
     opts.sqp_tol = 1e-10
     return opts
 
 
-@pytest.mark.parametrize("qp", ["hpipm", "proxqp"])
+@pytest.mark.parametrize("qp", ["hpipm", "proxqp", "proxqp-casadi"])
 def test_sqp_converges_to_ipopt_solution_with_active_soft_bound(load_cfg, qp):
     # A weak L1 price, so the optimum violates the soft ceiling (slacks > 0, both penalty terms matter).
     load_cfg = load_cfg.with_overrides(["bounds.soft_l1=1.0", "bounds.soft_l2=10.0"])
