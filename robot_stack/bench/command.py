@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "dynamics": ("robot_stack.bench.dynamics", "code-generated CasADi forward dynamics / crba / rnea vs Pinocchio's, per call"),
     "latency": ("robot_stack.bench.latency", "Zenoh one-way latency (small/large messages) and the plant->controller->plant loop"),
     "estimation": ("robot_stack.bench.estimation", "one tick of the base estimator, the acceleration filter and the error measurement"),
+    "mpc": ("robot_stack.bench.mpc", "RTI MPC (HPIPM, proxsuite) vs Ipopt and sqpmethod on three OCPs at N = 10..80"),
 }
 
 
