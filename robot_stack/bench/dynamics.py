@@ -15,6 +15,8 @@ library) against Pinocchio's computeABADerivatives.
 
 from __future__ import annotations
 
+from robot_stack.bench.timing_stats import duration_stats
+
 import argparse
 import json
 import os
@@ -41,11 +43,12 @@ def _pin_cpu(cpu: int) -> None:
             pass
 
 
-def _percentiles_us(samples_ns) -> dict[str, float]:
-    import numpy as np
 
-    a = np.asarray(samples_ns, dtype=float) / 1e3
-    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "mean_us": float(a.mean())}
+
+def _codegen_options(settings: dict):
+    from robot_stack.codegen import CodegenOptions
+
+    return CodegenOptions(compiler=settings["compiler"], flags=tuple(settings["flags"]))
 
 
 def _time_calls(call, calls: int, warmup: int) -> list[int]:
@@ -103,7 +106,7 @@ def bench_robot(name: str, cfg, settings: dict) -> tuple[dict, list[dict]]:
     import numpy as np
     import pinocchio as pin
 
-    from robot_stack.models.casadi_codegen import compile_functions
+    from robot_stack.codegen import compile_functions
     from robot_stack.models.casadi_robot import CasadiRobot
 
     model = _model(name, cfg)
@@ -112,8 +115,7 @@ def bench_robot(name: str, cfg, settings: dict) -> tuple[dict, list[dict]]:
     robot = CasadiRobot(model)
     sx = {n: robot.function(n) for n in ("aba", "crba", "rnea")}
     build_s = time.perf_counter() - t0
-    compiled = compile_functions(list(sx.values()), name=f"{name}_dynamics", flags=settings["flags"],
-                                 compiler=settings["compiler"])
+    compiled = compile_functions(list(sx.values()), _codegen_options(settings), name=f"{name}_dynamics")
     q, v, a, tau = _random_state(model, np.random.default_rng(settings["seed"]))
     nv = model.nv
     # M comes out column-major in a flat buffer
@@ -141,15 +143,15 @@ def bench_robot(name: str, cfg, settings: dict) -> tuple[dict, list[dict]]:
         errors[fname] = float(np.max(np.abs(out[fname].reshape(ref.shape, order="F") - ref))
                               / max(1.0, float(np.max(np.abs(ref)))))
         records.append({"robot": name, "function": fname, "impl": "casadi codegen",
-                        **_percentiles_us(_time_calls(call, settings["calls"], settings["warmup"]))})
+                        **duration_stats(_time_calls(call, settings["calls"], settings["warmup"]))})
         records.append({"robot": name, "function": fname, "impl": "pinocchio (Python)",
-                        **_percentiles_us(_time_calls(reference[fname], settings["calls"], settings["warmup"]))})
+                        **duration_stats(_time_calls(reference[fname], settings["calls"], settings["warmup"]))})
     if settings["vm_calls"] > 0:
         vm_out = np.zeros(nv)
         buf, call = _buffered(sx["aba"], args["aba"], [vm_out])
         keep.append(buf)
         records.append({"robot": name, "function": "aba", "impl": "casadi SX VM (uncompiled)",
-                        **_percentiles_us(_time_calls(call, settings["vm_calls"],
+                        **duration_stats(_time_calls(call, settings["vm_calls"],
                                                       min(settings["warmup"], settings["vm_calls"])))})
     n_instr = {n: int(f.n_instructions()) for n, f in sx.items()}
     build = {"robot": name, "nq": model.nq, "nv": nv, "sx_build_s": build_s,
@@ -167,15 +169,14 @@ def _bench_derivatives(name, model, robot, state, settings) -> tuple[dict, list[
     import numpy as np
     import pinocchio as pin
 
-    from robot_stack.models.casadi_codegen import compile_functions
+    from robot_stack.codegen import compile_functions
 
     q, v, tau = state
     data = model.createData()
     t0 = time.perf_counter()
     f_sx = robot.function("aba_derivatives")
     build_s = time.perf_counter() - t0
-    compiled = compile_functions([f_sx], name=f"{name}_aba_derivatives", flags=settings["flags"],
-                                 compiler=settings["compiler"])
+    compiled = compile_functions([f_sx], _codegen_options(settings), name=f"{name}_aba_derivatives")
     f = compiled.functions[f_sx.name()]
     nq, nv = model.nq, model.nv
     outs = [np.zeros(nv), np.zeros(nv * nq), np.zeros(nv * nv), np.zeros(nv * nv)]
@@ -187,9 +188,9 @@ def _bench_derivatives(name, model, robot, state, settings) -> tuple[dict, list[
                 float(np.max(np.abs(outs[3].reshape(nv, nv, order="F") - minv)) / max(1.0, float(np.max(np.abs(minv))))))
     records = [
         {"robot": name, "function": "aba_derivatives", "impl": "casadi codegen",
-         **_percentiles_us(_time_calls(call, settings["calls"], settings["warmup"]))},
+         **duration_stats(_time_calls(call, settings["calls"], settings["warmup"]))},
         {"robot": name, "function": "aba_derivatives", "impl": "pinocchio (Python)",
-         **_percentiles_us(_time_calls(lambda: pin.computeABADerivatives(model, data, q, v, tau),
+         **duration_stats(_time_calls(lambda: pin.computeABADerivatives(model, data, q, v, tau),
                                        settings["calls"], settings["warmup"]))},
     ]
     del buf
@@ -209,7 +210,7 @@ def _timer_overhead_us(calls: int) -> float:
 def run(args: argparse.Namespace) -> int:
     from robot_stack.bench.machine import machine_info, machine_line
     from robot_stack.config import Config, ConfigError, repo_configs_dir
-    from robot_stack.models.casadi_codegen import CompilerNotFoundError, cache_root
+    from robot_stack.codegen import CompilerNotFoundError, cache_root
 
     path = Path(args.config) if args.config else repo_configs_dir() / DEFAULT_CONFIG
     try:

@@ -12,6 +12,8 @@ the configuration and the machine.
 
 from __future__ import annotations
 
+from robot_stack.bench.timing_stats import duration_stats
+
 import argparse
 import json
 import time
@@ -26,27 +28,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
-def _stats(ns: np.ndarray) -> dict[str, float]:
-    us = ns / 1e3
-    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "mean_us": float(us.mean())}
 
 
 def _record(steps: int) -> tuple[list[dict], float]:
     from sim_bridge.plant import Plant
 
     plant = Plant(TASK)
-    pd = plant.scene_config.table("standing_pd")
-    home = plant.scene_config.table("robot").table("home").table("joint_q")
-    q_home = np.array([home.number(n) for n in plant.joint_names])
-    legs = np.array([n[:2] in ("FL", "FR", "RL", "RR") for n in plant.joint_names])
-    kp = np.where(legs, pd.number("kp_leg"), pd.number("kp_arm"))
-    kd = np.where(legs, pd.number("kd_leg"), pd.number("kd_arm"))
+    from sim_bridge.standing_pd import standing_pd
+
+    control = standing_pd(plant)
     out = plant.step(0.0)
     readings = []
     for k in range(1, steps + 1):
         s = out["sensors"]
         readings.append(s)
-        out = plant.step(k * plant.dt, {"tau": kp * (q_home - s["joint_q"]) - kd * s["joint_v"]})
+        out = plant.step(k * plant.dt, {"tau": control(s)})
     return readings, plant.dt
 
 
@@ -81,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         t3 = time.perf_counter_ns()
         times["base"][k], times["acceleration"][k], times["error"][k] = t1 - t0, t2 - t1, t3 - t2
     skip = min(10, args.steps // 10)  # first calls build caches
-    results = {name: _stats(ns[skip:]) for name, ns in times.items()}
+    results = {name: duration_stats(ns[skip:]) for name, ns in times.items()}
     config = {"steps": args.steps, "task": TASK, "rate_hz": 1.0 / dt, "feet": len(base.settings.feet),
               "contact_rule": base.settings.contact_rule}
     if args.json:

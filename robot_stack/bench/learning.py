@@ -102,8 +102,9 @@ def kalman_update_timing(n: int = 3000) -> dict:
         t0 = clock()
         ad.update(z, y)
         times[i] = clock() - t0
-    times = times[n // 10:] / 1e3
-    return {"median_us": float(np.median(times)), "p99_us": float(np.percentile(times, 99)), "samples": n}
+    from robot_stack.bench.timing_stats import duration_stats
+
+    return {**duration_stats(times[n // 10:]), "samples": n}
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,6 +11,8 @@ in microseconds, the configuration and the machine.
 
 from __future__ import annotations
 
+from robot_stack.bench.timing_stats import duration_stats
+
 import argparse
 import json
 import time
@@ -28,22 +30,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
-def _stats(ns: np.ndarray) -> dict[str, float]:
-    us = ns / 1e3
-    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "mean_us": float(us.mean())}
 
 
 def _pd_hold(plant):
     """A function (sensors -> tau) holding the home posture (B1 + Z1), or zero torque."""
     if plant.scene == "ballbot":
         return lambda s: np.zeros(len(plant.input_names))
-    pd = plant.scene_config.table("standing_pd")
-    home = plant.scene_config.table("robot").table("home").table("joint_q")
-    q_home = np.array([home.number(n) for n in plant.joint_names])
-    legs = np.array([n[:2] in ("FL", "FR", "RL", "RR") for n in plant.joint_names])
-    kp = np.where(legs, pd.number("kp_leg"), pd.number("kp_arm"))
-    kd = np.where(legs, pd.number("kd_leg"), pd.number("kd_arm"))
-    return lambda s: kp * (q_home - s["joint_q"]) - kd * s["joint_v"]
+    from sim_bridge.standing_pd import standing_pd
+
+    return standing_pd(plant)
 
 
 def bench_scene(scene: str, steps: int, reset_every: int) -> dict[str, object]:
@@ -86,7 +81,7 @@ def bench_scene(scene: str, steps: int, reset_every: int) -> dict[str, object]:
         contacts.append(d.ncon)
     return {"scene": scene, "task": SCENE_TASKS[scene], "nq": int(m.nq), "nv": int(m.nv), "nu": int(m.nu),
             "timestep_s": float(m.opt.timestep), "mean_contacts": float(np.mean(contacts)),
-            "mj_step": _stats(raw), "plant_step": _stats(node)}
+            "mj_step": duration_stats(raw), "plant_step": duration_stats(node)}
 
 
 def run(args: argparse.Namespace) -> int:

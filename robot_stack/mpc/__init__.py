@@ -10,7 +10,7 @@ See rti_solver.py for the phases, transcription.py for the QP layout, codegen.py
 the compile cache.
 """
 
-from robot_stack.mpc.codegen import CodegenOptions, CompilerNotFoundError
+from robot_stack.codegen import CodegenOptions, CompilerNotFoundError
 from robot_stack.mpc.ocp import Ocp
 from robot_stack.mpc.rti_solver import Plan, RTISolver
 from robot_stack.mpc.solver_options import SolverOptions

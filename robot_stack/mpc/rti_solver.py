@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from robot_stack.mpc import codegen
+from robot_stack import codegen
 from robot_stack.mpc.ocp import Ocp
 from robot_stack.mpc.qp_backend import make_qp
 from robot_stack.mpc.solver_options import SolverOptions

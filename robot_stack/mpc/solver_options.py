@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from robot_stack.config import Config
-from robot_stack.mpc.codegen import CodegenOptions
+from robot_stack.codegen import CodegenOptions
 from robot_stack.mpc.qp_backend import QP_SOLVERS
 
 

@@ -8,16 +8,16 @@ import pinocchio as pin
 import pytest
 
 from casadi_test_support import assert_close, get_case, random_states
-from robot_stack.models.casadi_codegen import CompilerNotFoundError, compile_functions
+from robot_stack.codegen import CodegenOptions, CompilerNotFoundError, compile_functions
 
 
 def test_compiled_forward_dynamics_matches_pinocchio_and_is_cached(tmp_path):
     case = get_case("spherical_chain")
     functions = [case.robot.function("aba"), case.robot.function("frame_jacobian", frame="tool", reference="WORLD")]
-    first = compile_functions(functions, name="chain_test", cache_dir=tmp_path)
+    first = compile_functions(functions, CodegenOptions(cache_dir=str(tmp_path)), name="chain_test")
     assert not first.cached and first.library.is_file()
     assert first.library.parent.parent == tmp_path
-    again = compile_functions(functions, name="chain_test", cache_dir=tmp_path)
+    again = compile_functions(functions, CodegenOptions(cache_dir=str(tmp_path)), name="chain_test")
     assert again.cached and again.library == first.library
     aba = first.functions["aba"]
     # the allocation-free calling path used by the benchmark
@@ -39,19 +39,19 @@ def test_compiled_forward_dynamics_matches_pinocchio_and_is_cached(tmp_path):
 
 def test_other_flags_give_another_library(tmp_path):
     f = get_case("sample_manipulator").robot.function("com")
-    a = compile_functions([f], cache_dir=tmp_path, flags=("-O0",))
-    b = compile_functions([f], cache_dir=tmp_path, flags=("-O1",))
+    a = compile_functions([f], CodegenOptions(cache_dir=str(tmp_path), flags=("-O0",)))
+    b = compile_functions([f], CodegenOptions(cache_dir=str(tmp_path), flags=("-O1",)))
     assert a.library != b.library
 
 
 def test_missing_compiler_is_a_clear_error(tmp_path):
     f = get_case("sample_manipulator").robot.function("com")
     with pytest.raises(CompilerNotFoundError, match="no_such_cc.*not found"):
-        compile_functions([f], cache_dir=tmp_path, compiler="no_such_cc")
+        compile_functions([f], CodegenOptions(cache_dir=str(tmp_path), compiler="no_such_cc"))
 
 
 def test_cache_root_follows_environment(monkeypatch, tmp_path):
-    from robot_stack.models.casadi_codegen import cache_root
+    from robot_stack.codegen import cache_root
 
     monkeypatch.setenv("ROBOT_STACK_CACHE", str(tmp_path))
     assert cache_root() == tmp_path / "codegen"

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robot_stack.mpc import codegen
-from robot_stack.mpc.codegen import CodegenOptions, CompilerNotFoundError
+from robot_stack import codegen
+from robot_stack.codegen import CodegenOptions, CompilerNotFoundError
 from robot_stack.mpc.rti_solver import RTISolver
 from robot_stack.mpc.solver_options import SolverOptions
 
@@ -22,8 +22,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 SECOND_PROCESS = """
 import json, sys
-from robot_stack.mpc import codegen
-from robot_stack.mpc.codegen import CodegenOptions
+from robot_stack import codegen
+from robot_stack.codegen import CodegenOptions
 from robot_stack.mpc.rti_solver import RTISolver
 from robot_stack.mpc.solver_options import SolverOptions
 sys.path.insert(0, {tests!r})

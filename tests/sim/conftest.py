@@ -28,21 +28,10 @@ def standing_feedforward(q_pin: np.ndarray) -> np.ndarray:
 
 def make_standing_controller(plant, feedforward: bool = True):
     """sensors -> tau: the scene config's joint PD about `home`, plus gravity feedforward."""
-    pd = plant.scene_config.table("standing_pd")
-    home = plant.scene_config.table("robot").table("home").table("joint_q")
-    q_home = np.array([home.number(n) for n in plant.joint_names])
-    legs = np.array([n[:2] in ("FL", "FR", "RL", "RR") for n in plant.joint_names])
-    kp = np.where(legs, pd.number("kp_leg"), pd.number("kp_arm"))
-    kd = np.where(legs, pd.number("kd_leg"), pd.number("kd_arm"))
-    ff = np.zeros(len(q_home))
-    if feedforward:
-        q = plant.outputs()["ground_truth"]["q_pin"]  # home keyframe
-        ff = standing_feedforward(q)
+    from sim_bridge.standing_pd import standing_pd
 
-    def control(sensors):
-        return ff + kp * (q_home - sensors["joint_q"]) - kd * sensors["joint_v"]
-
-    return control
+    ff = standing_feedforward(plant.outputs()["ground_truth"]["q_pin"]) if feedforward else None  # home keyframe
+    return standing_pd(plant, ff)
 
 
 @pytest.fixture
