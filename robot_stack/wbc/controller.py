@@ -1,0 +1,311 @@
+"""`WholeBodyController`: the 400 Hz whole-body QP node object for B1 + Z1.
+
+`step(t, q, v, plan) -> tau`: q (nq,), v (nv,) in Pinocchio's convention (free-flyer
+q[3:7] = quat_xyzw, v[0:6] = local base twist), t in s (the caller's clock: the object
+has none). tau (n_joints,) N m in the model's joint order (`joint_names`, = the plant's
+`input_names`), gripper joint last. `gripper_command` is the plan's gripper set-point.
+
+Per tick: Pinocchio terms (WbcConfiguration.update), the tasks' and constraints' rows,
+the self-collision rows, one warm-started dense proxsuite solve (cold retry on failure),
+tau from the actuated dynamics rows. Fallback (PostureHold on the last good posture)
+when: no plan ("no_plan"), a plan with non-finite or ill-shaped fields ("invalid_plan"),
+a plan older than plan.max_age ("stale_plan"), or a failed QP ("qp_failed"). Every
+fallback tick is counted in `fallback_counts[reason]`. `status` describes the last tick.
+Wrong shapes or non-finite values of q, v or t are caller bugs: ValueError.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from robot_stack.config import Config, ConfigError, repo_configs_dir
+from robot_stack.wbc.configuration import WbcConfiguration
+from robot_stack.wbc.constraints import (N_BASE, FloatingBaseDynamics, FrictionPyramids, StanceContacts,
+                                         TorqueLimits, joint_torques)
+from robot_stack.wbc.fallback import PostureHold
+from robot_stack.wbc.plan import FOOT_NAMES, N_FEET, WholeBodyPlan
+from robot_stack.wbc.qp_layout import QpLayout
+from robot_stack.wbc.qp_solver import SolveResult, WholeBodyQP
+from robot_stack.wbc import tasks as T
+
+FALLBACK_REASONS = ("no_plan", "invalid_plan", "stale_plan", "qp_failed")
+
+
+def default_config_path(robot_name: str = "b1_z1"):
+    return repo_configs_dir() / "wbc" / f"{robot_name}.toml"
+
+
+@dataclass
+class WbcTimings:
+    """Compute time of the last tick, s."""
+
+    pinocchio: float = 0.0
+    build: float = 0.0
+    solve: float = 0.0
+    total: float = 0.0
+
+
+@dataclass
+class WbcStatus:
+    """What the last tick did."""
+
+    mode: str = "none"                 # "qp" | "fallback" | "none" (before the first step)
+    reason: str = ""                   # fallback reason (FALLBACK_REASONS) or ""
+    detail: str = ""                   # human-readable cause
+    qp_status: str = ""                # proxsuite status name ("" when no QP ran)
+    qp_iterations: int = 0
+    cold_restart: bool = False
+    max_violation: float = 0.0         # largest constraint violation of the QP solution
+    plan_age: float = float("nan")     # s, t - plan.stamp
+    min_collision_distance: float = float("inf")  # m, over the candidate pairs
+    timings: WbcTimings = field(default_factory=WbcTimings)
+
+
+class WholeBodyController:
+    """Weighted whole-body QP with fallback (see module docstring)."""
+
+    def __init__(self, config: Config | None = None, model: pin.Model | None = None) -> None:
+        from robot_stack.models.robots import robot
+
+        cfg = config if config is not None else Config.load(default_config_path())
+        self.config = cfg
+        robot_name = cfg.string("robot")
+        self.model = model if model is not None else robot(robot_name)
+        m = self.model
+        frames = cfg.table("frames")
+        self.feet = list(frames.get("feet", type=list))
+        if tuple(self.feet) != FOOT_NAMES:
+            raise ConfigError(f"{cfg.source}: key 'frames.feet' must be {list(FOOT_NAMES)} (WholeBodyPlan's order)")
+        self.ee_frame = frames.string("end_effector")
+        self.cfg_pin = WbcConfiguration(m, frames.string("base"), self.feet + [self.ee_frame])
+        self.layout = QpLayout(m.nv, N_FEET)
+        L = self.layout
+
+        # joints: names, q/v indices (all 1-DoF after the free-flyer)
+        self.joint_names = tuple(m.names[2:])
+        if m.joints[1].shortname() != "JointModelFreeFlyer" or m.nv - N_BASE != len(self.joint_names):
+            raise ValueError("the whole-body controller needs a free-flyer root and 1-DoF joints")
+        q_idx = {n: m.joints[m.getJointId(n)].idx_q for n in self.joint_names}
+        v_idx = {n: m.joints[m.getJointId(n)].idx_v for n in self.joint_names}
+        arm = list(frames.get("arm_joints", type=list))
+        gripper = frames.string("gripper_joint")
+        for n in arm + [gripper]:
+            if n not in q_idx:
+                raise ConfigError(f"{cfg.source}: joint {n!r} (frames) is not in the model")
+        legs = [n for n in self.joint_names if n not in arm and n != gripper]
+        self._q_joints = np.array([q_idx[n] for n in self.joint_names])
+        self._v_joints = np.array([v_idx[n] for n in self.joint_names])
+
+        # tasks
+        tk = cfg.table("tasks")
+        b = tk.table("base")
+        self.base_task = T.BasePoseTask(L, b.number("weight_position", min=0.0), b.number("weight_orientation", min=0.0),
+                                        b.number("kp_position", min=0.0), b.number("kd_position", min=0.0),
+                                        b.number("kp_orientation", min=0.0), b.number("kd_orientation", min=0.0))
+        a = tk.table("arm")
+        self.arm_task = T.ArmJointTask(L, [q_idx[n] for n in arm], [v_idx[n] for n in arm],
+                                       a.number("weight", min=0.0), a.number("kp", min=0.0), a.number("kd", min=0.0))
+        g = tk.table("gripper")
+        self.gripper_task = T.GripperTask(L, [q_idx[gripper]], [v_idx[gripper]], g.number("weight", min=0.0),
+                                          g.number("kp", min=0.0), g.number("kd", min=0.0))
+        p = tk.table("posture")
+        nominal = p.table("joint_q")
+        self.posture_task = T.PostureTask(L, self._q_joints, self._v_joints,
+                                          [nominal.number(n) for n in self.joint_names],
+                                          [self.joint_names.index(n) for n in legs],
+                                          p.number("weight", min=0.0), p.number("kp", min=0.0), p.number("kd", min=0.0))
+        e = tk.table("end_effector")
+        self.ee_task = T.EndEffectorPositionTask(L, self.ee_frame, e.number("weight", min=0.0),
+                                                 e.number("kp", min=0.0), e.number("kd", min=0.0))
+        self.contact_force_task = T.ContactForceTask(L, tk.table("contact_force").number("weight", min=0.0))
+        self.ee_force_task = T.EndEffectorForceTask(L, tk.table("ee_force").number("weight", min=0.0))
+        self.regularisation = T.AccelerationRegularisation(L, tk.table("regularisation").positive("acceleration_weight"))
+        self.tasks: list[T.Task] = [self.base_task, self.arm_task, self.gripper_task, self.posture_task, self.ee_task,
+                                    self.contact_force_task, self.ee_force_task, self.regularisation]
+
+        # constraints
+        sc_cfg = cfg.table("self_collision")
+        self.self_collision_enabled = bool(sc_cfg.get("enabled", type=bool))
+        n_sc = sc_cfg.integer("max_rows", min=1) if self.self_collision_enabled else 0
+        n_eq = N_BASE + 3 * N_FEET
+        n_fric = FrictionPyramids.ROWS_PER_FOOT * N_FEET
+        n_tau = m.nv - N_BASE
+        s = cfg.table("solver")
+        self.qp = WholeBodyQP(L.n_x, n_eq, n_fric + n_tau + n_sc, s.positive("eps_abs"),
+                              s.integer("max_iter", min=1), s.positive("feasibility_tolerance"))
+        qp = self.qp
+        self.dynamics = FloatingBaseDynamics(L, self.feet, self.ee_frame, qp.A[0:N_BASE], qp.b[0:N_BASE])
+        self.contacts = StanceContacts(L, self.feet, qp.A[N_BASE:n_eq], qp.b[N_BASE:n_eq])
+        c = cfg.table("contact")
+        r0, r1, r2 = 0, n_fric, n_fric + n_tau
+        self.friction = FrictionPyramids(L, c.positive("mu"), c.number("fz_min", min=0.0), c.positive("fz_max"),
+                                         qp.C[r0:r1], qp.l[r0:r1], qp.u[r0:r1])
+        scale = cfg.table("limits").positive("torque_limit_scale")
+        self.tau_max = np.asarray(m.effortLimit[N_BASE:], dtype=float) * scale
+        self.torque_limits = TorqueLimits(L, self.feet, self.ee_frame, self.tau_max,
+                                          qp.C[r1:r2], qp.l[r1:r2], qp.u[r1:r2])
+        self.self_collision = None
+        if self.self_collision_enabled:
+            self.self_collision = _build_self_collision(m, sc_cfg, L, qp.C[r2:], qp.l[r2:], qp.u[r2:])
+        self.constraints = [self.dynamics, self.contacts, self.friction, self.torque_limits]
+
+        # fallback
+        f = cfg.table("fallback")
+        is_leg = np.array([n in legs for n in self.joint_names])
+        self.fallback = PostureHold(np.where(is_leg, f.number("kp_leg", min=0.0), f.number("kp_arm", min=0.0)),
+                                    np.where(is_leg, f.number("kd_leg", min=0.0), f.number("kd_arm", min=0.0)),
+                                    self.tau_max)
+        self.max_plan_age = cfg.table("plan").positive("max_age")
+        self.total_mass = float(pin.computeTotalMass(m))
+        self.gravity = float(np.linalg.norm(m.gravity.linear))
+        self._leg_q = np.array([q_idx[n] for n in legs])
+        self._arm_q = np.array([q_idx[n] for n in arm])
+        self._gripper_q = q_idx[gripper]
+        self.reset()
+
+    @classmethod
+    def from_config_file(cls, path=None, overrides: list[str] | tuple[str, ...] = ()) -> "WholeBodyController":
+        """Build from configs/wbc/b1_z1.toml (or `path`) with `a.b=VALUE` overrides."""
+        cfg = Config.load(path if path is not None else default_config_path())
+        if overrides:
+            cfg = cfg.with_overrides(list(overrides))
+        return cls(cfg)
+
+    def reset(self) -> None:
+        """Forget the last good posture and zero the counters."""
+        self.status = WbcStatus()
+        self.fallback_counts = {r: 0 for r in FALLBACK_REASONS}
+        self.ticks = 0
+        self.qp_solves = 0
+        self.cold_restarts = 0
+        self.tau = np.zeros(len(self.joint_names))
+        self.tau_qp = np.zeros(len(self.joint_names))
+        self.a = np.zeros(self.model.nv)
+        self.contact_forces_world = np.zeros((N_FEET, 3))
+        self.ee_force_on_robot_world = np.zeros(3)
+        self.gripper_command = 0.0
+        self._q_good: np.ndarray | None = None
+        self._in_fallback = False
+
+    @property
+    def fallback_ticks(self) -> int:
+        """Total ticks spent in fallback."""
+        return sum(self.fallback_counts.values())
+
+    # -- helpers for callers -------------------------------------------------------------
+    def hold_plan(self, stamp: float, q: np.ndarray, stance: np.ndarray | None = None) -> WholeBodyPlan:
+        """A plan that holds configuration q (Pinocchio) still: its base pose, arm and legs,
+        zero rates, the weight shared by the stance feet, no end-effector force."""
+        q = self._check_vector("q", q, self.model.nq)
+        stance = np.ones(N_FEET, dtype=bool) if stance is None else np.asarray(stance, dtype=bool)
+        forces = np.zeros((N_FEET, 3))
+        if stance.any():
+            forces[stance, 2] = self.total_mass * self.gravity / int(stance.sum())
+        return WholeBodyPlan(stamp=stamp, base_pos_world=q[0:3], base_quat_xyzw=q[3:7], arm_q=q[self._arm_q],
+                             gripper_q=float(q[self._gripper_q]), contact_forces_world=forces, stance=stance,
+                             leg_q=q[self._leg_q])
+
+    @staticmethod
+    def _check_vector(name: str, x, n: int) -> np.ndarray:
+        arr = np.asarray(x, dtype=float)
+        if arr.shape != (n,):
+            raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite")
+        return arr
+
+    # -- the node ------------------------------------------------------------------------
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, plan: WholeBodyPlan | None) -> np.ndarray:
+        """Joint torques (n_joints,) N m for state (q, v) at time t [s] following `plan`."""
+        t0 = time.perf_counter()
+        if not np.isfinite(t):
+            raise ValueError(f"t must be finite, got {t}")
+        q = self._check_vector("q", q, self.model.nq)
+        v = self._check_vector("v", v, self.model.nv)
+        if plan is not None and not isinstance(plan, WholeBodyPlan):
+            raise TypeError(f"plan must be a WholeBodyPlan or None, got {type(plan).__name__}")
+        self.ticks += 1
+        status = WbcStatus()
+        reason, detail = "", ""
+        if plan is None:
+            reason, detail = "no_plan", "no plan received"
+        else:
+            problem = plan.problem()
+            status.plan_age = t - plan.stamp if np.isfinite(plan.stamp) else float("nan")
+            if problem is not None:
+                reason, detail = "invalid_plan", problem
+            elif status.plan_age > self.max_plan_age:
+                reason, detail = "stale_plan", f"plan age {status.plan_age:.4f} s > {self.max_plan_age} s"
+        if not reason:
+            result = self._solve(q, v, plan, status)
+            if not result.ok:
+                reason = "qp_failed"
+                detail = f"{result.status}, violation {result.max_violation:.3g}"
+        if reason:
+            tau = self._fallback(q, v, reason)
+            status.mode, status.reason, status.detail = "fallback", reason, detail
+        else:
+            tau = self.tau_qp
+            self._q_good = q[self._q_joints].copy()
+            self._in_fallback = False
+            self.gripper_command = plan.gripper_q
+            status.mode = "qp"
+        self.tau[:] = tau
+        status.timings.total = time.perf_counter() - t0
+        self.status = status
+        return self.tau.copy()
+
+    def _solve(self, q: np.ndarray, v: np.ndarray, plan: WholeBodyPlan, status: WbcStatus) -> SolveResult:
+        t0 = time.perf_counter()
+        cp = self.cfg_pin
+        cp.update(q, v)
+        t1 = time.perf_counter()
+        for task in self.tasks:
+            task.update(cp, plan)
+        for con in self.constraints:
+            con.update(cp, plan)
+        if self.self_collision is not None:
+            self.self_collision.update(cp)
+            status.min_collision_distance = self.self_collision.minimum_distance()
+        self.qp.assemble_cost(self.tasks)
+        t2 = time.perf_counter()
+        result = self.qp.solve()
+        t3 = time.perf_counter()
+        self.qp_solves += 1
+        self.cold_restarts += int(result.cold_restart)
+        status.qp_status, status.qp_iterations = result.status, result.iterations
+        status.cold_restart, status.max_violation = result.cold_restart, result.max_violation
+        status.timings.pinocchio, status.timings.build, status.timings.solve = t1 - t0, t2 - t1, t3 - t2
+        if result.ok:
+            x = self.qp.x
+            L = self.layout
+            tau = joint_torques(cp, L, self.feet, self.ee_frame, x)
+            self.tau_qp = np.clip(tau, -self.tau_max, self.tau_max)
+            self.a[:] = x[L.a]
+            self.contact_forces_world[:] = x[L.forces].reshape(N_FEET, 3)
+            self.ee_force_on_robot_world[:] = x[L.ee_force]
+        return result
+
+    def _fallback(self, q: np.ndarray, v: np.ndarray, reason: str) -> np.ndarray:
+        if not self._in_fallback:
+            self.fallback.hold(self._q_good if self._q_good is not None else q[self._q_joints])
+            self._in_fallback = True
+        self.fallback_counts[reason] += 1
+        return self.fallback.torques(q[self._q_joints], v[self._v_joints])
+
+
+def _build_self_collision(model: pin.Model, sc_cfg: Config, layout: QpLayout, C, l, u):
+    from robot_stack.models.b1_z1_description import b1_z1_mjcf_path, example_robot_data_dir, robot_config
+    from robot_stack.wbc.self_collision import SelfCollisionRows, srdf_disabled_pairs
+
+    geometry = pin.buildGeomFromMJCF(model, str(b1_z1_mjcf_path()), pin.GeometryType.COLLISION)
+    disabled = srdf_disabled_pairs(example_robot_data_dir() / robot_config("b1_z1").string("srdf"))
+    return SelfCollisionRows(model, geometry, list(sc_cfg.get("arm_links", type=list)),
+                             list(sc_cfg.get("body_links", type=list)), disabled, layout,
+                             sc_cfg.integer("max_rows", min=1), sc_cfg.positive("d_influence"),
+                             sc_cfg.number("d_safe", min=0.0), sc_cfg.positive("max_approach_speed"),
+                             sc_cfg.positive("horizon"), C, l, u)

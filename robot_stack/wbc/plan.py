@@ -1,0 +1,113 @@
+"""`WholeBodyPlan`: what the MPC asks of the whole-body controller at one instant.
+
+Frames and units (all SI):
+- world: the inertial frame, z up (MuJoCo's and Pinocchio's world).
+- base: the floating base frame `base` of the Pinocchio model, i.e. q[0:7]
+  (position of its origin in world, quaternion world <- base in (x, y, z, w) order).
+- Velocities and accelerations of the base are "world aligned": linear velocity of the
+  base origin and angular velocity, both expressed in world axes (Pinocchio's
+  LOCAL_WORLD_ALIGNED); accelerations are classical (d/dt of those velocities).
+- Legs and feet follow the Pinocchio model's leg order FR, FL, RR, RL
+  (`FOOT_NAMES`; leg joints hip, thigh, calf per leg, the model's v[6:18]).
+- Forces are the forces acting ON the robot, in world axes: the ground on each foot,
+  the object on the tool point (the gripper applies the opposite one to the object).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Feet in the order of `contact_forces_world` rows and `stance` entries (the model's leg order).
+FOOT_NAMES = ("FR_foot", "FL_foot", "RR_foot", "RL_foot")
+N_FEET = len(FOOT_NAMES)
+N_ARM = 6
+N_LEG_JOINTS = 12
+_QUAT_NORM_TOLERANCE = 1e-3  # a plan quaternion this far from unit norm is rejected
+
+
+def _zeros(n: int):
+    return field(default_factory=lambda: np.zeros(n))
+
+
+@dataclass
+class WholeBodyPlan:
+    """References for one WBC tick (see module docstring for frames).
+
+    stamp                    s      time the plan refers to (the state it was computed from)
+    base_pos_world           (3,)   m      base origin position
+    base_quat_xyzw           (4,)   1      base orientation, world <- base (Pinocchio q[3:7] order)
+    base_vel_world           (6,)   m/s, rad/s  (linear, angular), world aligned
+    base_acc_world           (6,)   m/s^2, rad/s^2  feedforward (linear, angular), classical
+    arm_q, arm_v, arm_acc    (6,)   rad, rad/s, rad/s^2  joint1..6 references
+    gripper_q                ()     rad    gripper joint set-point (the gripper command)
+    contact_forces_world     (4, 3) N      ground force on each foot (FOOT_NAMES order)
+    ee_force_on_robot_world  (3,)   N      force of the object on the robot at `tool_point`
+    stance                   (4,)   bool   feet in contact (FOOT_NAMES order)
+    leg_q                    (12,) | None rad  optional leg joint references (posture task)
+    ee_pos_world, ee_vel_world, ee_acc_world  (3,) | None  optional tool-point position task
+    """
+
+    stamp: float
+    base_pos_world: np.ndarray
+    base_quat_xyzw: np.ndarray
+    base_vel_world: np.ndarray = _zeros(6)
+    base_acc_world: np.ndarray = _zeros(6)
+    arm_q: np.ndarray = _zeros(N_ARM)
+    arm_v: np.ndarray = _zeros(N_ARM)
+    arm_acc: np.ndarray = _zeros(N_ARM)
+    gripper_q: float = 0.0
+    contact_forces_world: np.ndarray = field(default_factory=lambda: np.zeros((N_FEET, 3)))
+    ee_force_on_robot_world: np.ndarray = _zeros(3)
+    stance: np.ndarray = field(default_factory=lambda: np.ones(N_FEET, dtype=bool))
+    leg_q: np.ndarray | None = None
+    ee_pos_world: np.ndarray | None = None
+    ee_vel_world: np.ndarray | None = None
+    ee_acc_world: np.ndarray | None = None
+
+    _SHAPES = {"base_pos_world": (3,), "base_quat_xyzw": (4,), "base_vel_world": (6,), "base_acc_world": (6,),
+               "arm_q": (N_ARM,), "arm_v": (N_ARM,), "arm_acc": (N_ARM,), "contact_forces_world": (N_FEET, 3),
+               "ee_force_on_robot_world": (3,), "leg_q": (N_LEG_JOINTS,), "ee_pos_world": (3,),
+               "ee_vel_world": (3,), "ee_acc_world": (3,)}
+
+    def __post_init__(self) -> None:
+        """Convert to float arrays; ValueError naming the field on a wrong shape."""
+        for name, shape in self._SHAPES.items():
+            value = getattr(self, name)
+            if value is None:
+                if name in ("leg_q", "ee_pos_world", "ee_vel_world", "ee_acc_world"):
+                    continue
+                raise ValueError(f"WholeBodyPlan.{name} must not be None")
+            arr = np.array(value, dtype=float)
+            if arr.shape != shape:
+                raise ValueError(f"WholeBodyPlan.{name} must have shape {shape}, got {arr.shape}")
+            setattr(self, name, arr)
+        stance = np.asarray(self.stance)
+        if stance.shape != (N_FEET,):
+            raise ValueError(f"WholeBodyPlan.stance must have shape ({N_FEET},), got {stance.shape}")
+        self.stance = stance.astype(bool)
+        self.stamp = float(self.stamp)
+        self.gripper_q = float(self.gripper_q)
+        if self.ee_pos_world is None and (self.ee_vel_world is not None or self.ee_acc_world is not None):
+            raise ValueError("WholeBodyPlan.ee_vel_world / ee_acc_world need ee_pos_world")
+
+    def problem(self) -> str | None:
+        """Why this plan cannot be used (non-finite field, wrong shape, bad quaternion), or None."""
+        if not np.isfinite(self.stamp):
+            return "stamp is not finite"
+        if not np.isfinite(self.gripper_q):
+            return "gripper_q is not finite"
+        for name, shape in self._SHAPES.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if not isinstance(value, np.ndarray) or value.shape != shape:
+                return f"{name} must have shape {shape}"
+            if not np.all(np.isfinite(value)):
+                return f"{name} is not finite"
+        if np.asarray(self.stance).shape != (N_FEET,):
+            return f"stance must have shape ({N_FEET},)"
+        if abs(float(np.linalg.norm(self.base_quat_xyzw)) - 1.0) > _QUAT_NORM_TOLERANCE:
+            return "base_quat_xyzw is not a unit quaternion"
+        return None

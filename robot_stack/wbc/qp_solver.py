@@ -1,0 +1,110 @@
+"""`WholeBodyQP`: assemble the tasks and constraints into one dense proxsuite QP and solve it.
+
+    min_x  1/2 x^T H x + g^T x   s.t.  A x = b,  l <= C x <= u
+
+H = sum_k A_k^T W_k A_k, g = -sum_k A_k^T W_k b_k over the tasks. The QP object is built
+once (fixed sizes) and warm-started from the previous solution every tick. proxsuite
+warm starts can report a wrong x (FIELD-NOTES: PRIMAL_INFEASIBLE at the cone tip; a
+bounds-only change can return the old x after 0 iterations), so every solution is
+checked here against the constraints and, if it fails, solved again from cold with a
+second QP object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import proxsuite
+
+from robot_stack.wbc.tasks import Task
+
+_pq = proxsuite.proxqp
+_SOLVED = (_pq.QPSolverOutput.PROXQP_SOLVED,)
+
+
+@dataclass
+class SolveResult:
+    """Outcome of one solve: ok, proxsuite status name, iterations, cold restart used, max violation."""
+
+    ok: bool
+    status: str
+    iterations: int
+    cold_restart: bool
+    max_violation: float
+
+
+class WholeBodyQP:
+    """Preallocated H, g, A, b, C, l, u and the two proxsuite QP objects (warm, cold)."""
+
+    def __init__(self, n_x: int, n_eq: int, n_in: int, eps_abs: float, max_iter: int,
+                 feasibility_tolerance: float) -> None:
+        self.n_x, self.n_eq, self.n_in = n_x, n_eq, n_in
+        self.H = np.zeros((n_x, n_x))
+        self.g = np.zeros(n_x)
+        self.A = np.zeros((n_eq, n_x))
+        self.b = np.zeros(n_eq)
+        self.C = np.zeros((n_in, n_x))
+        self.l = np.zeros(n_in)
+        self.u = np.zeros(n_in)
+        self.x = np.zeros(n_x)
+        self.feasibility_tolerance = feasibility_tolerance
+        self._warm = self._new_qp(eps_abs, max_iter, _pq.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+        self._cold = self._new_qp(eps_abs, max_iter, _pq.InitialGuess.NO_INITIAL_GUESS)
+        self._warm_ready = False
+        self._cold_ready = False
+
+    def _new_qp(self, eps_abs: float, max_iter: int, guess):
+        qp = _pq.dense.QP(self.n_x, self.n_eq, self.n_in)
+        qp.settings.eps_abs = eps_abs
+        qp.settings.max_iter = max_iter
+        qp.settings.initial_guess = guess  # before init (setting it between init and solve segfaults)
+        qp.settings.verbose = False
+        return qp
+
+    def assemble_cost(self, tasks: list[Task]) -> None:
+        """H and g from the tasks' current A, b, weight."""
+        self.H[:] = 0.0
+        self.g[:] = 0.0
+        for t in tasks:
+            Aw = t.A * t.weight[:, None]
+            self.H += t.A.T @ Aw
+            self.g -= Aw.T @ t.b
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest equality or inequality violation of x."""
+        v_eq = float(np.max(np.abs(self.A @ x - self.b))) if self.n_eq else 0.0
+        if self.n_in:
+            Cx = self.C @ x
+            v_in = float(max(np.max(self.l - Cx), np.max(Cx - self.u), 0.0))
+        else:
+            v_in = 0.0
+        return max(v_eq, v_in)
+
+    def _run(self, qp, first: bool) -> tuple[str, int, float, bool]:
+        """(status name, iterations, max violation, ok) of one init-or-update + solve."""
+        if first:
+            qp.init(self.H, self.g, self.A, self.b, self.C, self.l, self.u)
+        else:
+            qp.update(self.H, self.g, self.A, self.b, self.C, self.l, self.u)
+        qp.solve()
+        status = qp.results.info.status
+        x = qp.results.x
+        finite = bool(np.all(np.isfinite(x)))
+        viol = self.violation(x) if finite else float("inf")
+        ok = status in _SOLVED and viol <= self.feasibility_tolerance
+        if ok:
+            self.x[:] = x
+        return status.name, int(qp.results.info.iter), viol, ok
+
+    def solve(self) -> SolveResult:
+        """Warm solve; on a bad status or a constraint violation, a cold solve. x in self.x."""
+        status, iters, viol, ok = self._run(self._warm, not self._warm_ready)
+        self._warm_ready = True
+        cold = False
+        if not ok:
+            cold = True
+            status, iters_cold, viol, ok = self._run(self._cold, not self._cold_ready)
+            self._cold_ready = True
+            iters += iters_cold
+        return SolveResult(ok=ok, status=status, iterations=iters, cold_restart=cold, max_violation=viol)
