@@ -2,7 +2,9 @@
 quantities the whole-body QP needs, computed once per tick into preallocated buffers.
 
 After `update(q, v)`:
-- `M` (nv, nv) mass matrix (symmetric), `h` (nv,) bias forces (Coriolis + gravity), N / N m.
+- `M` (nv, nv) mass matrix (symmetric), `h` (nv,) bias forces, N / N m: Coriolis + gravity
+  (Pinocchio's nle) + the model's joint viscous damping `model.damping * v` (the MJCF's
+  joint damping, which the plant applies too; without it the light wrist joints lag).
 - For each point frame (feet, tool point): `J_point[name]` (3, nv) LOCAL_WORLD_ALIGNED linear
   Jacobian (world velocity of the frame origin), `Jdot_v_point[name]` (3,) its classical
   acceleration at zero joint acceleration (J̇ v), m/s^2.
@@ -39,6 +41,7 @@ class WbcConfiguration:
         self.base_pos_world = np.zeros(3)
         self.R_base = np.eye(3)
         self.q = np.zeros(self.nq)
+        self.damping = np.asarray(model.damping, dtype=float).copy()
         self.v = np.zeros(self.nv)
 
     def _frame_id(self, name: str) -> int:
@@ -55,7 +58,7 @@ class WbcConfiguration:
         pin.updateFramePlacements(m, d)
         M = d.M
         self.M[:] = np.triu(M) + np.triu(M, 1).T
-        self.h[:] = d.nle
+        self.h[:] = d.nle + self.damping * self.v
         for name, fid in self.point_frame_ids.items():
             self.J_point[name][:] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
             self.Jdot_v_point[name][:] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear

@@ -153,12 +153,12 @@ class WholeBodyController:
             self.self_collision = _build_self_collision(m, sc_cfg, L, qp.C[r2:], qp.l[r2:], qp.u[r2:])
         self.constraints = [self.dynamics, self.contacts, self.friction, self.torque_limits]
 
-        # fallback
+        # fallback (clipped to the model's own limits, not the QP's scaled ones)
         f = cfg.table("fallback")
         is_leg = np.array([n in legs for n in self.joint_names])
         self.fallback = PostureHold(np.where(is_leg, f.number("kp_leg", min=0.0), f.number("kp_arm", min=0.0)),
                                     np.where(is_leg, f.number("kd_leg", min=0.0), f.number("kd_arm", min=0.0)),
-                                    self.tau_max)
+                                    np.asarray(m.effortLimit[N_BASE:], dtype=float))
         self.max_plan_age = cfg.table("plan").positive("max_age")
         self.total_mass = float(pin.computeTotalMass(m))
         self.gravity = float(np.linalg.norm(m.gravity.linear))
