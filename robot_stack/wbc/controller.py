@@ -10,7 +10,8 @@ the self-collision rows, one warm-started dense proxsuite solve (cold retry on f
 tau from the actuated dynamics rows. Fallback (PostureHold on the last good posture)
 when: no plan ("no_plan"), a plan with non-finite or ill-shaped fields ("invalid_plan"),
 a plan older than plan.max_age ("stale_plan"), or a failed QP ("qp_failed"). Every
-fallback tick is counted in `fallback_counts[reason]`. `status` describes the last tick.
+fallback tick is counted in `fallback_counts[reason]`. The fallback is a joint PD toward the last
+good posture plus the arm joints' gravity torques (exact for the arm rows). `status` describes the last tick.
 Wrong shapes or non-finite values of q, v or t are caller bugs: ValueError.
 """
 
@@ -156,9 +157,16 @@ class WholeBodyController:
         # fallback (clipped to the model's own limits, not the QP's scaled ones)
         f = cfg.table("fallback")
         is_leg = np.array([n in legs for n in self.joint_names])
-        self.fallback = PostureHold(np.where(is_leg, f.number("kp_leg", min=0.0), f.number("kp_arm", min=0.0)),
-                                    np.where(is_leg, f.number("kd_leg", min=0.0), f.number("kd_arm", min=0.0)),
-                                    np.asarray(m.effortLimit[N_BASE:], dtype=float))
+        kp = np.where(is_leg, f.number("kp_leg", min=0.0), f.number("kp_arm", min=0.0))
+        kd = np.where(is_leg, f.number("kd_leg", min=0.0), f.number("kd_arm", min=0.0))
+        per_joint = f.table("per_joint", {})
+        for name in per_joint.keys():
+            if name not in self.joint_names:
+                raise ConfigError(f"{cfg.source}: key 'fallback.per_joint.{name}' names no joint of the model")
+            kp[self.joint_names.index(name)], kd[self.joint_names.index(name)] = per_joint.vector(name, length=2)
+        self.fallback = PostureHold(kp, kd, np.asarray(m.effortLimit[N_BASE:], dtype=float))
+        self._fallback_gravity_rows = np.array([i for i, n in enumerate(self.joint_names) if n not in legs]) \
+            if bool(f.get("arm_gravity_compensation", type=bool)) else np.zeros(0, dtype=int)
         self.max_plan_age = cfg.table("plan").positive("max_age")
         self.total_mass = float(pin.computeTotalMass(m))
         self.gravity = float(np.linalg.norm(m.gravity.linear))
@@ -295,7 +303,11 @@ class WholeBodyController:
             self.fallback.hold(self._q_good if self._q_good is not None else q[self._q_joints])
             self._in_fallback = True
         self.fallback_counts[reason] += 1
-        return self.fallback.torques(q[self._q_joints], v[self._v_joints])
+        tau_ff = np.zeros(len(self.joint_names))
+        if len(self._fallback_gravity_rows):
+            g = pin.computeGeneralizedGravity(self.model, self.cfg_pin.data, q)
+            tau_ff[self._fallback_gravity_rows] = g[N_BASE:][self._fallback_gravity_rows]
+        return self.fallback.torques(q[self._q_joints], v[self._v_joints], tau_ff)
 
 
 def _build_self_collision(model: pin.Model, sc_cfg: Config, layout: QpLayout, C, l, u):

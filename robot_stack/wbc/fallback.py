@@ -1,6 +1,6 @@
 """Fallback control: hold a joint posture with PD + damping (no QP, no plan).
 
-tau = kp (q_hold - q_j) - kd v_j, clipped to the torque limits (N m); used when the QP
+tau = kp (q_hold - q_j) - kd v_j (+ a feedforward, e.g. the arm's gravity torques), clipped to the torque limits (N m); used when the QP
 fails or the plan is stale or invalid. The held posture is the last one the QP
 controlled successfully (or the current one if there was none).
 """
@@ -25,7 +25,9 @@ class PostureHold:
         """Set the posture to hold (rad)."""
         self.q_hold[:] = q_joints
 
-    def torques(self, q_joints: np.ndarray, v_joints: np.ndarray) -> np.ndarray:
-        """PD torques (N m) toward q_hold, clipped to +-tau_max."""
+    def torques(self, q_joints: np.ndarray, v_joints: np.ndarray, tau_ff: np.ndarray | None = None) -> np.ndarray:
+        """PD torques (N m) toward q_hold plus a feedforward tau_ff, clipped to +-tau_max."""
         tau = self.kp * (self.q_hold - q_joints) - self.kd * v_joints
+        if tau_ff is not None:
+            tau = tau + tau_ff
         return np.clip(tau, -self.tau_max, self.tau_max)

@@ -4,10 +4,11 @@
 
 H = sum_k A_k^T W_k A_k, g = -sum_k A_k^T W_k b_k over the tasks. The QP object is built
 once (fixed sizes) and warm-started from the previous solution every tick. proxsuite
-warm starts can report a wrong x (FIELD-NOTES: PRIMAL_INFEASIBLE at the cone tip; a
-bounds-only change can return the old x after 0 iterations), so every solution is
-checked here against the constraints and, if it fails, solved again from cold with a
-second QP object.
+warm starts can report a wrong x (FIELD-NOTES: PRIMAL_INFEASIBLE at the cone tip), so
+every solution is checked here against the constraints and, if it fails, solved again
+from cold with a second QP object. Without `check_duality_gap`, a warm start after a
+change of the bounds alone returns the previous x after 0 iterations with status SOLVED
+(primal and dual residuals are zero, complementarity is not): it is switched on.
 """
 
 from __future__ import annotations
@@ -60,7 +61,14 @@ class WholeBodyQP:
         qp.settings.max_iter = max_iter
         qp.settings.initial_guess = guess  # before init (setting it between init and solve segfaults)
         qp.settings.verbose = False
+        qp.settings.check_duality_gap = True  # else a bounds-only change can return the old x after 0 iterations
         return qp
+
+    def configure(self, eps_abs: float, max_iter: int) -> None:
+        """Change the solver tolerance / iteration cap of both QP objects."""
+        for qp in (self._warm, self._cold):
+            qp.settings.eps_abs = eps_abs
+            qp.settings.max_iter = max_iter
 
     def assemble_cost(self, tasks: list[Task]) -> None:
         """H and g from the tasks' current A, b, weight."""

@@ -87,3 +87,23 @@ def make_controller(wbc_config):
 @pytest.fixture
 def closed_loop():
     return ClosedLoop
+
+
+@pytest.fixture(scope="session")
+def home_q() -> np.ndarray:
+    """The scene's standing keyframe as a Pinocchio q (nq,)."""
+    import pinocchio as pin
+
+    from robot_stack.config import repo_configs_dir
+    from robot_stack.models.robots import robot
+    from robot_stack.models.state_conversion import quat_wxyz_to_xyzw
+
+    model = robot("b1_z1")
+    home = Config.load(repo_configs_dir() / "scenes" / "b1_z1.toml").table("robot").table("home")
+    q = pin.neutral(model)
+    q[0:3] = home.vector("base_pos", length=3)
+    q[3:7] = quat_wxyz_to_xyzw(np.array(home.vector("base_quat_wxyz", length=4)))
+    jq = home.table("joint_q")
+    for name in model.names[2:]:
+        q[model.joints[model.getJointId(name)].idx_q] = jq.number(name)
+    return q
