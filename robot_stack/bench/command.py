@@ -14,6 +14,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "learning": ("robot_stack.bench.learning", "error-model training and Kalman adaptation on the paper's regression problems"),
     "scenes": ("robot_stack.bench.scenes", "cost of one mj_step and one plant step for each MuJoCo scene"),
     "dynamics": ("robot_stack.bench.dynamics", "code-generated CasADi forward dynamics / crba / rnea vs Pinocchio's, per call"),
+    "wbc": ("robot_stack.bench.wbc", "whole-body QP per-tick cost (Pinocchio, build, solve) in a MuJoCo closed loop, with/without self-collision rows"),
 }
 
 

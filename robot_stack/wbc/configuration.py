@@ -30,6 +30,7 @@ class WbcConfiguration:
         self.base_frame_id = self._frame_id(base_frame)
         self.point_frame_ids = {name: self._frame_id(name) for name in point_frames}
         self.M = np.zeros((self.nv, self.nv))
+        self._lower = np.tril_indices(self.nv, -1)
         self.h = np.zeros(self.nv)
         self.J_point = {name: np.zeros((3, self.nv)) for name in point_frames}
         self.Jdot_v_point = {name: np.zeros(3) for name in point_frames}
@@ -56,8 +57,8 @@ class WbcConfiguration:
         self.v[:] = v
         pin.computeAllTerms(m, d, self.q, self.v)  # M (upper), nle, J, and data.a at zero acceleration
         pin.updateFramePlacements(m, d)
-        M = d.M
-        self.M[:] = np.triu(M) + np.triu(M, 1).T
+        self.M[:] = d.M                              # upper triangle filled by crba
+        self.M[self._lower] = self.M.T[self._lower]  # mirror it (np.triu + .T costs ~13 us)
         self.h[:] = d.nle + self.damping * self.v
         for name, fid in self.point_frame_ids.items():
             self.J_point[name][:] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]

@@ -15,6 +15,7 @@ Frames and units (all SI):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -94,9 +95,9 @@ class WholeBodyPlan:
 
     def problem(self) -> str | None:
         """Why this plan cannot be used (non-finite field, wrong shape, bad quaternion), or None."""
-        if not np.isfinite(self.stamp):
+        if not math.isfinite(self.stamp):
             return "stamp is not finite"
-        if not np.isfinite(self.gripper_q):
+        if not math.isfinite(self.gripper_q):
             return "gripper_q is not finite"
         for name, shape in self._SHAPES.items():
             value = getattr(self, name)
@@ -104,10 +105,12 @@ class WholeBodyPlan:
                 continue
             if not isinstance(value, np.ndarray) or value.shape != shape:
                 return f"{name} must have shape {shape}"
-            if not np.all(np.isfinite(value)):
+            flat = value.reshape(-1)
+            if not math.isfinite(float(flat @ flat)):  # NaN / inf anywhere (or |x| > 1e154): one BLAS call
                 return f"{name} is not finite"
         if np.asarray(self.stance).shape != (N_FEET,):
             return f"stance must have shape ({N_FEET},)"
-        if abs(float(np.linalg.norm(self.base_quat_xyzw)) - 1.0) > _QUAT_NORM_TOLERANCE:
+        quat = self.base_quat_xyzw
+        if abs(math.sqrt(float(quat @ quat)) - 1.0) > _QUAT_NORM_TOLERANCE:
             return "base_quat_xyzw is not a unit quaternion"
         return None

@@ -53,6 +53,8 @@ class WholeBodyQP:
         self._warm = self._new_qp(eps_abs, max_iter, _pq.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
         self._cold = self._new_qp(eps_abs, max_iter, _pq.InitialGuess.NO_INITIAL_GUESS)
         self._warm_ready = False
+        self._constant_H: np.ndarray | None = None
+        self._constant_ids: list[int] = []
         self._cold_ready = False
 
     def _new_qp(self, eps_abs: float, max_iter: int, guess):
@@ -71,13 +73,25 @@ class WholeBodyQP:
             qp.settings.max_iter = max_iter
 
     def assemble_cost(self, tasks: list[Task]) -> None:
-        """H and g from the tasks' current A, b, weight."""
-        self.H[:] = 0.0
+        """H and g from the tasks' current A, b, weight (constant tasks' A^T W A cached)."""
+        if self._constant_H is None or self._constant_ids != [id(t) for t in tasks if t.constant]:
+            self._constant_ids = [id(t) for t in tasks if t.constant]
+            self._constant_H = np.zeros((self.n_x, self.n_x))
+            self._AtW = {}
+            for t in tasks:
+                if t.constant:
+                    AtW = (t.A * t.weight[:, None]).T
+                    self._AtW[id(t)] = AtW
+                    self._constant_H += AtW @ t.A
+        self.H[:] = self._constant_H
         self.g[:] = 0.0
         for t in tasks:
-            Aw = t.A * t.weight[:, None]
-            self.H += t.A.T @ Aw
-            self.g -= Aw.T @ t.b
+            if t.constant:
+                self.g -= self._AtW[id(t)] @ t.b
+            elif t.weight.any():
+                AtW = (t.A * t.weight[:, None]).T
+                self.H += AtW @ t.A
+                self.g -= AtW @ t.b
 
     def violation(self, x: np.ndarray) -> float:
         """Largest equality or inequality violation of x."""

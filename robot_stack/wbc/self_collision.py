@@ -56,6 +56,11 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
+def _cross_list(a: list[float], b: list[float]) -> list[float]:
+    """Cross product of two 3-lists of floats (no numpy overhead)."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
 def _skew(r: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
 
@@ -98,6 +103,8 @@ class SelfCollisionRows:
         self.geometry_model = gm
         self.geometry_data = pin.GeometryData(gm)
         self.distances = np.zeros(len(self.pairs))
+        self._joint_cache: dict[int, tuple] = {}
+
         self.active_pairs = np.full(max_rows, -1)   # pair index per row, -1 = inactive
         self.row_distance = np.full(max_rows, np.inf)
         self.row_distance_rate = np.zeros(max_rows)
@@ -106,12 +113,12 @@ class SelfCollisionRows:
         self.u[:] = QP_INFINITY
 
     def compute_distances(self, cfg: WbcConfiguration) -> np.ndarray:
-        """Signed distances (m) of all candidate pairs at cfg's state (placements from cfg.data)."""
+        """Signed distances (m) of all candidate pairs at cfg's state (placements from cfg.data).
+        Call after every cfg.update: it also resets the per-state joint cache."""
+        self._joint_cache.clear()
         pin.updateGeometryPlacements(self.model, cfg.data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
-        results = self.geometry_data.distanceResults
-        for k in range(len(self.pairs)):
-            self.distances[k] = results[k].min_distance
+        self.distances[:] = [r.min_distance for r in self.geometry_data.distanceResults]
         return self.distances
 
     def witness(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -135,6 +142,37 @@ class SelfCollisionRows:
         acc_local = a.linear + _cross(a.angular, r_local) + _cross(w, v.linear + _cross(w, r_local))
         return J, R @ acc_local
 
+    def _joint_terms(self, cfg: WbcConfiguration, joint: int) -> tuple:
+        """(origin, J_lin, J_ang, a_origin, alpha, omega) of a joint's body, world axes, at zero
+        joint acceleration (cached per update: most rows share the trunk or the gripper)."""
+        cached = self._joint_cache.get(joint)
+        if cached is not None:
+            return cached
+        d = cfg.data
+        oMi = d.oMi[joint]
+        J6 = pin.getJointJacobian(self.model, d, joint, _LWA)
+        R = oMi.rotation
+        v, a = d.v[joint], d.a[joint]
+        w_l = v.angular
+        a_o = R @ (a.linear + np.asarray(_cross_list(w_l.tolist(), v.linear.tolist())))
+        terms = (oMi.translation.copy(), J6[0:3], J6[3:6], a_o.tolist(), (R @ a.angular).tolist(), (R @ w_l).tolist())
+        self._joint_cache[joint] = terms
+        return terms
+
+    def projected_point_terms(self, cfg: WbcConfiguration, joint: int, p_world: np.ndarray,
+                              n_world: np.ndarray) -> tuple[np.ndarray, float]:
+        """(n^T J_p (nv,), n . J̇_p v) for point p_world fixed to joint's body: point_jacobian
+        projected on n, with 3-vector algebra only (the hot path of update)."""
+        origin, J_lin, J_ang, a_o, alpha, w = self._joint_terms(cfg, joint)
+        r = (p_world - origin).tolist()
+        n = n_world.tolist()
+        row = n_world @ J_lin - np.asarray(_cross_list(n, r)) @ J_ang   # v_p = v_o - r x omega
+        # classical acceleration of p: a_o + alpha x r + omega x (omega x r)
+        axr = _cross_list(alpha, r)
+        wxwxr = _cross_list(w, _cross_list(w, r))
+        jdv_n = sum(n[i] * (a_o[i] + axr[i] + wxwxr[i]) for i in range(3))
+        return row, jdv_n
+
     def update(self, cfg: WbcConfiguration) -> None:
         """Refill the rows for the closest pairs within d_influence; others inactive."""
         dist = self.compute_distances(cfg)
@@ -151,14 +189,14 @@ class SelfCollisionRows:
                 continue
             pair = self.pairs[k]
             p1, p2, n = self.witness(k)
-            J1, Jd1 = self.point_jacobian(cfg, pair.joint_arm, p1)
-            J2, Jd2 = self.point_jacobian(cfg, pair.joint_body, p2)
-            c = n @ (J2 - J1)
+            c1, jdv1 = self.projected_point_terms(cfg, pair.joint_arm, p1, n)
+            c2, jdv2 = self.projected_point_terms(cfg, pair.joint_body, p2, n)
+            c = c2 - c1
             d_dot = float(c @ cfg.v)
             bound = -self.max_approach_speed * (dist[k] - self.d_safe) / (self.d_influence - self.d_safe)
             self.C[row, :] = 0.0
             self.C[row, L.a] = c
-            self.l[row] = (bound - d_dot) / self.horizon - float(n @ (Jd2 - Jd1))
+            self.l[row] = (bound - d_dot) / self.horizon - (jdv2 - jdv1)
             self.active_pairs[row] = k
             self.row_distance[row] = dist[k]
             self.row_distance_rate[row] = d_dot

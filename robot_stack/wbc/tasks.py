@@ -18,7 +18,10 @@ from robot_stack.wbc.qp_layout import QpLayout
 
 
 class Task:
-    """Base: preallocated rows of one task."""
+    """Base: preallocated rows of one task. `constant` tasks never change A or weight after
+    construction (the solver caches their Hessian part)."""
+
+    constant = False
 
     def __init__(self, layout: QpLayout, n_rows: int) -> None:
         self.layout = layout
@@ -62,6 +65,8 @@ class BasePoseTask(Task):
 
 class JointTask(Task):
     """Joint accelerations of a joint group = PD to references (rad)."""
+
+    constant = True
 
     def __init__(self, layout: QpLayout, q_indices: np.ndarray, v_indices: np.ndarray,
                  weight: float, kp: float, kd: float) -> None:
@@ -139,6 +144,8 @@ class EndEffectorPositionTask(Task):
 class ContactForceTask(Task):
     """Foot forces (world, N) = the plan's contact_forces_world."""
 
+    constant = True
+
     def __init__(self, layout: QpLayout, weight: float) -> None:
         super().__init__(layout, 3 * layout.n_feet)
         self.A[:, layout.forces] = np.eye(3 * layout.n_feet)
@@ -151,6 +158,8 @@ class ContactForceTask(Task):
 class EndEffectorForceTask(Task):
     """Object force on the robot at the tool point (world, N) = plan.ee_force_on_robot_world."""
 
+    constant = True
+
     def __init__(self, layout: QpLayout, weight: float) -> None:
         super().__init__(layout, 3)
         self.A[:, layout.ee_force] = np.eye(3)
@@ -162,6 +171,8 @@ class EndEffectorForceTask(Task):
 
 class AccelerationRegularisation(Task):
     """Small || a ||^2 term so the Hessian is positive definite."""
+
+    constant = True
 
     def __init__(self, layout: QpLayout, weight: float) -> None:
         super().__init__(layout, layout.nv)

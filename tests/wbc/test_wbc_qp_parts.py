@@ -87,3 +87,17 @@ def test_base_task_target_is_pd_of_pose_error(make_controller, home_q):
     t = ctrl.base_task
     assert np.allclose(t.b[0:3], t.kp_position * np.array([0.0, 0.0, 0.01]), atol=1e-9)
     assert np.allclose(t.b[3:6], t.kp_orientation * np.array([0.0, 0.0, 0.1]), atol=1e-9)
+
+
+def test_cached_hessian_equals_fresh_sum_over_tasks(make_controller, home_q):
+    ctrl = make_controller()
+    rng = np.random.default_rng(2)
+    for k in range(3):
+        v = rng.normal(scale=0.2, size=ctrl.model.nv)
+        plan = ctrl.hold_plan(0.0025 * k, home_q)
+        plan.ee_pos_world = np.array([0.5, 0.0, 0.8]) if k == 1 else None
+        ctrl.step(0.0025 * k, home_q, v, plan)
+        H = sum(t.A.T @ (t.A * t.weight[:, None]) for t in ctrl.tasks)
+        g = -sum(t.A.T @ (t.weight * t.b) for t in ctrl.tasks)
+        assert np.allclose(ctrl.qp.H, H, rtol=1e-12, atol=1e-9)
+        assert np.allclose(ctrl.qp.g, g, rtol=1e-12, atol=1e-9)

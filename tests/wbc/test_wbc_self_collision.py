@@ -110,3 +110,20 @@ def test_rows_keep_gripper_off_trunk(make_controller, closed_loop):
     free = make_controller("self_collision.enabled=false")
     dmin_free, _, _ = _fold_run(free, closed_loop, meter)
     assert dmin_free.min() < d_s - 0.03, "without rows the target drives the gripper into the trunk"
+
+
+def test_projected_terms_equal_full_point_jacobian(make_controller, home_q):
+    ctrl = make_controller()
+    sc, cp, m = ctrl.self_collision, ctrl.cfg_pin, ctrl.model
+    rng = np.random.default_rng(5)
+    q = _near_pose(ctrl, home_q)
+    v = rng.normal(scale=0.4, size=m.nv)
+    cp.update(q, v)
+    sc.compute_distances(cp)
+    for k in range(0, len(sc.pairs), 7):
+        p1, p2, n = sc.witness(k)
+        for joint, p in ((sc.pairs[k].joint_arm, p1), (sc.pairs[k].joint_body, p2)):
+            J, Jdv = sc.point_jacobian(cp, joint, p)
+            row, jdv_n = sc.projected_point_terms(cp, joint, p, n)
+            assert np.allclose(row, n @ J, atol=1e-12)
+            assert abs(jdv_n - n @ Jdv) < 1e-12
