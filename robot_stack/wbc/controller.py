@@ -17,6 +17,7 @@ Wrong shapes or non-finite values of q, v or t are caller bugs: ValueError.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -34,6 +35,7 @@ from robot_stack.wbc.qp_solver import SolveResult, WholeBodyQP
 from robot_stack.wbc import tasks as T
 
 FALLBACK_REASONS = ("no_plan", "invalid_plan", "stale_plan", "qp_failed")
+_STATE_QUAT_TOLERANCE = 1e-3  # |norm - 1| of q's base quaternion accepted (then normalised)
 
 
 def default_config_path(robot_name: str = "b1_z1"):
@@ -234,6 +236,13 @@ class WholeBodyController:
             raise ValueError(f"t must be finite, got {t}")
         q = self._check_vector("q", q, self.model.nq)
         v = self._check_vector("v", v, self.model.nv)
+        quat = q[3:7]
+        norm = math.sqrt(float(quat @ quat))
+        if abs(norm - 1.0) > _STATE_QUAT_TOLERANCE:
+            raise ValueError(f"q[3:7] (base quat_xyzw) must be a unit quaternion, norm {norm}")
+        if norm != 1.0:
+            q = q.copy()
+            q[3:7] /= norm
         if plan is not None and not isinstance(plan, WholeBodyPlan):
             raise TypeError(f"plan must be a WholeBodyPlan or None, got {type(plan).__name__}")
         self.ticks += 1

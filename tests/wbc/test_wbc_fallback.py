@@ -112,6 +112,10 @@ def test_nan_plan_falls_back_wrong_shapes_raise(make_controller, home_q):
         ctrl.step(0.0, home_q, np.full(ctrl.model.nv, np.nan), plan)
     with pytest.raises(ValueError, match="t must be finite"):
         ctrl.step(float("nan"), home_q, v, plan)
+    q_bad = home_q.copy()
+    q_bad[3:7] = [0.0, 0.0, 0.0, 0.5]
+    with pytest.raises(ValueError, match="unit quaternion"):
+        ctrl.step(0.0, q_bad, v, plan)
     with pytest.raises(TypeError, match="WholeBodyPlan"):
         ctrl.step(0.0, home_q, v, {"stamp": 0.0})
 
