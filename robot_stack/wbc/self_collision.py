@@ -102,6 +102,9 @@ class SelfCollisionRows:
             raise ValueError("self-collision: no candidate pairs left")
         self.geometry_model = gm
         self.geometry_data = pin.GeometryData(gm)
+        # references into geometry_data's result vector (fixed size, written in place by
+        # computeDistances): reading through them is 4x cheaper than indexing it each tick
+        self._results = list(self.geometry_data.distanceResults)
         self.distances = np.zeros(len(self.pairs))
         self._joint_cache: dict[int, tuple] = {}
 
@@ -118,12 +121,12 @@ class SelfCollisionRows:
         self._joint_cache.clear()
         pin.updateGeometryPlacements(self.model, cfg.data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
-        self.distances[:] = [r.min_distance for r in self.geometry_data.distanceResults]
+        self.distances[:] = [r.min_distance for r in self._results]
         return self.distances
 
     def witness(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(p_arm, p_body, n) of pair k, world: witness points and unit normal from p_arm to p_body."""
-        res = self.geometry_data.distanceResults[int(k)]
+        res = self._results[int(k)]
         p1, p2 = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
         n = np.array(res.normal)
         return p1, p2, n

@@ -127,3 +127,16 @@ def test_projected_terms_equal_full_point_jacobian(make_controller, home_q):
             row, jdv_n = sc.projected_point_terms(cp, joint, p, n)
             assert np.allclose(row, n @ J, atol=1e-12)
             assert abs(jdv_n - n @ Jdv) < 1e-12
+
+
+def test_cached_result_references_follow_new_states(make_controller, home_q):
+    ctrl = make_controller()
+    sc, cp = ctrl.self_collision, ctrl.cfg_pin
+    seen = []
+    for q in (home_q, _near_pose(ctrl, home_q)):
+        cp.update(q, np.zeros(ctrl.model.nv))
+        d = sc.compute_distances(cp).copy()
+        fresh = np.array([r.min_distance for r in sc.geometry_data.distanceResults])
+        assert np.array_equal(d, fresh)
+        seen.append(d)
+    assert not np.allclose(seen[0], seen[1])
