@@ -7,7 +7,9 @@ After `update(q, v)`:
   joint damping, which the plant applies too; without it the light wrist joints lag).
 - For each point frame (feet, tool point): `J_point[name]` (3, nv) LOCAL_WORLD_ALIGNED linear
   Jacobian (world velocity of the frame origin), `Jdot_v_point[name]` (3,) its classical
-  acceleration at zero joint acceleration (J̇ v), m/s^2.
+  acceleration at zero joint acceleration (J̇ v), m/s^2. These are views into the stacks
+  `J_points` (3 P, nv) and `Jdot_v_points` (3 P,), rows in `point_frames` order (the QP's
+  force variables follow the same order, so J_points^T maps all of them at once).
 - For the base frame: `J_base` (6, nv) (linear; angular) world aligned, `Jdot_v_base` (6,),
   `base_vel_world` (6,), `base_pos_world` (3,), `R_base` (3, 3) world <- base.
 """
@@ -32,8 +34,11 @@ class WbcConfiguration:
         self.M = np.zeros((self.nv, self.nv))
         self._lower = np.tril_indices(self.nv, -1)
         self.h = np.zeros(self.nv)
-        self.J_point = {name: np.zeros((3, self.nv)) for name in point_frames}
-        self.Jdot_v_point = {name: np.zeros(3) for name in point_frames}
+        self.point_frames = list(point_frames)
+        self.J_points = np.zeros((3 * len(point_frames), self.nv))
+        self.Jdot_v_points = np.zeros(3 * len(point_frames))
+        self.J_point = {name: self.J_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
+        self.Jdot_v_point = {name: self.Jdot_v_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
         self.pos_point_world = {name: np.zeros(3) for name in point_frames}
         self.vel_point_world = {name: np.zeros(3) for name in point_frames}
         self.J_base = np.zeros((6, self.nv))

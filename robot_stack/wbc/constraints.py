@@ -16,6 +16,12 @@ from robot_stack.wbc.qp_layout import QP_INFINITY, QpLayout
 N_BASE = 6  # floating-base rows of the dynamics (free-flyer)
 
 
+def _check_stack_order(cfg: WbcConfiguration, feet: list[str], ee_frame: str) -> None:
+    """The QP's force variables x[nv:] are (feet..., ee) in the order of cfg.J_points' rows."""
+    if cfg.point_frames != [*feet, ee_frame]:
+        raise ValueError(f"configuration point frames {cfg.point_frames} must be feet + [ee] = {[*feet, ee_frame]}")
+
+
 class FloatingBaseDynamics:
     """The 6 unactuated rows of M a + h = S^T tau + sum J_i^T f_i + J_ee^T f_ee (no tau there)."""
 
@@ -26,10 +32,9 @@ class FloatingBaseDynamics:
 
     def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
         L = self.layout
+        _check_stack_order(cfg, self.feet, self.ee_frame)
         self.A[:, L.a] = cfg.M[:N_BASE]
-        for i, name in enumerate(self.feet):
-            self.A[:, L.foot(i)] = -cfg.J_point[name][:, :N_BASE].T
-        self.A[:, L.ee_force] = -cfg.J_point[self.ee_frame][:, :N_BASE].T
+        self.A[:, L.nv:] = -cfg.J_points[:, :N_BASE].T   # all foot forces, then f_ee
         self.b[:] = -cfg.h[:N_BASE]
 
 
@@ -41,6 +46,11 @@ class StanceContacts:
         self.n_rows = 3 * len(feet)
 
     def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
+        n = 3 * len(self.feet)
+        if plan.stance.all():
+            self.A[:, self.layout.a] = cfg.J_points[:n]   # feet come first in the stack
+            self.b[:] = -cfg.Jdot_v_points[:n]
+            return
         for i, name in enumerate(self.feet):
             rows = slice(3 * i, 3 * i + 3)
             if plan.stance[i]:
@@ -97,10 +107,9 @@ class TorqueLimits:
 
     def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
         L = self.layout
+        _check_stack_order(cfg, self.feet, self.ee_frame)
         self.C[:, L.a] = cfg.M[N_BASE:]
-        for i, name in enumerate(self.feet):
-            self.C[:, L.foot(i)] = -cfg.J_point[name][:, N_BASE:].T
-        self.C[:, L.ee_force] = -cfg.J_point[self.ee_frame][:, N_BASE:].T
+        self.C[:, L.nv:] = -cfg.J_points[:, N_BASE:].T
         self.l[:] = -self.tau_max - cfg.h[N_BASE:]
         self.u[:] = self.tau_max - cfg.h[N_BASE:]
 
@@ -108,8 +117,5 @@ class TorqueLimits:
 def joint_torques(cfg: WbcConfiguration, layout: QpLayout, feet: list[str], ee_frame: str,
                   x: np.ndarray) -> np.ndarray:
     """tau (nv - 6,) N m from a QP solution x (the actuated rows of the dynamics)."""
-    tau = cfg.M[N_BASE:] @ x[layout.a] + cfg.h[N_BASE:]
-    for i, name in enumerate(feet):
-        tau -= cfg.J_point[name][:, N_BASE:].T @ x[layout.foot(i)]
-    tau -= cfg.J_point[ee_frame][:, N_BASE:].T @ x[layout.ee_force]
-    return tau
+    _check_stack_order(cfg, feet, ee_frame)
+    return cfg.M[N_BASE:] @ x[layout.a] + cfg.h[N_BASE:] - cfg.J_points[:, N_BASE:].T @ x[layout.nv:]

@@ -32,6 +32,11 @@ class QpLayout:
         return self.nv + 3 * self.n_feet + 3
 
     @property
+    def n_forces(self) -> int:
+        """Number of force variables x[nv:] (feet, then the end effector)."""
+        return 3 * self.n_feet + 3
+
+    @property
     def a(self) -> slice:
         return slice(0, self.nv)
 
