@@ -7,12 +7,22 @@ has none). tau (n_joints,) N m in the model's joint order (`joint_names`, = the 
 
 Per tick: Pinocchio terms (WbcConfiguration.update), the tasks' and constraints' rows,
 the self-collision rows, one warm-started dense proxsuite solve (cold retry on failure),
-tau from the actuated dynamics rows. Fallback (PostureHold on the last good posture)
-when: no plan ("no_plan"), a plan with non-finite or ill-shaped fields ("invalid_plan"),
-a plan older than plan.max_age ("stale_plan"), or a failed QP ("qp_failed"). Every
-fallback tick is counted in `fallback_counts[reason]`. The fallback is a joint PD toward the last
-good posture plus the arm joints' gravity torques (exact for the arm rows). `status` describes the last tick.
-Wrong shapes or non-finite values of q, v or t are caller bugs: ValueError.
+tau from the actuated dynamics rows.
+
+Fallback (PostureHold: joint PD toward the last posture the QP controlled, plus the arm
+joints' gravity torques, exact for the arm rows) when: no plan ("no_plan"), a plan with
+non-finite or ill-shaped fields or a non-unit quaternion ("invalid_plan"), a plan older
+than `plan.max_age` ("stale_plan"; a plan stamped in the future is used), or a failed QP
+("qp_failed"). Every fallback tick is counted in `fallback_counts[reason]`.
+
+Wrong shapes or non-finite values of q, v or t, or a base quaternion in q off unit norm
+by more than 1e-3 (smaller errors are normalised), are caller bugs: ValueError.
+
+Read after a step: `status` (WbcStatus of the last tick: mode, reason, detail, proxsuite
+status, iterations, cold restart, constraint violation, plan age, closest self-collision
+distance, timings), `fallback_counts`, `fallback_ticks`, `qp_solves`, `cold_restarts`,
+`tau`; of the last successful solve: `a` (nv,), `contact_forces_world` (4, 3) N,
+`ee_force_on_robot_world` (3,) N, `gripper_command` rad.
 """
 
 from __future__ import annotations
