@@ -101,3 +101,27 @@ def test_cached_hessian_equals_fresh_sum_over_tasks(make_controller, home_q):
         g = -sum(t.A.T @ (t.weight * t.b) for t in ctrl.tasks)
         assert np.allclose(ctrl.qp.H, H, rtol=1e-12, atol=1e-9)
         assert np.allclose(ctrl.qp.g, g, rtol=1e-12, atol=1e-9)
+
+
+def test_contact_force_reference_is_tracked_in_the_internal_force_directions(make_controller, home_q):
+    """Adding an internal force (zero net wrench: equal and opposite along the line FR-RR foot)
+    to the plan's foot forces moves the solution's forces by exactly that, accelerations unchanged."""
+    ctrl = make_controller("self_collision.enabled=false")
+    v = np.zeros(ctrl.model.nv)
+    plan = ctrl.hold_plan(0.0, home_q)
+    for k in range(3):                                   # let the warm start settle
+        ctrl.step(0.0, home_q, v, plan)
+    f0, a0 = ctrl.contact_forces_world.copy(), ctrl.a.copy()
+    cp = ctrl.cfg_pin
+    fr, rr = FOOT_NAMES.index("FR_foot"), FOOT_NAMES.index("RR_foot")
+    line = cp.pos_point_world["FR_foot"] - cp.pos_point_world["RR_foot"]
+    delta = 20.0 * line / np.linalg.norm(line)            # N, squeezes FR and RR apart
+    plan.contact_forces_world = plan.contact_forces_world.copy()
+    plan.contact_forces_world[fr] += delta
+    plan.contact_forces_world[rr] -= delta
+    ctrl.step(0.0, home_q, v, plan)
+    shift = ctrl.contact_forces_world - f0
+    expected = np.zeros_like(shift)
+    expected[fr], expected[rr] = delta, -delta
+    assert np.allclose(shift, expected, atol=1e-3)
+    assert np.allclose(ctrl.a, a0, atol=1e-4)
