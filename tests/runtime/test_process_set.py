@@ -74,7 +74,11 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
     data = read_recording(rrd)
     compute = data.scalars["/nodes/controller/timing/compute_ms"]
     steps = np.diff(np.sort(compute["sim_time"]))
-    assert np.median(steps) == pytest.approx(0.0025, abs=1e-6)  # ticks on the 400 Hz grid of the set clock
+    # ticks at 400 Hz on average, each on the plant's 1 ms grid (the demo's tick_grid_s): 2 or 3 ms apart
+    # (a tick skipped on a busy machine makes one step longer, still on the grid)
+    assert np.all(np.abs(steps * 1e3 - np.round(steps * 1e3)) < 1e-6)
+    assert np.median(steps) in (pytest.approx(0.002, abs=1e-6), pytest.approx(0.003, abs=1e-6))
+    assert len(steps) >= 0.9 * 3.0 * 400
     assert np.all(np.diff(compute["wall_time"]) >= 0) and compute["wall_time"][-1] > 2.5
     for path in ("/nodes/plant/inputs/cartpole/force/age_ms", "/nodes/estimator/inputs/cartpole/measurement/latency_ms",
                  "/nodes/mpc/timing/lateness_ms", "/nodes/plant/timing/deadline_miss", "/nodes/plant/scalars/theta"):
