@@ -19,6 +19,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("robot_stack.learning.train_command", "fit an error model from task-data files (TOML config)"),
     "bench": ("robot_stack.bench.command", "run a benchmark and print its figures and the machine"),
     "demo": ("robot_stack.demo_command", "run the default demo and print its report"),
+    "run": ("robot_stack.scenarios.run_command", "one closed-loop run of a robot scenario with a chosen controller"),
+    "collect": ("robot_stack.scenarios.collect_command", "collect training task data of a scenario under the nominal controller"),
     "launch": ("robot_stack.runtime.launch_command", "run a process set from a launch TOML (real time or lockstep)"),
     "inspect": ("robot_stack.runtime.inspect_command", "per-node timing of a recording against its budgets"),
 }
