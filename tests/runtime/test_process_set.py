@@ -77,7 +77,8 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
     # ticks at 400 Hz on average, each on the plant's 1 ms grid (the demo's tick_grid_s): 2 or 3 ms apart
     # (a tick skipped on a busy machine makes one step longer, still on the grid)
     assert np.all(np.abs(steps * 1e3 - np.round(steps * 1e3)) < 1e-6)
-    assert np.median(steps) in (pytest.approx(0.002, abs=1e-6), pytest.approx(0.003, abs=1e-6))
+    two_or_three = np.isclose(steps, 0.002, atol=1e-6) | np.isclose(steps, 0.003, atol=1e-6)
+    assert np.mean(two_or_three) > 0.95
     assert len(steps) >= 0.9 * 3.0 * 400
     assert np.all(np.diff(compute["wall_time"]) >= 0) and compute["wall_time"][-1] > 2.5
     for path in ("/nodes/plant/inputs/cartpole/force/age_ms", "/nodes/estimator/inputs/cartpole/measurement/latency_ms",
