@@ -17,7 +17,9 @@ from dataclasses import dataclass, field
 from types import ModuleType
 
 # scenario name -> module
-SCENARIOS: dict[str, str] = {}
+SCENARIOS: dict[str, str] = {
+    "b1_z1_load": "robot_stack.scenarios.b1_z1_load",
+}
 
 
 @dataclass

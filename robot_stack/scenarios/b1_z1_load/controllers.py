@@ -1,0 +1,115 @@
+"""The MPC's error model per controller: nominal, ground truth, and the learned ones.
+
+Every controller is (ErrorModel, K0, adapt): the model e(z; K) on the load's vertical
+acceleration (m/s^2, z = load CoM height in m), its initial coefficients and whether the
+Kalman adapter updates K online.
+
+- nominal: e = 0 (a constant feature with K = 0), no adaptation.
+- ground_truth: the task's true disturbance force divided by the load mass, exactly
+  representable (constant: ConstantFeatures; a sin(2 pi w (z - h)): TrigFeatures(w) with
+  K = [a cos(2 pi w h), -a sin(2 pi w h)] / m), no adaptation.
+- offset, singletask, multitask, nn: trained with robot_stack.learning on task data
+  collected under the nominal controller; adapted online from the prior.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from robot_stack.config import Config
+from robot_stack.learning import (ComponentModel, ConstantFeatures, ErrorModel, TaskData, TrigFeatures,
+                                  fit_multitask, fit_nn, fit_offset, fit_singletask)
+
+CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask", "nn")
+LEARNED = ("offset", "singletask", "multitask", "nn")
+INPUT_NAMES = ["load_z"]
+OUTPUT_NAMES = ["load_acc_z"]
+
+
+def check_controller(name: str) -> str:
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r} for b1_z1_load; choose one of {', '.join(CONTROLLERS)}")
+    return name
+
+
+def nominal_model() -> tuple[ErrorModel, np.ndarray]:
+    comp = ComponentModel(ConstantFeatures(1), prior_var=[1.0], noise_var=[1.0])
+    return ErrorModel([comp], input_names=INPUT_NAMES, output_names=OUTPUT_NAMES, method="nominal"), np.zeros(1)
+
+
+def ground_truth_model(task_name: str, load_mass: float) -> tuple[ErrorModel, np.ndarray]:
+    """The task's disturbance as an error model with its exact K (ValueError if not representable)."""
+    from sim_bridge.tasks import load_task
+
+    tables = load_task(task_name).disturbance_tables()
+    if len(tables) != 1:
+        raise ValueError(f"ground_truth: task {task_name!r} has {len(tables)} disturbances; one is supported")
+    d = tables[0]
+    kind = d.string("type")
+    if kind == "load_force_constant":
+        comp = ComponentModel(ConstantFeatures(1), prior_var=[1.0], noise_var=[1.0])
+        k = np.array([d.number("value") / load_mass])
+    elif kind == "load_force_sine":
+        w, a, h = d.number("frequency"), d.number("amplitude"), d.number("height_offset", 0.0)
+        comp = ComponentModel(TrigFeatures(np.array([[w]])), prior_var=[1.0, 1.0], noise_var=[1.0])
+        k = np.array([a * math.cos(2 * math.pi * w * h), -a * math.sin(2 * math.pi * w * h)]) / load_mass
+    else:
+        raise ValueError(f"ground_truth: disturbance type {kind!r} of task {task_name!r} is not representable "
+                         "by this scenario's error models (supported: load_force_constant, load_force_sine)")
+    model = ErrorModel([comp], input_names=INPUT_NAMES, output_names=OUTPUT_NAMES, method="ground_truth")
+    return model, k
+
+
+def load_task_data(tasks_dir: Path, names: list[str]) -> list[TaskData]:
+    return [TaskData.load(tasks_dir / f"{n}.npz") for n in names]
+
+
+def trained_model(name: str, cfg: Config, root: Path, collect: Callable[[list[str]], list[str]],
+                  say: Callable[[str], None], seed: int = 0) -> ErrorModel:
+    """The cached artifact models_dir/<name>.json, or collect missing task data, train and cache it."""
+    models_dir = root / cfg.string("models_dir")
+    path = models_dir / f"{name}.json"
+    if path.exists():
+        return ErrorModel.load(path)
+    tasks_dir = root / cfg.string("tasks_dir")
+    names = [str(n) for n in cfg.get("training_tasks", type=list)]
+    missing = [n for n in names if not (tasks_dir / f"{n}.npz").exists()]
+    if missing:
+        say(f"{name}: no task data for {missing}; collecting under the nominal controller")
+        collect(missing)
+    tasks = load_task_data(tasks_dir, names)
+    tr = cfg.table("training")
+    say(f"{name}: training on {names}")
+    if name == "multitask":
+        model = fit_multitask(tasks, tr.integer("n_frequencies", min=1), seed=seed, progress=say)
+    elif name == "singletask":
+        which = tr.string("singletask_task")
+        model = fit_singletask(tasks[names.index(which)], tr.integer("n_frequencies", min=1), seed=seed, progress=say)
+    elif name == "offset":
+        model = fit_offset(tasks, seed=seed, progress=say)
+    elif name == "nn":
+        model = fit_nn(tasks, n_features=tr.integer("nn_features", min=1), seed=seed, progress=say,
+                       n_iter=tr.integer("nn_iter", min=1))
+    else:
+        raise ValueError(f"controller {name!r} is not a learned one ({', '.join(LEARNED)})")
+    os.makedirs(models_dir, exist_ok=True)
+    model.save(path)
+    say(f"{name}: saved {path}")
+    return model
+
+
+def controller_model(name: str, cfg: Config, task: str, root: Path, collect, say,
+                     seed: int = 0) -> tuple[ErrorModel, np.ndarray, bool]:
+    """(model, K0, adapt) for controller `name` on `task`."""
+    check_controller(name)
+    if name == "nominal":
+        return (*nominal_model(), False)
+    if name == "ground_truth":
+        return (*ground_truth_model(task, cfg.table("model").positive("load_mass_kg")), False)
+    model = trained_model(name, cfg, root, collect, say, seed)
+    return model, model.stacked_prior_mean(), True
