@@ -62,8 +62,9 @@ def test_collect_writes_loadable_task_data(tmp_path):
     data = TaskData.load(files[0])
     assert data.name == "load_constant"
     assert data.input_names == ["load_z"] and data.output_names == ["load_acc_z"]
-    assert data.n_samples == 71                      # 70 Hz over 1 s, both ends
-    assert np.all(np.isfinite(data.y)) and data.z.shape == (71, 1)
+    # 70 Hz over 1 s, without the filter's settling time (0.1 s)
+    assert data.n_samples == 64 and data.t.min() >= 0.1
+    assert np.all(np.isfinite(data.y)) and data.z.shape == (64, 1)
     assert 0.6 < float(np.median(data.z)) < 1.0      # load heights (m)
 
 

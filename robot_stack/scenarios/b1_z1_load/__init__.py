@@ -101,7 +101,8 @@ def _collect_tasks(cfg, tasks: list[str], out_dir: Path, seed: int, say) -> list
         say(f"collect: {name} under the nominal MPC")
         model, k0 = nominal_model()
         r = run_loop(cfg, name, model, k0, False, cfg.positive("duration_s"), seed=seed, progress=say)
-        data = TaskData(z=r.z, y=r.y, name=name, t=r.t, input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
+        keep = r.t >= cfg.table("closed_loop").number("settle_s", min=0.0)
+        data = TaskData(z=r.z[keep], y=r.y[keep], name=name, t=r.t[keep], input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
                         meta={"scenario": "b1_z1_load", "controller": "nominal", "seed": seed})
         path = out_dir / f"{name}.npz"
         data.save(path)

@@ -158,6 +158,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     x_ref_base[15:18] = 0.0
     base_z0 = q[2]
     horizon_t = np.arange(n_stages) * mpc.dt
+    settle_s = cl.number("settle_s", min=0.0)
 
     mpc_period, wbc_period = 1.0 / cl.positive("mpc_rate_hz"), 1.0 / cl.positive("wbc_rate_hz")
     n_steps = int(round(duration_s / dt))
@@ -187,7 +188,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                 np.array([0.0, 0.0, m_load * g])
             x_load = np.concatenate([load_pos, load_vel])
             sample = meas.measure(t, [a_hat], x_load, f_now)
-            if adapt:
+            if adapt and t >= settle_s:
                 adapter.update(sample.z, sample.y)
                 k = adapter.stacked_mean()
             ref = np.tile(x_ref_base, (n_stages, 1))
