@@ -87,3 +87,21 @@ def test_run_writes_plots_and_summary(tmp_path):
         assert key in s
     assert s["k_final"] == pytest.approx([3.0, 0.0])
     assert all((tmp_path / f).exists() for f in ("load_height.png", "k.png", "error.png"))
+
+
+def test_estimated_robot_state_keeps_the_robot_up():
+    cfg = scenario_config(STEP + ['closed_loop.state_source="estimator"'])
+    model, k0 = nominal_model()
+    s = summarise(cfg, run_loop(cfg, "load_sin_w2", model, k0, False, 1.0))
+    assert not s["fell"] and s["base_height_error_max"] < 0.02
+    assert s["mpc_failures"] == 0 and s["wbc_fallback_ticks"] == 0
+
+
+def test_kalman_adaptation_moves_an_offset_toward_the_constant_disturbance():
+    """load_constant pushes the 1 kg load with -1.6 N: an adapted offset K starts at 0 and goes negative."""
+    cfg = scenario_config(STEP)
+    model, k0 = nominal_model()   # one constant feature, prior N(0, 1)
+    r = run_loop(cfg, "load_constant", model, k0, True, 3.0)
+    assert r.k[0, 0] == 0.0
+    assert -2.5 < r.k[-1, 0] < -0.5
+    assert np.allclose(r.true_disturbance, -1.6)
