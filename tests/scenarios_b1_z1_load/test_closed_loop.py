@@ -103,5 +103,17 @@ def test_kalman_adaptation_moves_an_offset_toward_the_constant_disturbance():
     model, k0 = nominal_model()   # one constant feature, prior N(0, 1)
     r = run_loop(cfg, "load_constant", model, k0, True, 3.0)
     assert r.k[0, 0] == 0.0
-    assert -2.5 < r.k[-1, 0] < -0.5
+    assert -2.1 < r.k[-1, 0] < -1.2
     assert np.allclose(r.true_disturbance, -1.6)
+
+
+def test_lateral_set_point_change():
+    cfg = scenario_config(["closed_loop.height_reference=[[0.0, 0.0]]",
+                           "closed_loop.lateral_reference=[[0.0, 0.0], [0.2, 0.08]]"])
+    model, k0 = ground_truth_model("load_sin_w2", 1.0)
+    r = run_loop(cfg, "load_sin_w2", model, k0, False, 1.5)
+    s = summarise(cfg, r)
+    assert not s["fell"]
+    dy = r.load_pos[-1, 1] - r.load_pos[0, 1]
+    assert dy == pytest.approx(0.08, abs=0.03)
+    assert abs(r.load_pos[-1, 2] - r.load_ref[-1, 2]) < 0.02   # height held meanwhile

@@ -43,9 +43,12 @@ def rigid_body(model: pin.Model, q: np.ndarray) -> tuple[mm.RigidBody, np.ndarra
     return mm.RigidBody(float(data.Ig.mass), np.array(data.Ig.inertia)), com - q[0:3]
 
 
-def height_reference(cfg: Config, t: np.ndarray) -> np.ndarray:
-    """Piecewise-constant load-height change dz(t) (m) of [closed_loop].height_reference."""
-    rows = cfg.table("closed_loop").get("height_reference", type=list)
+def height_reference(cfg: Config, t: np.ndarray, key: str = "height_reference") -> np.ndarray:
+    """Piecewise-constant load offset (m) from its initial position, [closed_loop].<key> rows
+    [start time s, offset m]: height_reference (world z) or lateral_reference (world y)."""
+    rows = cfg.table("closed_loop").get(key, type=list)
+    if not rows or any(not isinstance(r, list) or len(r) != 2 for r in rows):
+        raise ValueError(f"closed_loop.{key} must be a non-empty list of [start time s, offset m] rows")
     starts = np.array([float(r[0]) for r in rows])
     dz = np.array([float(r[1]) for r in rows])
     idx = np.searchsorted(starts, np.asarray(t, float), side="right") - 1
@@ -192,6 +195,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                 adapter.update(sample.z, sample.y)
                 k = adapter.stacked_mean()
             ref = np.tile(x_ref_base, (n_stages, 1))
+            ref[:, 13] = load_pos0[1] + height_reference(cfg, t + horizon_t, "lateral_reference")
             ref[:, 14] = load_pos0[2] + height_reference(cfg, t + horizon_t)
             plan = mpc.step(t, x0, feet, com_off, ref, k)
             plan_t = t
