@@ -115,5 +115,5 @@ def test_lateral_set_point_change():
     s = summarise(cfg, r)
     assert not s["fell"]
     dy = r.load_pos[-1, 1] - r.load_pos[0, 1]
-    assert dy == pytest.approx(0.08, abs=0.03)
+    assert dy == pytest.approx(0.08, abs=0.01)
     assert abs(r.load_pos[-1, 2] - r.load_ref[-1, 2]) < 0.02   # height held meanwhile
