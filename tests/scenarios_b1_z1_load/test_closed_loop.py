@@ -47,6 +47,8 @@ def test_bad_controller_and_mode_are_clear_errors():
         run(RunOptions(controller="mpc"))
     with pytest.raises(ValueError, match="lockstep"):
         run(RunOptions(controller="nominal", mode="warp"))
+    with pytest.raises(ValueError, match="--record"):
+        run(RunOptions(controller="nominal", record="x.rrd"))
 
 
 def test_registered_in_scenarios():

@@ -126,6 +126,8 @@ def run(options: RunOptions) -> dict:
     check_controller(options.controller)
     if options.mode not in MODES:
         raise ValueError(f"b1_z1_load runs in mode {', '.join(MODES)} only (got {options.mode!r})")
+    if options.record:
+        raise ValueError("b1_z1_load: --record is not supported yet (the lockstep loop writes PNG plots)")
     from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop, scenario_config
     from robot_stack.scenarios.b1_z1_load.controllers import controller_model
 

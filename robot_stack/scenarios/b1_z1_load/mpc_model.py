@@ -1,9 +1,11 @@
 """The MPC of B1 + Z1 carrying a load: a single rigid body of the robot plus a point-mass load.
 
-Why a reduction. FIELD-NOTES measure the full centroidal model of B1 + Z1 (32 states,
-33 inputs) at about 6 ms median and 11+ ms p99 per RTI step with the HPIPM of the casadi
-wheel (generic BLASFEO): too close to the 14 ms budget of a 70 Hz loop shared with the
-plant, the estimator and the 400 Hz whole-body QP on two cores. The task is standing
+Why a reduction. A quadruped-manipulator-sized OCP (full centroidal dynamics with the
+joint kinematics: 32 states, 33 inputs) takes 6-10 ms median and 11-19 ms p99 per RTI
+step at N = 20 with the HPIPM of the casadi wheel (generic BLASFEO; FIELD-NOTES, "MPC"):
+over or at the 14 ms budget of a 70 Hz loop that shares two cores with the plant, the
+estimator and the 400 Hz whole-body QP. QP cost grows with the cube of the state size,
+and OCS2's legged default is likewise a single rigid body. The task is standing
 manipulation (four feet in contact, small base motion), so the model keeps what the plan
 needs and leaves the joint kinematics to the whole-body QP (robot_stack.wbc), which
 tracks the plan's base pose, foot forces, end-effector position and force:
