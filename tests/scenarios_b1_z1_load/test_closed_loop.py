@@ -59,7 +59,7 @@ def test_registered_in_scenarios():
 
 def test_collect_writes_loadable_task_data(tmp_path):
     files = collect(CollectOptions(out_dir=str(tmp_path), tasks=["load_constant"], quiet=True,
-                                   overrides=["duration_s=1.0"]))
+                                   overrides=["collect.duration_s=1.0"]))
     assert files == [str(tmp_path / "load_constant.npz")]
     data = TaskData.load(files[0])
     assert data.name == "load_constant"

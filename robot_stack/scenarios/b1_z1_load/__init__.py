@@ -11,6 +11,7 @@ Numbers: configs/scenarios/b1_z1_load.toml.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -96,11 +97,15 @@ def _collect_tasks(cfg, tasks: list[str], out_dir: Path, seed: int, say) -> list
     from robot_stack.scenarios.b1_z1_load.controllers import INPUT_NAMES, OUTPUT_NAMES, nominal_model
 
     os.makedirs(out_dir, exist_ok=True)
+    c = cfg.table("collect")
+    sweep = json.dumps(c.get("height_reference", type=list))
+    duration = c.positive("duration_s")
+    cfg = cfg.with_overrides([f"closed_loop.height_reference={sweep}"])
     files = []
     for name in tasks:
         say(f"collect: {name} under the nominal MPC")
         model, k0 = nominal_model()
-        r = run_loop(cfg, name, model, k0, False, cfg.positive("duration_s"), seed=seed, progress=say)
+        r = run_loop(cfg, name, model, k0, False, duration, seed=seed, progress=say)
         keep = r.t >= cfg.table("closed_loop").number("settle_s", min=0.0)
         data = TaskData(z=r.z[keep], y=r.y[keep], name=name, t=r.t[keep], input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
                         meta={"scenario": "b1_z1_load", "controller": "nominal", "seed": seed})
