@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from robot_stack.scenarios.b1_z1_load import _collect_tasks, summarise  # noqa: E402
+from robot_stack.scenarios.b1_z1_load import collect_tasks, summarise  # noqa: E402
 from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop, scenario_config  # noqa: E402
 from robot_stack.scenarios.b1_z1_load.controllers import controller_model  # noqa: E402
 
@@ -45,7 +45,7 @@ def main() -> int:
     duration = args.duration or cfg.positive("duration_s")
     root = Path.cwd()
     say = lambda s: print(s, flush=True)  # noqa: E731
-    collect = lambda names: _collect_tasks(cfg, names, root / cfg.string("tasks_dir"), 0, say)  # noqa: E731
+    collect = lambda names: collect_tasks(cfg, names, root / cfg.string("tasks_dir"), 0, say)  # noqa: E731
     runs = []
     t0 = time.perf_counter()
     for key in args.tasks:

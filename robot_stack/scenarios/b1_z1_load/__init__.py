@@ -23,7 +23,7 @@ from robot_stack.scenarios.b1_z1_load.controllers import CONTROLLERS, check_cont
 DEFAULT_TASK = "load_sin_w2"
 MODES = ("lockstep",)
 
-__all__ = ["CONTROLLERS", "DEFAULT_TASK", "collect", "run", "summarise"]
+__all__ = ["CONTROLLERS", "DEFAULT_TASK", "collect", "collect_tasks", "run", "summarise"]
 
 
 def _say(quiet: bool):
@@ -91,7 +91,8 @@ def save_plots(result, folder: str, title: str) -> list[str]:
     return files
 
 
-def _collect_tasks(cfg, tasks: list[str], out_dir: Path, seed: int, say) -> list[str]:
+def collect_tasks(cfg, tasks: list[str], out_dir: Path, seed: int, say) -> list[str]:
+    """Run `tasks` under the nominal MPC on the [collect] sweep; write <out_dir>/<task>.npz each."""
     from robot_stack.learning import TaskData
     from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop
     from robot_stack.scenarios.b1_z1_load.controllers import INPUT_NAMES, OUTPUT_NAMES, nominal_model
@@ -123,7 +124,7 @@ def collect(options: CollectOptions) -> list[str]:
     cfg = scenario_config(options.overrides)
     out_dir = Path(options.out_dir) if options.out_dir else Path.cwd() / cfg.string("tasks_dir")
     tasks = options.tasks or [str(n) for n in cfg.get("training_tasks", type=list)]
-    return _collect_tasks(cfg, tasks, out_dir, options.seed, _say(options.quiet))
+    return collect_tasks(cfg, tasks, out_dir, options.seed, _say(options.quiet))
 
 
 def run(options: RunOptions) -> dict:
@@ -143,7 +144,7 @@ def run(options: RunOptions) -> dict:
     duration = options.duration_s if options.duration_s is not None else cfg.positive("duration_s")
     tasks_dir = root / cfg.string("tasks_dir")
     model, k0, adapt = controller_model(
-        options.controller, cfg, task, root, lambda names: _collect_tasks(cfg, names, tasks_dir, 0, say), say)
+        options.controller, cfg, task, root, lambda names: collect_tasks(cfg, names, tasks_dir, 0, say), say)
     say(f"b1_z1_load: controller {options.controller}, task {task}, {duration:.1f} s")
     result = run_loop(cfg, task, model, k0, adapt, duration, seed=options.seed, progress=say)
     summary = {"scenario": "b1_z1_load", "controller": options.controller, "task": task, "seed": options.seed,

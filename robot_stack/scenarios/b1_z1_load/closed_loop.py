@@ -87,8 +87,9 @@ class LoadMpc:
         self.error_model = error_model
         self.dt = self.ocp.T / self.ocp.N
 
-    def step(self, t: float, x0: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
+    def step(self, x0: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
              x_ref_stages: np.ndarray, k: np.ndarray):
+        """One RTI step from x0 with feet (12,), com_offset (3,), x_ref (N+1, 18), K; the Plan."""
         s = self.solver
         s.set_parameter("feet", feet)
         s.set_parameter("com_offset", com_offset)
@@ -197,7 +198,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             ref = np.tile(x_ref_base, (n_stages, 1))
             ref[:, 13] = load_pos0[1] + height_reference(cfg, t + horizon_t, "lateral_reference")
             ref[:, 14] = load_pos0[2] + height_reference(cfg, t + horizon_t)
-            plan = mpc.step(t, x0, feet, com_off, ref, k)
+            plan = mpc.step(x0, feet, com_off, ref, k)
             plan_t = t
             statuses.append(plan.status)
             log["t"].append(t)
