@@ -1,0 +1,230 @@
+"""The ballbot closed loop in lockstep (plain Python, simulated time).
+
+    plant (1 kHz) --ground-truth (q, v)--> MPC (RTI, 70 Hz) --plan--> feedback node (400 Hz) --tau--> plant
+
+The MPC sees the plant's ground-truth state in the Pinocchio convention (`q_pin`,
+`v_pin` from `BallbotMap`). Every MPC tick an acceleration-error sample is taken (see
+`ErrorSampler`); an adaptive controller feeds it to its `KalmanAdapter` and sets K.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from robot_stack.config import Config
+from robot_stack.learning.error_model import ErrorModel
+from robot_stack.learning.kalman_adapter import KalmanAdapter
+from robot_stack.models.ballbot_description import BallbotParameters
+from robot_stack.models.robots import ballbot_input_map
+from robot_stack.mpc import RTISolver, SolverOptions
+from robot_stack.scenarios.ballbot.feedback_node import FeedbackNode, lqr_gain
+from robot_stack.scenarios.ballbot.ocp import (ERROR_INPUTS, STATE_NAMES, acceleration_function,
+                                              ballbot_ocp)
+from robot_stack.scenarios.ballbot.trajectories import TargetTrajectory
+
+Z_INDEX = np.array([STATE_NAMES.index(n) for n in ERROR_INPUTS])
+
+
+def tilt_deg(q: np.ndarray) -> float:
+    """Angle between the base's z axis and the world's vertical [deg] (ZYX pitch q[3], roll q[4])."""
+    c = math.cos(q[3]) * math.cos(q[4])
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+class NominalDynamics:
+    """qdd = M^-1 (B(q) u - nle) of a Pinocchio ballbot, in numpy (Pinocchio's aba)."""
+
+    def __init__(self, model: pin.Model, radius: float) -> None:
+        self.model, self.data, self.radius = model, model.createData(), radius
+
+    def __call__(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        B = ballbot_input_map(self.model, self.data, q, self.radius)
+        return pin.aba(self.model, self.data, q, v, B @ u).copy()
+
+
+class ErrorSampler:
+    """Acceleration-error samples y = qdd_measured - qdd_nominal from the plant's ground truth.
+
+    Each plant step records v and the nominal acceleration at (q, v, tau_applied);
+    `sample()` returns z (13,) of the latest state and y (8,) = (v_now - v_then) / (n dt)
+    minus the mean nominal acceleration over the same n steps (both are means over the
+    window, so the held-input discretisation cancels).
+    """
+
+    def __init__(self, nominal: NominalDynamics, window: int, dt: float) -> None:
+        if window < 1:
+            raise ValueError(f"window must be >= 1 plant steps, got {window}")
+        self.nominal, self.window, self.dt = nominal, int(window), float(dt)
+        self._v: list[np.ndarray] = []
+        self._a: list[np.ndarray] = []
+        self._x: np.ndarray | None = None
+
+    def record(self, q: np.ndarray, v: np.ndarray, tau_applied: np.ndarray) -> None:
+        """Call once per plant step with the state at its start and the torque held over it."""
+        self._v.append(v.copy())
+        self._a.append(self.nominal(q, v, tau_applied))
+        self._x = np.concatenate([q, v])
+        if len(self._v) > self.window + 1:
+            del self._v[0], self._a[0]
+
+    def sample(self, v_now: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(z, y) over the last window steps ending at v_now, or None before enough steps."""
+        if len(self._v) < self.window:
+            return None
+        v_then = self._v[-self.window]
+        a_nom = np.mean(self._a[-self.window:], axis=0)
+        y = (v_now - v_then) / (self.window * self.dt) - a_nom
+        return self._x[Z_INDEX].copy(), y
+
+
+@dataclass
+class MpcController:
+    """One controller of the scenario: the RTI solver, its model and an optional adapter."""
+
+    name: str
+    solver: RTISolver
+    error_model: ErrorModel | None = None
+    adapter: KalmanAdapter | None = None
+    info: dict = field(default_factory=dict)
+
+    def set_targets(self, t: float, trajectory: TargetTrajectory) -> None:
+        """Preview the end-effector targets over the horizon starting at t [s]."""
+        times = t + np.arange(self.solver.N + 1) * self.solver.ocp.dt
+        self.solver.set_parameter("ee_target", trajectory.at(times))
+
+    def adapt(self, z: np.ndarray, y: np.ndarray) -> None:
+        """One Kalman update with an error sample, then K into the solver."""
+        if self.adapter is None:
+            return
+        self.adapter.update(z[None, :], y[None, :])
+        self.solver.set_parameter("K", self.adapter.stacked_mean())
+
+
+def build_controller(cfg: Config, name: str, model: pin.Model, radius: float,
+                     error_model: ErrorModel | None = None, name_suffix: str = "") -> MpcController:
+    """An MPC on `model` (with `error_model` and a KalmanAdapter tuned by [learning] if given)."""
+    ocp = ballbot_ocp(cfg, model, radius, error_model, name_suffix)
+    solver = RTISolver(ocp, SolverOptions.from_config(cfg.table("solver")))
+    adapter = None
+    if error_model is not None:
+        lrn = cfg.table("learning")
+        adapter = KalmanAdapter(error_model, sigma_q=lrn.number("sigma_q", min=0.0),
+                                sigma_r=lrn.positive("sigma_r"))
+        solver.set_parameter("K", adapter.stacked_mean())
+    return MpcController(name, solver, error_model, adapter, {"n_compilations": solver.n_compilations})
+
+
+def feedback_node(cfg: Config, model: pin.Model, radius: float, dt_plan: float) -> FeedbackNode:
+    """The 400 Hz node with its LQR gain from `model` linearised at the config's home state."""
+    fb, cl = cfg.table("feedback"), cfg.table("closed_loop")
+    rate = cl.positive("controller_rate_hz")
+    q0 = np.array(cl.vector("q0", length=8))
+    q0[3:5] = 0.0
+    x_eq = np.concatenate([q0, np.zeros(8)])
+    Q = np.diag(fb.vector("lqr_q", length=16))
+    R = np.diag(fb.vector("lqr_r", length=6))
+    K = lqr_gain(acceleration_function(model, radius), x_eq, np.zeros(6), Q, R, 1.0 / rate)
+    params = BallbotParameters.from_config()
+    u_max = np.concatenate([np.full(3, params.motor_torque_limit), model.effortLimit[5:8]])
+    return FeedbackNode(K * fb.positive("gain_scale"), dt_plan, u_max)
+
+
+def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: TargetTrajectory,
+                 duration_s: float, nominal_model: pin.Model, radius: float,
+                 ee_position, progress=None) -> dict:
+    """Run the closed loop for `duration_s` simulated seconds; returns logs (numpy arrays).
+
+    `ee_position(q) -> (3,)` evaluates the end effector on the plant's true geometry;
+    `nominal_model` gives the error samples' nominal dynamics and the feedback gain.
+    Logs at the MPC rate: t, x, target, ee, tilt_deg, rti_ms, status, z, y; at the
+    plant rate: t_plant, q_plant, u_plant.
+    """
+    cl = cfg.table("closed_loop")
+    plant_dt = 1.0 / cl.positive("plant_rate_hz")
+    mpc_every = int(round(cl.positive("plant_rate_hz") / cl.positive("mpc_rate_hz")))
+    ctrl_every = int(round(cl.positive("plant_rate_hz") / cl.positive("controller_rate_hz")))
+    fall_deg = cl.positive("fall_tilt_deg")
+    lrn = cfg.table("learning")
+    sampler = ErrorSampler(NominalDynamics(nominal_model, radius), lrn.integer("accel_smoothing", min=1), plant_dt)
+    node = feedback_node(cfg, nominal_model, radius, controller.solver.ocp.dt)
+    q0 = np.array(cl.vector("q0", length=8))
+    plant.reset(q=q0)
+    out = plant.step(0.0)
+    steps = int(round(duration_s / plant_dt))
+    log = {k: [] for k in ("t", "x", "target", "ee", "tilt_deg", "rti_ms", "status", "z", "y", "u_mpc")}
+    t_plant, q_plant, u_plant = [], [], []
+    tau = np.zeros(6)
+    fell = False
+    for i in range(steps):
+        t = i * plant_dt
+        gt = out["ground_truth"]
+        q, v = gt["q_pin"], gt["v_pin"]
+        x = np.concatenate([q, v])
+        if i > 0:
+            sampler.record(q_prev, v_prev, gt["tau_applied"])
+        if i % mpc_every == 0:
+            sample = sampler.sample(v)
+            if sample is not None:
+                controller.adapt(*sample)
+                log["z"].append(sample[0])
+                log["y"].append(sample[1])
+            controller.set_targets(t, trajectory)
+            plan = controller.solver.step(x)
+            node.set_plan(t, plan)
+            target = trajectory.at(t)
+            log["t"].append(t)
+            log["x"].append(x)
+            log["target"].append(target)
+            log["ee"].append(ee_position(q))
+            log["tilt_deg"].append(tilt_deg(q))
+            log["rti_ms"].append(plan.total_ms)
+            log["status"].append(plan.status)
+            log["u_mpc"].append(plan.u0)
+            if progress is not None and len(log["t"]) % 70 == 0:
+                progress(f"t = {t:5.2f} s  ee error {np.linalg.norm(log['ee'][-1] - target):.3f} m  "
+                         f"tilt {log['tilt_deg'][-1]:.2f} deg  rti {plan.total_ms:.1f} ms")
+            if log["tilt_deg"][-1] > fall_deg:
+                fell = True
+                break
+        if i % ctrl_every == 0:
+            tau = node.step(t, x)
+        t_plant.append(t)
+        q_plant.append(q)
+        u_plant.append(tau)
+        q_prev, v_prev = q, v
+        out = plant.step(t + plant_dt, {"tau": tau})
+    res = {k: np.array(v) for k, v in log.items() if k != "status"}
+    res["status"] = log["status"]
+    res.update(t_plant=np.array(t_plant), q_plant=np.array(q_plant), u_plant=np.array(u_plant), fell=fell)
+    return res
+
+
+def summarize(cfg: Config, logs: dict) -> dict:
+    """The run summary: tracking_rmse, final_error, final_ee_error [m], closed_loop_cost, fell,
+    max_tilt_deg, RTI step median / p99 [ms], failed QPs."""
+    c = cfg.table("cost")
+    ee_err = logs["ee"] - logs["target"]
+    dist = np.linalg.norm(ee_err, axis=1)
+    dt = 1.0 / cfg.table("closed_loop").positive("mpc_rate_hz")
+    w_ee = np.array(c.vector("ee_position", length=3))
+    w_tilt = np.array(c.vector("tilt", length=2))
+    w_u = np.array(c.vector("effort", length=6))
+    cost = dt * 0.5 * (np.sum(ee_err**2 * w_ee) + np.sum(logs["x"][:, 3:5] ** 2 * w_tilt)
+                       + np.sum(logs["u_mpc"] ** 2 * w_u))
+    rti = logs["rti_ms"][1:] if len(logs["rti_ms"]) > 1 else logs["rti_ms"]
+    return {
+        "tracking_rmse": float(np.sqrt(np.mean(dist**2))),
+        "final_error": float(dist[-1]),
+        "final_ee_error": float(dist[-1]),
+        "closed_loop_cost": float(cost),
+        "fell": bool(logs["fell"]),
+        "max_tilt_deg": float(np.max(logs["tilt_deg"])),
+        "duration_s": float(logs["t"][-1]),
+        "rti_ms_median": float(np.median(rti)),
+        "rti_ms_p99": float(np.percentile(rti, 99)),
+        "qp_failures": int(sum(s != "ok" for s in logs["status"])),
+    }
