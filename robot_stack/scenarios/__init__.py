@@ -17,7 +17,9 @@ from dataclasses import dataclass, field
 from types import ModuleType
 
 # scenario name -> module
-SCENARIOS: dict[str, str] = {}
+SCENARIOS: dict[str, str] = {
+    "ballbot": "robot_stack.scenarios.ballbot",
+}
 
 
 @dataclass

@@ -1,0 +1,132 @@
+"""The ballbot scenario's run and collect (the scenario-module protocol's implementation).
+
+Controllers: nominal (the config's model), ground_truth (the plant task's perturbation
+applied to the controller's model), offset / singletask / multitask (nominal model plus
+a learned error model, adapted online by a KalmanAdapter every MPC tick; trained on
+demand from the collected task data and cached under out/models/).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from robot_stack.config import Config, ConfigError, repo_configs_dir
+from robot_stack.learning.task_data import TaskData
+from robot_stack.models.ballbot_description import BallbotParameters
+from robot_stack.models.robots import robot
+from robot_stack.scenarios.ballbot.closed_loop import build_controller, run_lockstep, summarize
+from robot_stack.scenarios.ballbot.ocp import EE_FRAME, ERROR_INPUTS, ERROR_OUTPUTS
+from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
+
+CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask")
+LEARNED = ("offset", "singletask", "multitask")
+CONFIG_PATH = repo_configs_dir() / "scenarios" / "ballbot.toml"
+
+
+def scenario_config(overrides: list[str] | None = None) -> Config:
+    """configs/scenarios/ballbot.toml with `--set KEY=VALUE` overrides."""
+    cfg = Config.load(CONFIG_PATH)
+    return cfg.with_overrides(list(overrides)) if overrides else cfg
+
+
+def default_task(cfg: Config | None = None) -> str:
+    return (cfg or scenario_config()).string("default_task")
+
+
+def _ee_function(model: pin.Model):
+    data, fid = model.createData(), model.getFrameId(EE_FRAME)
+
+    def ee(q: np.ndarray) -> np.ndarray:
+        pin.framesForwardKinematics(model, data, q)
+        return data.oMf[fid].translation.copy()
+    return ee
+
+
+def make_controller(cfg: Config, name: str, task_name: str, out_dir: Path, seed: int = 0, progress=None):
+    """The controller `name` for a run on plant task `task_name` (training a model if needed)."""
+    from sim_bridge.tasks import load_task
+
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r} for scenario 'ballbot'; expected one of {list(CONTROLLERS)}")
+    radius = BallbotParameters.from_config().ball_radius
+    nominal = robot("ballbot")
+    if name == "nominal":
+        return build_controller(cfg, name, nominal, radius), nominal
+    if name == "ground_truth":
+        perturbation = load_task(task_name).robot_perturbation()
+        truth = robot("ballbot", perturbation=perturbation)
+        suffix = "_gt" if perturbation is not None else ""
+        return build_controller(cfg, name, truth, radius, name_suffix=suffix), nominal
+    from robot_stack.scenarios.ballbot.training import trained_model
+
+    model = trained_model(cfg, name, out_dir, seed=seed, progress=progress)
+    return build_controller(cfg, name, nominal, radius, error_model=model, name_suffix=f"_{name}"), nominal
+
+
+def run(options) -> dict:
+    """One closed-loop run (lockstep) on the test trajectory; returns the JSON summary."""
+    from sim_bridge.plant import Plant
+
+    if options.mode != "lockstep":
+        raise ValueError(f"mode {options.mode!r} is not available for 'ballbot' yet; use 'lockstep'")
+    cfg = scenario_config(options.overrides)
+    if options.controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {options.controller!r} for scenario 'ballbot'; "
+                         f"expected one of {list(CONTROLLERS)}")
+    task_name = options.task or default_task(cfg)
+    say = None if options.quiet else print
+    controller, nominal = make_controller(cfg, options.controller, task_name, Path("out"), options.seed, say)
+    traj_name = cfg.table("closed_loop").string("trajectory", trajectory_names(cfg)[1])
+    trajectory = load_trajectory(cfg, traj_name)
+    duration = options.duration_s or cfg.table("closed_loop").positive("duration_s")
+    plant = Plant(task_name, seed=options.seed)
+    radius = BallbotParameters.from_config().ball_radius
+    logs = run_lockstep(cfg, controller, plant, trajectory, duration, nominal, radius, _ee_function(nominal), say)
+    summary = {"scenario": "ballbot", "controller": options.controller, "task": task_name,
+               "trajectory": traj_name, "seed": options.seed, **summarize(cfg, logs)}
+    if options.plots:
+        from robot_stack.scenarios.ballbot.plots import plot_run
+
+        summary["plots"] = plot_run(logs, Path(options.plots), f"ballbot_{options.controller}")
+    return summary
+
+
+def collect_task(cfg: Config, trajectory_name: str, task_name: str, seed: int = 0, progress=None) -> TaskData:
+    """Run the nominal MPC on `task_name` along one trajectory; the acceleration errors as TaskData."""
+    from sim_bridge.plant import Plant
+
+    controller, nominal = make_controller(cfg, "nominal", task_name, Path("out"))
+    radius = BallbotParameters.from_config().ball_radius
+    duration = cfg.table("trajectories").positive("duration_s")
+    plant = Plant(task_name, seed=seed)
+    logs = run_lockstep(cfg, controller, plant, load_trajectory(cfg, trajectory_name), duration, nominal, radius,
+                        _ee_function(nominal), progress)
+    if logs["fell"]:
+        raise RuntimeError(f"the nominal MPC fell on trajectory {trajectory_name!r}: no data collected")
+    n = len(logs["z"])
+    return TaskData(z=logs["z"], y=logs["y"], name=trajectory_name, t=logs["t"][len(logs["t"]) - n:],
+                    input_names=ERROR_INPUTS, output_names=ERROR_OUTPUTS,
+                    meta={"task": task_name, "seed": seed})
+
+
+def collect(options) -> list[str]:
+    """Write one TaskData file per training trajectory (default out/tasks/ballbot/<name>.npz)."""
+    cfg = scenario_config(options.overrides)
+    training, test = trajectory_names(cfg)
+    names = options.tasks or training
+    unknown = [n for n in names if n not in training + [test]]
+    if unknown:
+        raise ValueError(f"unknown ballbot trajectories {unknown}; known: {training + [test]}")
+    out = Path(options.out_dir or Path("out") / "tasks" / "ballbot")
+    out.mkdir(parents=True, exist_ok=True)
+    task_name = default_task(cfg)
+    files = []
+    for name in names:
+        data = collect_task(cfg, name, task_name, options.seed, None if options.quiet else print)
+        path = out / f"{name}.npz"
+        data.save(path)
+        files.append(str(path))
+    return files

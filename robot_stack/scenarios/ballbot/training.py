@@ -1,0 +1,61 @@
+"""Learned error models of the ballbot scenario, trained on demand and cached.
+
+`trained_model(cfg, kind, out_dir)` returns the offset / singletask / multitask model:
+loaded from out_dir/models/ballbot_<kind>.json if present, else trained from the task
+files in out_dir/tasks/ballbot/ (collected first if any is missing) and saved.
+Single-task uses one training task drawn with the seed (paper Sec. IV-B).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from robot_stack.config import Config
+from robot_stack.learning import ErrorModel, TaskData, fit_multitask, fit_offset, fit_singletask
+from robot_stack.scenarios.ballbot.trajectories import trajectory_names
+
+KINDS = ("offset", "singletask", "multitask")
+
+
+def model_path(out_dir: Path, kind: str) -> Path:
+    return Path(out_dir) / "models" / f"ballbot_{kind}.json"
+
+
+def training_tasks(cfg: Config, out_dir: Path, seed: int = 0, progress=None) -> list[TaskData]:
+    """The training TaskData (collecting the missing files under the nominal MPC first)."""
+    from robot_stack.scenarios import CollectOptions
+    from robot_stack.scenarios.ballbot.scenario import collect
+
+    names = trajectory_names(cfg)[0]
+    folder = Path(out_dir) / "tasks" / "ballbot"
+    missing = [n for n in names if not (folder / f"{n}.npz").is_file()]
+    if missing:
+        if progress:
+            progress(f"collecting ballbot training data for {missing}")
+        collect(CollectOptions(out_dir=str(folder), tasks=missing, seed=seed, quiet=progress is None))
+    return [TaskData.load(folder / f"{n}.npz") for n in names]
+
+
+def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress=None) -> ErrorModel:
+    """The cached or freshly trained model of `kind` (ValueError for an unknown kind)."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {list(KINDS)}, got {kind!r}")
+    path = model_path(out_dir, kind)
+    if path.is_file():
+        return ErrorModel.load(path)
+    tasks = training_tasks(cfg, out_dir, seed, progress)
+    n_freq = cfg.table("learning").integer("n_frequencies", min=1)
+    if kind == "offset":
+        model = fit_offset(tasks, seed=seed, progress=progress)
+    elif kind == "multitask":
+        model = fit_multitask(tasks, n_frequencies=n_freq, seed=seed, progress=progress)
+    else:
+        pick = int(np.random.default_rng(seed).integers(len(tasks)))
+        if progress:
+            progress(f"single-task model on training task {tasks[pick].name!r}")
+        model = fit_singletask(tasks[pick], n_frequencies=n_freq, seed=seed, progress=progress)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    return model
