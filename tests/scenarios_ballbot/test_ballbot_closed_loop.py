@@ -95,3 +95,18 @@ def test_ground_truth_beats_nominal_on_the_perturbed_plant():
     assert not nominal["fell"] and not truth["fell"]
     assert truth["final_ee_error"] < 0.5 * nominal["final_ee_error"]
     assert truth["tracking_rmse"] < nominal["tracking_rmse"]
+
+
+def test_state_from_sensors_matches_ground_truth_within_noise():
+    from robot_stack.scenarios.ballbot.closed_loop import state_from_sensors
+
+    plant = Plant("ballbot_nominal", seed=4)
+    q0 = np.array([0.1, -0.2, 0.3, 0.05, -0.04, 0.2, 0.3, -0.4])
+    v0 = np.array([0.2, -0.1, 0.3, 0.2, -0.3, 0.1, 0.2, -0.2])
+    plant.reset(q=q0, v=v0)
+    out = plant.step(0.0)
+    q, v = state_from_sensors(out["sensors"])
+    gt = out["ground_truth"]
+    np.testing.assert_allclose(q, gt["q_pin"], atol=0.01)   # noise 0.002 rad, 1 mm
+    np.testing.assert_allclose(v, gt["v_pin"], atol=0.06)   # noise 0.01 rad/s, m/s
+    np.testing.assert_allclose(gt["q_pin"], q0, atol=1e-9)

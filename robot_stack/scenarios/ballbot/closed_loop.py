@@ -3,7 +3,8 @@
     plant (1 kHz) --ground-truth (q, v)--> MPC (RTI, 70 Hz) --plan--> feedback node (400 Hz) --tau--> plant
 
 The MPC sees the plant's ground-truth state in the Pinocchio convention (`q_pin`,
-`v_pin` from `BallbotMap`). Every MPC tick an acceleration-error sample is taken (see
+`v_pin` from `BallbotMap`) or, with `state_source = "sensors"`, the state read from the
+noisy sensors (`state_from_sensors`). Every MPC tick an acceleration-error sample is taken (see
 `ErrorSampler`); an adaptive controller feeds it to its `KalmanAdapter` and sets K.
 """
 
@@ -20,6 +21,8 @@ from robot_stack.learning.error_model import ErrorModel
 from robot_stack.learning.kalman_adapter import KalmanAdapter
 from robot_stack.models.ballbot_description import BallbotParameters
 from robot_stack.models.robots import ballbot_input_map
+from robot_stack.models.state_conversion import (local_omega_to_zyx_rate, rotation_from_quat_wxyz,
+                                                 zyx_from_rotation)
 from robot_stack.mpc import RTISolver, SolverOptions
 from robot_stack.scenarios.ballbot.feedback_node import FeedbackNode, lqr_gain
 from robot_stack.scenarios.ballbot.ocp import (ERROR_INPUTS, STATE_NAMES, acceleration_function,
@@ -33,6 +36,23 @@ def tilt_deg(q: np.ndarray) -> float:
     """Angle between the base's z axis and the world's vertical [deg] (ZYX pitch q[3], roll q[4])."""
     c = math.cos(q[3]) * math.cos(q[4])
     return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+STATE_SOURCES = ("ground_truth", "sensors")
+
+
+def state_from_sensors(sensors: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(q, v) in the Pinocchio convention from the plant's noisy sensors.
+
+    Base ZYX angles from the IMU quaternion (world <- base), their rates from the gyro (the
+    base's angular velocity in its own frame), ball position / velocity from odometry, arm
+    from the encoders.
+    """
+    angles = zyx_from_rotation(rotation_from_quat_wxyz(sensors["imu_quat_wxyz"]))
+    rates = local_omega_to_zyx_rate(angles, sensors["imu_gyro_body"])
+    q = np.concatenate([sensors["ball_xy"], angles, sensors["joint_q"]])
+    v = np.concatenate([sensors["ball_vel_xy"], rates, sensors["joint_v"]])
+    return q, v
 
 
 class NominalDynamics:
@@ -112,8 +132,9 @@ def build_controller(cfg: Config, name: str, model: pin.Model, radius: float,
     adapter = None
     if error_model is not None:
         lrn = cfg.table("learning")
-        adapter = KalmanAdapter(error_model, sigma_q=lrn.number("sigma_q", min=0.0),
-                                sigma_r=lrn.positive("sigma_r"))
+        sigma_r = None if lrn.get("estimate_sigma_r", False, type=bool) else lrn.positive("sigma_r")
+        adapter = KalmanAdapter(error_model, sigma_q=lrn.number("sigma_q", min=0.0), sigma_r=sigma_r,
+                                init_batch=lrn.integer("sigma_r_batch", 50, min=2))
         solver.set_parameter("K", adapter.stacked_mean())
     return MpcController(name, solver, error_model, adapter, {"n_compilations": solver.n_compilations})
 
@@ -140,7 +161,9 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
 
     `ee_position(q) -> (3,)` evaluates the end effector on the plant's true geometry;
     `nominal_model` gives the error samples' nominal dynamics and the feedback gain.
-    Logs at the MPC rate: t, x, target, ee, tilt_deg, rti_ms, status, z, y; at the
+    The controller's state is the ground truth or the noisy sensors' ([closed_loop]
+    state_source); ee, tilt and q_plant are always the true ones.
+    Logs at the MPC rate: t, x (as the controller saw it), target, ee, tilt_deg, rti_ms, status, z, y; at the
     plant rate: t_plant, q_plant, u_plant.
     """
     cl = cfg.table("closed_loop")
@@ -148,6 +171,7 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
     mpc_every = int(round(cl.positive("plant_rate_hz") / cl.positive("mpc_rate_hz")))
     ctrl_every = int(round(cl.positive("plant_rate_hz") / cl.positive("controller_rate_hz")))
     fall_deg = cl.positive("fall_tilt_deg")
+    source = cl.string("state_source", "ground_truth", choices=STATE_SOURCES)
     lrn = cfg.table("learning")
     sampler = ErrorSampler(NominalDynamics(nominal_model, radius), lrn.integer("accel_smoothing", min=1), plant_dt)
     node = feedback_node(cfg, nominal_model, radius, controller.solver.ocp.dt)
@@ -162,7 +186,8 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
     for i in range(steps):
         t = i * plant_dt
         gt = out["ground_truth"]
-        q, v = gt["q_pin"], gt["v_pin"]
+        q_true = gt["q_pin"]
+        q, v = (gt["q_pin"], gt["v_pin"]) if source == "ground_truth" else state_from_sensors(out["sensors"])
         x = np.concatenate([q, v])
         if i > 0:
             sampler.record(q_prev, v_prev, gt["tau_applied"])
@@ -179,8 +204,8 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
             log["t"].append(t)
             log["x"].append(x)
             log["target"].append(target)
-            log["ee"].append(ee_position(q))
-            log["tilt_deg"].append(tilt_deg(q))
+            log["ee"].append(ee_position(q_true))
+            log["tilt_deg"].append(tilt_deg(q_true))
             log["rti_ms"].append(plan.total_ms)
             log["status"].append(plan.status)
             log["u_mpc"].append(plan.u0)
@@ -193,7 +218,7 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
         if i % ctrl_every == 0:
             tau = node.step(t, x)
         t_plant.append(t)
-        q_plant.append(q)
+        q_plant.append(q_true)
         u_plant.append(tau)
         q_prev, v_prev = q, v
         out = plant.step(t + plant_dt, {"tau": tau})
