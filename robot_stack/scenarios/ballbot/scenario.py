@@ -8,6 +8,7 @@ demand from the collected task data and cached under out/models/).
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -87,11 +88,44 @@ def run(options) -> dict:
     logs = run_lockstep(cfg, controller, plant, trajectory, duration, nominal, radius, _ee_function(nominal), say)
     summary = {"scenario": "ballbot", "controller": options.controller, "task": task_name,
                "trajectory": traj_name, "seed": options.seed, **summarize(cfg, logs)}
+    key = run_key(task_name, traj_name, options.seed, duration, options.overrides)
+    save_joint_trajectory(Path("out"), key, options.controller, logs)
+    summary["joint_rmse_vs_ground_truth"] = joint_rmse_vs_ground_truth(Path("out"), key, logs)
     if options.plots:
         from robot_stack.scenarios.ballbot.plots import plot_run
 
         summary["plots"] = plot_run(logs, Path(options.plots), f"ballbot_{options.controller}")
     return summary
+
+
+def run_key(task: str, trajectory: str, seed: int, duration_s: float, overrides: list[str]) -> str:
+    """Runs with the same key are comparable (same plant task, targets, noise seed, config)."""
+    digest = hashlib.sha256("\n".join(sorted(overrides)).encode()).hexdigest()[:8]
+    return f"{task}_{trajectory}_seed{seed}_{duration_s:g}s_{digest}"
+
+
+def _run_file(out_dir: Path, key: str, controller: str) -> Path:
+    return Path(out_dir) / "runs" / "ballbot" / f"{key}_{controller}.npz"
+
+
+def save_joint_trajectory(out_dir: Path, key: str, controller: str, logs: dict) -> Path:
+    """The plant-rate true joint trajectory of a run (for joint RMSE against ground truth)."""
+    path = _run_file(out_dir, key, controller)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, t=logs["t_plant"], q=logs["q_plant"])
+    return path
+
+
+def joint_rmse_vs_ground_truth(out_dir: Path, key: str, logs: dict) -> float | None:
+    """RMSE [rad, m mixed: all 8 joint positions] of this run's q vs the ground-truth run with
+    the same key over their common time span; None if no such run is stored."""
+    path = _run_file(out_dir, key, "ground_truth")
+    if not path.is_file():
+        return None
+    with np.load(path) as f:
+        q_gt = f["q"]
+    n = min(len(q_gt), len(logs["q_plant"]))
+    return float(np.sqrt(np.mean((logs["q_plant"][:n] - q_gt[:n]) ** 2)))
 
 
 def collect_task(cfg: Config, trajectory_name: str, task_name: str, seed: int = 0, progress=None) -> TaskData:
