@@ -17,6 +17,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "latency": ("robot_stack.bench.latency", "Zenoh one-way latency (small/large messages) and the plant->controller->plant loop"),
     "estimation": ("robot_stack.bench.estimation", "one tick of the base estimator, the acceleration filter and the error measurement"),
     "mpc": ("robot_stack.bench.mpc", "RTI MPC (HPIPM, proxsuite) vs Ipopt and sqpmethod on three OCPs at N = 10..80"),
+    "ballbot": ("robot_stack.bench.ballbot", "the ballbot MPC's RTI step (8-DoF full dynamics, N = 30) in its lockstep closed loop"),
     "wbc": ("robot_stack.bench.wbc", "whole-body QP per-tick cost (Pinocchio, build, solve) in a MuJoCo closed loop, with/without self-collision rows"),
 }
 
