@@ -1,0 +1,105 @@
+"""The ballbot controller as runtime nodes (real time / distributed): MPC at 70 Hz, feedback at 400 Hz.
+
+`BallbotMpcNode` (params: `controller` name, `state_source`, optional `--set`-style
+`overrides` list): reads `sensors`, updates the adapter with one error sample per tick
+(velocity difference over the last tick minus the nominal acceleration at the last
+applied torque), solves one RTI step and publishes the plan. Fallback: no fresh sensors
+-> no plan this tick.
+
+`BallbotFeedbackNode`: reads `sensors` and `plan`, publishes `tau` = plan input +
+LQR feedback around the interpolated plan (feedback_node.py). Fallbacks: no fresh
+sensors -> zero torque; no fresh plan -> LQR about the home posture at the current ball
+position.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from robot_stack.config import Config
+from robot_stack.models.ballbot_description import BallbotParameters
+from robot_stack.mpc.rti_solver import Plan
+from robot_stack.runtime.messages import ANY, Message, Schema
+from robot_stack.scenarios.ballbot.closed_loop import Z_INDEX, NominalDynamics, feedback_node, state_from_sensors
+from robot_stack.scenarios.ballbot.scenario import make_controller, scenario_config
+from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
+from sim_bridge.ballbot_plant_node import BALLBOT_SENSORS, BALLBOT_TAU
+
+BALLBOT_PLAN = Schema("ballbot/plan", 1, {"t0": (1,), "dt": (1,), "x": (ANY, 16), "u": (ANY, 6)})
+
+
+def _state(msg: Message, source: str) -> tuple[np.ndarray, np.ndarray]:
+    if source == "ground_truth":
+        return np.asarray(msg["q_pin"], float), np.asarray(msg["v_pin"], float)
+    return state_from_sensors({k: np.asarray(msg[k]) for k in BALLBOT_SENSORS.fields})
+
+
+class BallbotMpcNode:
+    INPUTS = {"sensors": BALLBOT_SENSORS}
+    OUTPUTS = {"plan": BALLBOT_PLAN}
+    STAMP_FROM = "sensors"
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        self.cfg = scenario_config(params.get("overrides", [], type=list))
+        self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "sensors"))
+        task = params.string("task", "ballbot_perturbed")
+        self.controller, nominal = make_controller(self.cfg, params.string("controller", "nominal"), task, Path("out"))
+        self.nominal = NominalDynamics(nominal, BallbotParameters.from_config().ball_radius)
+        self.trajectory = load_trajectory(self.cfg, params.string("trajectory", trajectory_names(self.cfg)[1]))
+        self._prev: tuple[float, np.ndarray] | None = None
+        self.last_ms = 0.0
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        msg = inputs.get("sensors")
+        if msg is None:
+            return {}
+        q, v = _state(msg, self.source)
+        if self._prev is not None and t > self._prev[0]:
+            y = (v - self._prev[1]) / (t - self._prev[0]) - self.nominal(q, v, np.asarray(msg["tau_applied"], float))
+            self.controller.adapt(np.concatenate([q, v])[Z_INDEX], y)
+        self._prev = (t, v.copy())
+        self.controller.set_targets(t, self.trajectory)
+        plan = self.controller.solver.step(np.concatenate([q, v]))
+        self.last_ms = plan.total_ms
+        return {"plan": {"t0": np.array([t]), "dt": np.array([self.controller.solver.ocp.dt]),
+                         "x": plan.x, "u": plan.u}}
+
+    def scalars(self) -> dict[str, float]:
+        return {"rti_ms": self.last_ms}
+
+
+class BallbotFeedbackNode:
+    INPUTS = {"sensors": BALLBOT_SENSORS, "plan": BALLBOT_PLAN}
+    OUTPUTS = {"tau": BALLBOT_TAU}
+    STAMP_FROM = "sensors"
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        from robot_stack.models.robots import robot
+
+        cfg = scenario_config(params.get("overrides", [], type=list))
+        self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "sensors"))
+        radius = BallbotParameters.from_config().ball_radius
+        self.node = feedback_node(cfg, robot("ballbot"), radius, cfg.table("ocp").positive("T_s")
+                                  / cfg.table("ocp").integer("N", min=1))
+        self.home = np.concatenate([cfg.table("closed_loop").vector("q0", length=8), np.zeros(8)])
+        self._seen = None
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        msg = inputs.get("sensors")
+        if msg is None:
+            return {"tau": {"tau": np.zeros(6)}}
+        q, v = _state(msg, self.source)
+        x = np.concatenate([q, v])
+        plan = inputs.get("plan")
+        if plan is not None:
+            t0 = float(plan["t0"][0])
+            if self._seen != t0:
+                self.node.set_plan(t0, Plan(np.array(plan["x"]), np.array(plan["u"]), np.zeros((0, 0)), "ok"))
+                self._seen = t0
+            return {"tau": {"tau": self.node.step(t, x)}}
+        hold = self.home.copy()
+        hold[0:2] = q[0:2]
+        u = self.node.gain @ (hold - x)
+        return {"tau": {"tau": np.clip(u, -self.node.u_max, self.node.u_max)}}

@@ -1,0 +1,47 @@
+"""The ballbot plant as a runtime node: `sim_bridge.plant.Plant` at its rate, torques held.
+
+Params: `task` (a configs/tasks name, default "ballbot_perturbed"), `q0` (8, the initial
+Pinocchio state, default home). Reads `tau` (6, N m, plant input order); with no fresh
+command the torques are zero (the plant's documented fallback). Publishes `sensors`: the
+noisy IMU, encoders and ball odometry, the applied torque and, for evaluation and for
+ground-truth-state controllers, the true Pinocchio state (q_pin, v_pin).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_stack.config import Config
+from robot_stack.runtime.messages import Message, Schema
+from sim_bridge.plant import Plant
+
+BALLBOT_SENSORS = Schema("ballbot/sensors", 1, {
+    "imu_quat_wxyz": (4,), "imu_gyro_body": (3,), "joint_q": (3,), "joint_v": (3,), "ball_xy": (2,),
+    "ball_vel_xy": (2,), "tau_applied": (6,), "q_pin": (8,), "v_pin": (8,)})
+BALLBOT_TAU = Schema("ballbot/tau", 1, {"tau": (6,)})
+
+
+class BallbotPlantNode:
+    INPUTS = {"tau": BALLBOT_TAU}
+    OUTPUTS = {"sensors": BALLBOT_SENSORS}
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        self.plant = Plant(params.string("task", "ballbot_perturbed"), seed=int(rng.integers(2**31)))
+        if abs(self.plant.dt * rate_hz - 1.0) > 1e-9:
+            raise ValueError(f"the plant node must run at the physics rate {1.0 / self.plant.dt} Hz, got {rate_hz}")
+        q0 = params.get("q0", None, type=list)
+        self.plant.reset(q=None if q0 is None else np.asarray(q0, float))
+        self.tau = np.zeros(6)
+        self._started = False
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        msg = inputs.get("tau")
+        tau = np.asarray(msg["tau"], float) if msg is not None else np.zeros(6)
+        self.tau = tau if np.all(np.isfinite(tau)) else np.zeros(6)
+        out = self.plant.step(t, {"tau": self.tau})
+        s, gt = out["sensors"], out["ground_truth"]
+        return {"sensors": {k: (s[k] if k in s else gt[k]) for k in BALLBOT_SENSORS.fields}}
+
+    def scalars(self) -> dict[str, float]:
+        q = self.plant.outputs()["ground_truth"]["q_pin"]
+        return {"ball_x": float(q[0]), "ball_y": float(q[1]), "pitch": float(q[3]), "roll": float(q[4])}
