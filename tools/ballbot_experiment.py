@@ -38,19 +38,31 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     mod = scenario_module("ballbot")
     overrides = ["closed_loop.state_source=sensors", *args.set]
-    controllers = ["ground_truth"] + [c for c in args.controllers if c != "ground_truth"]
-    results: dict[str, list[dict]] = {c: [] for c in controllers}
+    # ground truth first (the others' joint RMSE reads its stored runs); without it in
+    # --controllers, its runs from an earlier call with the same settings are used.
+    controllers = [c for c in ORDER if c in args.controllers]
+    out = Path(args.out)
+    stored = out / "results.json"
+    results: dict[str, list[dict]] = {}
+    if stored.is_file():
+        old = json.loads(stored.read_text())
+        if old.get("overrides") == overrides and old.get("seeds") == args.seeds:
+            results.update(old["results"])
+    for c in controllers:
+        results[c] = []
     for seed in range(args.seeds):
         for c in controllers:
             s = mod.run(RunOptions(controller=c, seed=seed, duration_s=args.duration, overrides=overrides, quiet=True))
+            if s["joint_rmse_vs_ground_truth"] is None:
+                raise SystemExit(f"no stored ground-truth run for seed {seed}: include ground_truth in --controllers")
             results[c].append(s)
             print(f"seed {seed} {c:<13} final EE {s['final_ee_error']:.4f} m  joint RMSE "
                   f"{s['joint_rmse_vs_ground_truth']:.4f}  max tilt {s['max_tilt_deg']:.1f} deg  "
                   f"fell {s['fell']}  RTI {s['rti_ms_median']:.1f}/{s['rti_ms_p99']:.1f} ms", flush=True)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps({"machine": machine_line(), "overrides": overrides,
-                                                  "results": results}, indent=1))
+    stored.write_text(json.dumps({"machine": machine_line(), "overrides": overrides, "seeds": args.seeds,
+                                  "results": results}, indent=1))
+    controllers = [c for c in ORDER if c in results]
     print(f"\n{machine_line()}")
     print(f"{'controller':<13} {'median final EE [m]':>20} {'paper':>8} {'median joint RMSE':>18} {'falls':>6}")
     for c in controllers:
