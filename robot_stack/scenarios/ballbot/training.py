@@ -38,6 +38,14 @@ def training_tasks(cfg: Config, out_dir: Path, seed: int = 0, progress=None) -> 
     return [TaskData.load(folder / f"{n}.npz") for n in names]
 
 
+def _strided(task: TaskData, stride: int) -> TaskData:
+    """Every `stride`-th sample of a task (cheaper training on densely sampled closed loops)."""
+    if stride == 1:
+        return task
+    return TaskData(z=task.z[::stride], y=task.y[::stride], name=task.name, t=task.t[::stride],
+                    input_names=task.input_names, output_names=task.output_names)
+
+
 def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress=None) -> ErrorModel:
     """The cached or freshly trained model of `kind` (ValueError for an unknown kind)."""
     if kind not in KINDS:
@@ -45,12 +53,15 @@ def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress
     path = model_path(out_dir, kind)
     if path.is_file():
         return ErrorModel.load(path)
-    tasks = training_tasks(cfg, out_dir, seed, progress)
-    n_freq = cfg.table("learning").integer("n_frequencies", min=1)
+    lrn = cfg.table("learning")
+    stride = lrn.integer("train_stride", 1, min=1)
+    tasks = [_strided(t, stride) for t in training_tasks(cfg, out_dir, seed, progress)]
+    n_freq = lrn.integer("n_frequencies", min=1)
     if kind == "offset":
         model = fit_offset(tasks, seed=seed, progress=progress)
     elif kind == "multitask":
-        model = fit_multitask(tasks, n_frequencies=n_freq, seed=seed, progress=progress)
+        options = lrn.table("multitask", {}).to_dict()
+        model = fit_multitask(tasks, n_frequencies=n_freq, seed=seed, progress=progress, **options)
     else:
         pick = int(np.random.default_rng(seed).integers(len(tasks)))
         if progress:
