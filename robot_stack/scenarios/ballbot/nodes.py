@@ -2,8 +2,8 @@
 
 `BallbotMpcNode` (params: `controller` name, `state_source`, optional `--set`-style
 `overrides` list): reads `sensors`, updates the adapter with one error sample per tick
-(velocity difference over the last tick minus the nominal acceleration at the last
-applied torque), solves one RTI step and publishes the plan. Fallback: no fresh sensors
+(velocity difference over the last tick minus the trapezoidal mean of the nominal
+acceleration at the two ends, each at the torque applied then), solves one RTI step and publishes the plan. Fallback: no fresh sensors
 -> no plan this tick.
 
 `BallbotFeedbackNode`: reads `sensors` and `plan`, publishes `tau` = plan input +
@@ -48,7 +48,7 @@ class BallbotMpcNode:
         self.controller, nominal = make_controller(self.cfg, params.string("controller", "nominal"), task, Path("out"))
         self.nominal = NominalDynamics(nominal, BallbotParameters.from_config().ball_radius)
         self.trajectory = load_trajectory(self.cfg, params.string("trajectory", trajectory_names(self.cfg)[1]))
-        self._prev: tuple[float, np.ndarray] | None = None
+        self._prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self.last_ms = 0.0
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
@@ -56,10 +56,13 @@ class BallbotMpcNode:
         if msg is None:
             return {}
         q, v = _state(msg, self.source)
+        t = float(getattr(msg, "stamp_s", t))  # the time the state was measured (plan x[0])
+        a_nom = self.nominal(q, v, np.asarray(msg["tau_applied"], float))
         if self._prev is not None and t > self._prev[0]:
-            y = (v - self._prev[1]) / (t - self._prev[0]) - self.nominal(q, v, np.asarray(msg["tau_applied"], float))
+            # mean acceleration over the tick minus the trapezoidal mean of the nominal one
+            y = (v - self._prev[1]) / (t - self._prev[0]) - 0.5 * (a_nom + self._prev[2])
             self.controller.adapt(np.concatenate([q, v])[Z_INDEX], y)
-        self._prev = (t, v.copy())
+        self._prev = (t, v.copy(), a_nom)
         self.controller.set_targets(t, self.trajectory)
         plan = self.controller.solver.step(np.concatenate([q, v]))
         self.last_ms = plan.total_ms
