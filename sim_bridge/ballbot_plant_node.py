@@ -4,7 +4,9 @@ Params: `task` (a configs/tasks name, default "ballbot_perturbed"), `q0` (8, the
 Pinocchio state, default home). Reads `tau` (6, N m, plant input order); with no fresh
 command the torques are zero (the plant's documented fallback). Publishes `sensors`: the
 noisy IMU, encoders and ball odometry, the applied torque and, for evaluation and for
-ground-truth-state controllers, the true Pinocchio state (q_pin, v_pin).
+ground-truth-state controllers, the true Pinocchio state (q_pin, v_pin). `tau_integral`
+[N m s] is the running integral of the commanded torque since the start, so a slower
+subscriber gets the mean torque between two of its readings (for error measurements).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from sim_bridge.plant import Plant
 
 BALLBOT_SENSORS = Schema("ballbot/sensors", 1, {
     "imu_quat_wxyz": (4,), "imu_gyro_body": (3,), "joint_q": (3,), "joint_v": (3,), "ball_xy": (2,),
-    "ball_vel_xy": (2,), "tau_applied": (6,), "q_pin": (8,), "v_pin": (8,)})
+    "ball_vel_xy": (2,), "tau_applied": (6,), "tau_integral": (6,), "q_pin": (8,), "v_pin": (8,)})
 BALLBOT_TAU = Schema("ballbot/tau", 1, {"tau": (6,)})
 
 
@@ -32,15 +34,24 @@ class BallbotPlantNode:
         q0 = params.get("q0", None, type=list)
         self.plant.reset(q=None if q0 is None else np.asarray(q0, float))
         self.tau = np.zeros(6)
-        self._started = False
+        self.tau_integral = np.zeros(6)
+        self._t_last: float | None = None
+        self._held = np.zeros(6)
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         msg = inputs.get("tau")
         tau = np.asarray(msg["tau"], float) if msg is not None else np.zeros(6)
         self.tau = tau if np.all(np.isfinite(tau)) else np.zeros(6)
+        t_before = self.plant.time
+        held = self._held.copy() if self._t_last is not None else np.zeros(6)
         out = self.plant.step(t, {"tau": self.tau})
+        self.tau_integral += held * (self.plant.time - t_before)  # the torque held over the steps just taken
+        self._t_last = t
+        self._held = self.tau.copy()
         s, gt = out["sensors"], out["ground_truth"]
-        return {"sensors": {k: (s[k] if k in s else gt[k]) for k in BALLBOT_SENSORS.fields}}
+        fields = {k: (s[k] if k in s else gt[k]) for k in BALLBOT_SENSORS.fields if k != "tau_integral"}
+        fields["tau_integral"] = self.tau_integral.copy()
+        return {"sensors": fields}
 
     def scalars(self) -> dict[str, float]:
         q = self.plant.outputs()["ground_truth"]["q_pin"]

@@ -49,3 +49,13 @@ def test_feedback_node_fallbacks():
 def test_launch_config_is_valid():
     spec = load_launch_config(LAUNCH)
     assert sorted(n.name for n in spec.nodes) == ["controller", "mpc", "plant"]
+
+
+def test_plant_node_integrates_the_held_torque():
+    plant = BallbotPlantNode(_params("plant"), np.random.default_rng(0), 1000.0)
+    plant.step(0.0, {})
+    tau = np.array([1.0, -2.0, 0.5, 0.1, 0.2, -0.3])
+    for i in range(1, 11):  # tau latched at 0..9 ms, held over 10 steps of 1 ms
+        out = plant.step((i - 1) * 1e-3, {"tau": {"tau": tau}})
+    out = plant.step(10e-3, {"tau": {"tau": np.zeros(6)}})
+    np.testing.assert_allclose(out["sensors"]["tau_integral"], tau * 10e-3, atol=1e-12)

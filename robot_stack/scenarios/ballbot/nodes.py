@@ -2,8 +2,8 @@
 
 `BallbotMpcNode` (params: `controller` name, `state_source`, optional `--set`-style
 `overrides` list): reads `sensors`, updates the adapter with one error sample per tick
-(velocity difference over the last tick minus the trapezoidal mean of the nominal
-acceleration at the two ends, each at the torque applied then), solves one RTI step and publishes the plan. Fallback: no fresh sensors
+(velocity difference over the last tick minus the nominal acceleration at the mean
+torque held over the tick, from the plant's torque integral), solves one RTI step and publishes the plan. Fallback: no fresh sensors
 -> no plan this tick.
 
 `BallbotFeedbackNode`: reads `sensors` and `plan`, publishes `tau` = plan input +
@@ -48,7 +48,7 @@ class BallbotMpcNode:
         self.controller, nominal = make_controller(self.cfg, params.string("controller", "nominal"), task, Path("out"))
         self.nominal = NominalDynamics(nominal, BallbotParameters.from_config().ball_radius)
         self.trajectory = load_trajectory(self.cfg, params.string("trajectory", trajectory_names(self.cfg)[1]))
-        self._prev: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._prev: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.last_ms = 0.0
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
@@ -57,12 +57,16 @@ class BallbotMpcNode:
             return {}
         q, v = _state(msg, self.source)
         t = float(getattr(msg, "stamp_s", t))  # the time the state was measured (plan x[0])
-        a_nom = self.nominal(q, v, np.asarray(msg["tau_applied"], float))
+        tau_int = np.asarray(msg["tau_integral"], float)
         if self._prev is not None and t > self._prev[0]:
-            # mean acceleration over the tick minus the trapezoidal mean of the nominal one
-            y = (v - self._prev[1]) / (t - self._prev[0]) - 0.5 * (a_nom + self._prev[2])
-            self.controller.adapt(np.concatenate([q, v])[Z_INDEX], y)
-        self._prev = (t, v.copy(), a_nom)
+            # mean acceleration over the tick minus the nominal one at the mean torque held over it
+            # (the nominal acceleration is affine in the torque), averaged over the tick's two ends
+            t_prev, q_prev, v_prev, int_prev = self._prev
+            dt = t - t_prev
+            tau_mean = (tau_int - int_prev) / dt
+            a_nom = 0.5 * (self.nominal(q, v, tau_mean) + self.nominal(q_prev, v_prev, tau_mean))
+            self.controller.adapt(np.concatenate([q, v])[Z_INDEX], (v - v_prev) / dt - a_nom)
+        self._prev = (t, q.copy(), v.copy(), tau_int.copy())
         self.controller.set_targets(t, self.trajectory)
         plan = self.controller.solver.step(np.concatenate([q, v]))
         self.last_ms = plan.total_ms
