@@ -37,6 +37,7 @@ class BallbotPlantNode:
         self.tau_integral = np.zeros(6)
         self._t_last: float | None = None
         self._held = np.zeros(6)
+        self._ee_site = self.plant.model.site("end_effector").id
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         msg = inputs.get("tau")
@@ -54,5 +55,8 @@ class BallbotPlantNode:
         return {"sensors": fields}
 
     def scalars(self) -> dict[str, float]:
+        """True ball position [m], base pitch / roll [rad] and end-effector site position [m, world]."""
         q = self.plant.outputs()["ground_truth"]["q_pin"]
-        return {"ball_x": float(q[0]), "ball_y": float(q[1]), "pitch": float(q[3]), "roll": float(q[4])}
+        ee = self.plant.data.site_xpos[self._ee_site]
+        return {"ball_x": float(q[0]), "ball_y": float(q[1]), "pitch": float(q[3]), "roll": float(q[4]),
+                "ee_x": float(ee[0]), "ee_y": float(ee[1]), "ee_z": float(ee[2])}

@@ -9,6 +9,7 @@ demand from the collected task data and cached under out/models/).
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -71,12 +72,14 @@ def run(options) -> dict:
     """One closed-loop run (lockstep) on the test trajectory; returns the JSON summary."""
     from sim_bridge.plant import Plant
 
-    if options.mode != "lockstep":
-        raise ValueError(f"mode {options.mode!r} is not available for 'ballbot' yet; use 'lockstep'")
+    if options.mode not in ("lockstep", "realtime"):
+        raise ValueError(f"mode {options.mode!r} is not available for 'ballbot'; use 'lockstep' or 'realtime'")
     cfg = scenario_config(options.overrides)
     if options.controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {options.controller!r} for scenario 'ballbot'; "
                          f"expected one of {list(CONTROLLERS)}")
+    if options.mode == "realtime":
+        return run_realtime(cfg, options)
     task_name = options.task or default_task(cfg)
     say = None if options.quiet else print
     controller, nominal = make_controller(cfg, options.controller, task_name, Path("out"), options.seed, say)
@@ -96,6 +99,58 @@ def run(options) -> dict:
 
         summary["plots"] = plot_run(logs, Path(options.plots), f"ballbot_{options.controller}")
     return summary
+
+
+LAUNCH_PATH = repo_configs_dir() / "launch" / "ballbot.toml"
+
+
+def run_realtime(cfg: Config, options) -> dict:
+    """The same run as processes on the wall clock (configs/launch/ballbot.toml), judged from
+    its recording: balance and end-effector error from the plant's scalars, rates and RTI
+    timing from the runtime's telemetry. Scenario `--set` overrides apply to the MPC and
+    feedback nodes; the learned models must be trained (a lockstep run trains them)."""
+    import tempfile
+
+    from robot_stack.runtime.inspect_recording import inspect_recording, read_recording
+    from robot_stack.runtime.launch_config import load_launch_config
+    from robot_stack.runtime.launcher import launch
+
+    task_name = options.task or default_task(cfg)
+    traj_name = cfg.table("closed_loop").string("trajectory", trajectory_names(cfg)[1])
+    if options.controller in LEARNED:  # train before the processes start (startup timeout)
+        from robot_stack.scenarios.ballbot.training import trained_model
+
+        trained_model(cfg, options.controller, Path("out"), seed=options.seed)
+    duration = options.duration_s or cfg.table("closed_loop").positive("duration_s")
+    source = cfg.table("closed_loop").string("state_source", "ground_truth")
+    sets = [f"nodes.mpc.params.controller={options.controller}", f"nodes.plant.params.task={task_name}",
+            f"nodes.mpc.params.task={task_name}", f"nodes.mpc.params.trajectory={traj_name}",
+            f"nodes.mpc.params.state_source={source}", f"nodes.controller.params.state_source={source}",
+            f"launch.seed={options.seed}"]
+    if options.overrides:
+        listed = "[" + ", ".join(json.dumps(o) for o in options.overrides) + "]"
+        sets += [f"nodes.mpc.params.overrides={listed}", f"nodes.controller.params.overrides={listed}"]
+    spec = load_launch_config(LAUNCH_PATH, sets)
+    record = options.record or str(Path(tempfile.mkdtemp(prefix="ballbot_rt_")) / "run.rrd")
+    result = launch(spec, "realtime", duration, record, announce=(lambda s: None) if options.quiet else print)
+    data = read_recording(record)
+    report = inspect_recording(record)
+    sc = {k.rsplit("/", 1)[1]: v["value"] for k, v in data.scalars.items() if k.startswith("/nodes/plant/scalars/")}
+    tilt = np.degrees(np.arccos(np.clip(np.cos(sc["pitch"]) * np.cos(sc["roll"]), -1.0, 1.0)))
+    n = min(len(sc["ee_x"]), len(sc["ee_y"]), len(sc["ee_z"]))
+    ee = np.stack([sc["ee_x"][:n], sc["ee_y"][:n], sc["ee_z"][:n]], axis=1)
+    t = np.arange(n) / spec.node("plant").rate_hz
+    err = np.linalg.norm(ee - load_trajectory(cfg, traj_name).at(t), axis=1)
+    nodes = {nd["name"]: nd for nd in report["nodes"]}
+    fall = cfg.table("closed_loop").positive("fall_tilt_deg")
+    return {"scenario": "ballbot", "controller": options.controller, "task": task_name, "trajectory": traj_name,
+            "seed": options.seed, "mode": "realtime", "tracking_rmse": float(np.sqrt(np.mean(err**2))),
+            "final_error": float(err[-1]), "final_ee_error": float(err[-1]),
+            "fell": bool(tilt.max() > fall), "max_tilt_deg": float(tilt.max()),
+            "mpc_rate_hz": nodes["mpc"]["rate_hz"], "rti_ms_median": nodes["mpc"]["compute_ms"]["p50"],
+            "rti_ms_p99": nodes["mpc"]["compute_ms"]["p99"], "controller_rate_hz": nodes["controller"]["rate_hz"],
+            "deadline_miss_fraction": {k: v["deadline_miss_fraction"] for k, v in nodes.items()},
+            "budgets_met": report["budgets_met"], "exit_code": result.exit_code, "recording": record}
 
 
 def run_key(task: str, trajectory: str, seed: int, duration_s: float, overrides: list[str]) -> str:
