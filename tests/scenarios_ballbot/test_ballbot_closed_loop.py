@@ -110,3 +110,13 @@ def test_state_from_sensors_matches_ground_truth_within_noise():
     np.testing.assert_allclose(q, gt["q_pin"], atol=0.01)   # noise 0.002 rad, 1 mm
     np.testing.assert_allclose(v, gt["v_pin"], atol=0.06)   # noise 0.01 rad/s, m/s
     np.testing.assert_allclose(gt["q_pin"], q0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_realtime_run_balances(tmp_path):
+    """Three processes on the wall clock (bounded: 3 s plus start-up), judged from the recording."""
+    s = scenario_module("ballbot").run(RunOptions(controller="nominal", mode="realtime", duration_s=3.0,
+                                                  record=str(tmp_path / "run.rrd"), quiet=True))
+    assert s["exit_code"] == 0
+    assert not s["fell"] and s["max_tilt_deg"] < 10.0
+    assert s["final_ee_error"] < 0.1
