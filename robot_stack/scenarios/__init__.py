@@ -19,6 +19,7 @@ from types import ModuleType
 # scenario name -> module
 SCENARIOS: dict[str, str] = {
     "b1_z1_load": "robot_stack.scenarios.b1_z1_load",
+    "ballbot": "robot_stack.scenarios.ballbot",
 }
 
 
