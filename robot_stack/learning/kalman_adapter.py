@@ -76,6 +76,9 @@ class KalmanAdapter:
         self._fast = [isinstance(c.features, TrigFeatures) and not c.features.bias for c in model.components]
         self._omega2pi = [2.0 * math.pi * c.features.omega if f else None
                           for c, f in zip(model.components, self._fast)]
+        # sigma_q I per component, preallocated (the random-walk step is one in-place add)
+        self._q_eye = [q * np.eye(c.n_features) for q, c in zip(self.sigma_q, model.components)]
+        self._single = model.n_outputs == 1 and model.input_dim >= 1
         self.reset()
 
     # -- state --------------------------------------------------------------
@@ -123,6 +126,11 @@ class KalmanAdapter:
         ValueError and no change at all to the filter; with "skip" the bad
         samples are dropped and counted in `rejected`. Returns samples accepted.
         """
+        if (self._single and not self._estimating[0] and isinstance(y, float) and isinstance(z, np.ndarray)
+                and z.shape == (self.model.input_dim,) and math.isfinite(y) and np.isfinite(z).all()):
+            # fast path: one sample of a one-component model (the control loop's call)
+            self._update_one(z, (y,))
+            return 1
         z, y, ok = self._validated(z, y)
         if not ok.all():
             if self.on_invalid == "raise":
@@ -150,13 +158,12 @@ class KalmanAdapter:
         for j in range(len(self.mean)):
             phi = self._phi(j, z_row)
             P = self.cov[j]
-            q = self.sigma_q[j]
-            if q:
-                P.flat[:: P.shape[0] + 1] += q
+            if self.sigma_q[j]:
+                P += self._q_eye[j]
             Pphi = P @ phi
             gain = Pphi / (phi @ Pphi + self.sigma_r[j])
             self.mean[j] += gain * (y_row[j] - phi @ self.mean[j])
-            P -= np.outer(gain, Pphi)
+            P -= np.multiply.outer(gain, Pphi)
         self.n_updates += 1
         self._since_sym += 1
         if self._since_sym >= SYMMETRISE_EVERY:
