@@ -317,6 +317,15 @@ class Ocp:
         return ConstraintRows(name, e, lb, ub, bool(soft), l1, l2)
 
     # -- checks ------------------------------------------------------------------------
+    def set_horizon(self, cfg, N: int | None = None) -> None:
+        """Read the discretisation from a config table: N (stages), T_s (horizon [s]), integrator_steps (RK4 sub-steps).
+
+        An explicit `N` overrides the table's (benchmarks sweep it).
+        """
+        self.N = int(N) if N else cfg.integer("N", min=1)
+        self.T = cfg.positive("T_s")
+        self.integrator_steps = cfg.integer("integrator_steps", 1, min=1)
+
     def check(self) -> None:
         """Raise a ValueError naming what is missing or inconsistent."""
         if self.f_expl is None:

@@ -55,9 +55,7 @@ def cart_pole_ocp(cfg: Config) -> Ocp:
     rail = b.positive("rail_half_length_m")
     ocp.bound_states(["p"], [-rail], [rail], soft=True, l1=b.number("soft_l1", min=0.0),
                      l2=b.number("soft_l2", min=0.0))
-    ocp.N = o.integer("N", min=1)
-    ocp.T = o.positive("T_s")
-    ocp.integrator_steps = o.integer("integrator_steps", 1, min=1)
+    ocp.set_horizon(o)
     return ocp
 
 

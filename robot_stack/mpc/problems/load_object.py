@@ -70,9 +70,7 @@ def load_object_ocp(cfg: Config, error_model: ErrorModel | None = None) -> Ocp:
     ocp.bound_inputs(INPUTS, [-f_max] * 3, [f_max] * 3)
     ocp.bound_states(["pz"], [b_cfg.number("height_min_m")], [b_cfg.number("height_max_m")], soft=True,
                      l1=b_cfg.number("soft_l1", min=0.0), l2=b_cfg.number("soft_l2", min=0.0))
-    ocp.N = o_cfg.integer("N", min=1)
-    ocp.T = o_cfg.positive("T_s")
-    ocp.integrator_steps = o_cfg.integer("integrator_steps", 1, min=1)
+    ocp.set_horizon(o_cfg)
     return ocp
 
 

@@ -66,7 +66,5 @@ def quadrotor_ocp(cfg: Config, N: int | None = None) -> Ocp:
     tilt = b.positive("tilt_max_rad")
     ocp.bound_states(["roll", "pitch"], [-tilt] * 2, [tilt] * 2, soft=True,
                      l1=b.number("soft_l1", min=0.0), l2=b.number("soft_l2", min=0.0))
-    ocp.N = N or o.integer("N", min=1)
-    ocp.T = o.positive("T_s")
-    ocp.integrator_steps = o.integer("integrator_steps", 1, min=1)
+    ocp.set_horizon(o, N)
     return ocp

@@ -69,8 +69,6 @@ def structured_ocp(cfg: Config, N: int | None = None) -> Ocp:
         ocp.add_constraint(h, -bound, bound, name="rows")
     u_max = cfg.table("bounds").positive("input_max")
     ocp.bound_inputs(names_u, [-u_max] * nu, [u_max] * nu)
-    ocp.N = N or o.integer("N", min=1)
-    ocp.T = o.positive("T_s")
-    ocp.integrator_steps = o.integer("integrator_steps", 1, min=1)
+    ocp.set_horizon(o, N)
     ocp.expand = o.get("expand", False, type=bool)
     return ocp

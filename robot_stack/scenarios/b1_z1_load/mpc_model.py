@@ -141,7 +141,5 @@ def build_ocp(cfg: Config, body: RigidBody, error_model: ErrorModel) -> Ocp:
     ocp.bound_inputs(["fee_x", "fee_y", "fee_z"], [-f_max] * 3, [f_max] * 3)
     ocp.add_constraint(x[12:15] - x[0:3], b_cfg.vector("reach_min_m", length=3), b_cfg.vector("reach_max_m", length=3),
                        soft=True, l1=l1, l2=l2, name="arm_reach")
-    ocp.N = o_cfg.integer("N", min=1)
-    ocp.T = o_cfg.positive("T_s")
-    ocp.integrator_steps = o_cfg.integer("integrator_steps", 1, min=1)
+    ocp.set_horizon(o_cfg)
     return ocp

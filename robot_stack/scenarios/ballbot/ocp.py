@@ -118,8 +118,6 @@ def ballbot_ocp(cfg: Config, model: pin.Model, radius: float, error_model: Error
     tau_max = np.concatenate([np.full(3, params.motor_torque_limit), model.effortLimit[5:8]]) * lim.positive("torque_scale")
     ocp.bound_inputs(INPUT_NAMES, -tau_max, tau_max, soft=True, l1=l1, l2=l2)
 
-    ocp.N = o.integer("N", min=1)
-    ocp.T = o.positive("T_s")
-    ocp.integrator_steps = o.integer("integrator_steps", 1, min=1)
+    ocp.set_horizon(o)
     ocp.expand = o.get("expand", True, type=bool)
     return ocp
