@@ -112,11 +112,15 @@ def inspect_recording(path: str | Path) -> dict:
         for port, topic in info.get("inputs", {p: i["topic"] for p, i in ns["inputs"].items()}).items():
             lat = data.scalars.get(f"{base}/inputs/{topic}/latency_ms", {}).get("value", np.zeros(0))
             stale = data.scalars.get(f"{base}/inputs/{topic}/stale", {}).get("value", np.zeros(0))
+            arrival = data.scalars.get(f"{base}/inputs/{topic}/arrival_latency_ms", {}).get("value", None)
             inputs.append({
                 "port": port, "topic": topic,
                 "latency_ms": {"p50": _pct(lat, 50), "p99": _pct(lat, 99),
                                "max": float(lat.max()) if lat.size else math.nan},
                 "messages": int(lat.size),
+                "arrival_latency_ms": None if arrival is None else {
+                    "p50": _pct(arrival, 50), "p99": _pct(arrival, 99),
+                    "max": float(arrival.max()) if arrival.size else math.nan, "messages": int(arrival.size)},
                 "stale_ticks": int(np.nansum(stale)),
                 "rejected": int(sum(v for k, v in summary.items()
                                     if k.startswith(f"in/{topic}/rejected_"))),
@@ -141,6 +145,13 @@ def inspect_recording(path: str | Path) -> dict:
             rec = next((i for i in inputs if i["topic"] == topic), None)
             value = rec["latency_ms"]["p99"] if rec else math.nan
             checks.append({"check": f"latency_p99_ms[{topic}] <= budget", "value": value, "limit": limit,
+                           "ok": bool(value <= limit)})
+        for topic, limit in (budget.get("arrival_latency_p99_ms") or {}).items():
+            if mode != "realtime":
+                continue  # arrival is measured on the wall clock of a real-time run only
+            rec = next((i for i in inputs if i["topic"] == topic), None)
+            value = rec["arrival_latency_ms"]["p99"] if rec and rec["arrival_latency_ms"] else math.nan
+            checks.append({"check": f"arrival_latency_p99_ms[{topic}] <= budget", "value": value, "limit": limit,
                            "ok": bool(value <= limit)})
         checks.append({"check": "no errors", "value": len(errors), "limit": 0, "ok": not errors})
         checks.append({"check": "recording complete (final counters present)", "value": float(bool(summary)),
@@ -185,6 +196,10 @@ def format_report(report: dict) -> str:
             lat = i["latency_ms"]
             lines.append(f"    input {i['port']:<12} {i['topic']:<24} latency p50 {lat['p50']:.3f} ms  "
                          f"p99 {lat['p99']:.3f} ms  stale ticks {i['stale_ticks']}  rejected {i['rejected']}")
+            arr = i.get("arrival_latency_ms")
+            if arr:
+                lines.append(f"    {'':<12}       {'':<24} arrival p50 {arr['p50']:.3f} ms  p99 {arr['p99']:.3f} ms  "
+                             f"max {arr['max']:.3f} ms  ({arr['messages']} messages)")
         for ch in n["checks"]:
             if not ch["ok"]:
                 lines.append(f"    MISSED {ch['check']}: {ch['value']} vs {ch['limit']}")

@@ -14,9 +14,18 @@ Schema (TOML; every key is validated before any process starts):
     [nodes.NAME]  class = "package.module:Class", rate_hz > 0, offset_s in [0, 1/rate_hz),
                   tick_grid_s (optional: floor each tick onto this grid, e.g. the plant's period),
                   cpus = [core, ...] (optional), stamp_from = "port" (optional),
-                  inputs.PORT = { topic = "...", max_age_s = ... }, outputs.PORT = "topic",
+                  inputs.PORT = { topic = "...", max_age_s = ..., record_arrival = false },
+                  outputs.PORT = "topic",
                   params = { ... } (the node's own table; file paths relative to configs/),
-                  budget = { min_rate_hz, compute_p99_ms, latency_p99_ms = { TOPIC = ms } }
+                  budget = { min_rate_hz, compute_p99_ms, latency_p99_ms = { TOPIC = ms },
+                             arrival_latency_p99_ms = { TOPIC = ms } }
+
+Latency of an input, two measures: `latency` is the age of a message (tick time minus the
+stamp of the data it derives from) at the first tick that uses it, so it includes the wait
+for this node's next tick; `arrival latency` (inputs with record_arrival = true, real time
+only) is its arrival time minus the wall stamp of that source data, taken on Zenoh's
+receiving thread: for a plant's command input, the time a measurement takes to come back
+as a command, without the plant's own sampling.
 
 Nodes are listed in file order; that order breaks ties between nodes due at the same
 instant in lockstep (so a plant at t publishes before its estimator at t reads).
@@ -40,6 +49,7 @@ class InputSpec:
     port: str
     topic: str
     max_age_s: float
+    record_arrival: bool = False
 
 
 @dataclass(frozen=True)
@@ -58,6 +68,7 @@ class NodeSpec:
     compute_p99_ms: float | None
     latency_p99_ms: dict[str, float]
     tick_grid_s: float = 0.0
+    arrival_latency_p99_ms: dict[str, float] = field(default_factory=dict)
 
     @property
     def period_ns(self) -> int:
@@ -192,7 +203,8 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}': {class_path} has no input "
                                   f"port {port!r} (it has {sorted(cls.INPUTS)})")
             it = inputs_t.table(port)
-            inputs[port] = InputSpec(port, it.string("topic"), it.positive("max_age_s"))
+            record_arrival = it.get("record_arrival", False, type=bool)
+            inputs[port] = InputSpec(port, it.string("topic"), it.positive("max_age_s"), record_arrival)
         for port in cls.INPUTS:
             if port not in inputs:
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}' is missing "
@@ -214,6 +226,12 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             if topic not in {i.topic for i in inputs.values()}:
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.budget.latency_p99_ms.{topic}': "
                                   f"node {name!r} does not read topic {topic!r}")
+        arrival = budget.table("arrival_latency_p99_ms", {})
+        arrival_p99 = {topic: arrival.positive(topic) for topic in arrival.keys()}
+        for topic in arrival_p99:
+            if topic not in {i.topic for i in inputs.values() if i.record_arrival}:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.budget.arrival_latency_p99_ms.{topic}': "
+                                  f"node {name!r} has no input on topic {topic!r} with record_arrival = true")
         compute_p99 = budget.get("compute_p99_ms", None)
         nodes.append(NodeSpec(
             name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, tick_grid_s=tick_grid_s, cpus=cpus,
@@ -221,7 +239,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             params=nt.table("params", {}).to_dict(), seed=seed * 1000 + index,
             min_rate_hz=budget.number("min_rate_hz", 0.0, min=0.0),
             compute_p99_ms=None if compute_p99 is None else budget.positive("compute_p99_ms"),
-            latency_p99_ms=latency_p99,
+            latency_p99_ms=latency_p99, arrival_latency_p99_ms=arrival_p99,
         ))
 
     # The graph: one publisher per topic, every read topic published, schemas agree.

@@ -132,5 +132,5 @@ def write_header(recorder: Recorder, spec: LaunchSpec, mode: str, pids: dict[str
             "name": ns.name, "pid": pids.get(ns.name, 0), "class": ns.class_path, "target_hz": ns.rate_hz,
             "inputs": {p: i.topic for p, i in ns.inputs.items()}, "outputs": ns.outputs,
             "budget": {"min_rate_hz": ns.min_rate_hz, "compute_p99_ms": ns.compute_p99_ms,
-                       "latency_p99_ms": ns.latency_p99_ms,
+                       "latency_p99_ms": ns.latency_p99_ms, "arrival_latency_p99_ms": ns.arrival_latency_p99_ms,
                        "max_deadline_miss_fraction": spec.max_deadline_miss_fraction}})

@@ -3,7 +3,8 @@
 Started by the launcher. Opens a Zenoh session, declares its liveliness token once its
 node is built and its ports are declared (that is its "ready"), waits for `ctl/start`,
 then runs either the real-time loop (its own rate on the wall clock, inputs read as
-latest values with `RingChannel(1)` + `try_recv` at the top of each tick) or, in
+latest values with `RingChannel(1)` + `try_recv` at the top of each tick; an input with
+`record_arrival` is taken by a callback instead, which stamps its arrival time) or, in
 distributed lockstep, one tick per `ctl/tick/<node>` command. The control loop itself
 publishes the heartbeat, so a hung loop goes silent even if Zenoh's threads live on.
 SIGTERM/SIGINT or `ctl/stop` end the loop; the final telemetry batch and counters are
@@ -21,7 +22,9 @@ import json
 import os
 import queue
 import signal
+import math
 import sys
+import threading
 import time
 import traceback
 from typing import Callable
@@ -99,8 +102,8 @@ def main(argv: list[str]) -> int:
         runner = NodeRunner(ns, node, 1)
         runner.set_telemetry_capacity(telemetry_rows_per_message(runner))
         pubs = {topic: session.declare_publisher(keys.data(topic)) for topic in set(ns.outputs.values())}
-        subs = [(port, session.declare_subscriber(keys.data(inp.topic), zenoh.handlers.RingChannel(1)))
-                for port, inp in ns.inputs.items()]
+        subs = [(port, ArrivalStampedInput(session, keys.data(inp.topic)) if inp.record_arrival and realtime
+                 else LatestInput(session, keys.data(inp.topic))) for port, inp in ns.inputs.items()]
         hb_pub = session.declare_publisher(keys.heartbeat(name))
         tel_pub = session.declare_publisher(keys.telemetry(name), congestion_control=block)
         ctl = queue.SimpleQueue()
@@ -167,6 +170,44 @@ def main(argv: list[str]) -> int:
     return code
 
 
+class LatestInput:
+    """The newest sample of a subscription (a RingChannel(1)), read by the control loop when it ticks."""
+
+    def __init__(self, session, key: str) -> None:
+        import zenoh
+
+        self._sub = session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+
+    def take(self) -> tuple[bytes, float] | None:
+        """(payload, arrival time) of the newest unread sample, arrival NaN (unknown); None if none."""
+        sample = self._sub.try_recv()
+        return None if sample is None else (sample.payload.to_bytes(), math.nan)
+
+
+class ArrivalStampedInput:
+    """The newest sample of a subscription with its arrival time (time.monotonic), taken by a
+    callback on Zenoh's receiving thread (it needs the GIL there: a few us per message, delayed
+    while the control loop holds the GIL, so the recorded arrival errs late, never early)."""
+
+    def __init__(self, session, key: str) -> None:
+        import zenoh
+
+        self._lock = threading.Lock()
+        self._item: tuple[bytes, float] | None = None
+        self._sub = session.declare_subscriber(key, zenoh.handlers.Callback(self._put, indirect=False))
+
+    def _put(self, sample) -> None:
+        now = time.monotonic()
+        item = (sample.payload.to_bytes(), now)
+        with self._lock:
+            self._item = item
+
+    def take(self) -> tuple[bytes, float] | None:
+        with self._lock:
+            item, self._item = self._item, None
+        return item
+
+
 def telemetry_rows_per_message(runner: NodeRunner) -> int:
     """Rows per telemetry message so that it stays under TELEMETRY_MESSAGE_BYTES.
 
@@ -217,9 +258,9 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
             scheduled = t0 + tick_time(k)
             late_start = True
         for port, sub in subs:
-            sample = sub.try_recv()
-            if sample is not None:
-                runner.offer(port, sample.payload.to_bytes())
+            item = sub.take()
+            if item is not None:
+                runner.offer(port, *item)
         if not ctl.empty():
             kind, _ = ctl.get_nowait()
             if kind == "stop":
@@ -274,9 +315,9 @@ def lockstep_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         for port, sub in subs:
             want = expect.get(port_topic[port], -1)
             while True:
-                sample = sub.try_recv()
-                if sample is not None:
-                    runner.offer(port, sample.payload.to_bytes())
+                item = sub.take()
+                if item is not None:
+                    runner.offer(port, *item)
                 if runner.latest_seq(port) >= want:
                     break
                 if time.monotonic() > give_up or stop.requested:

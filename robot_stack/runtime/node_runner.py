@@ -6,6 +6,8 @@ then `record(...)` the tick's timing. Columns it records per tick:
 
     t_s, wall_s, compute_ms, period_ms, lateness_ms, deadline_miss,
     in/<topic>/age_ms, in/<topic>/fresh, in/<topic>/stale,  scalar/<name>
+    in/<topic>/arrival_ms   (inputs with record_arrival: arrival - source wall stamp of a
+                             message at the tick that first uses it, NaN otherwise)
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ class NodeRunner:
         self._ages = {p: math.nan for p in spec.inputs}
         self._fresh = {p: 0.0 for p in spec.inputs}
         self._stale = {p: 0.0 for p in spec.inputs}
+        self._arrival_ms = {p: math.nan for p in spec.inputs}
+        self._latest_arrival: dict[str, float] = {p: math.nan for p in spec.inputs}
         self.counters: dict[str, float] = {"ticks": 0, "deadline_misses": 0, "skipped_ticks": 0, "errors": 0}
         for p, inp in spec.inputs.items():
             for what in ("rejected_malformed", "rejected_version", "rejected_schema", "stale_ticks"):
@@ -49,18 +53,24 @@ class NodeRunner:
         columns = list(TIMING_COLUMNS)
         for inp in spec.inputs.values():
             columns += [f"in/{inp.topic}/age_ms", f"in/{inp.topic}/fresh", f"in/{inp.topic}/stale"]
+        columns += [f"in/{i.topic}/arrival_ms" for i in spec.inputs.values() if i.record_arrival]
         columns += [f"scalar/{n}" for n in self._scalar_names]
         self.telemetry = TelemetryBuffer(spec.name, columns, telemetry_capacity)
         self._col = self.telemetry.index
         self._in_cols = [(p, self._col[f"in/{i.topic}/age_ms"], self._col[f"in/{i.topic}/fresh"],
                           self._col[f"in/{i.topic}/stale"]) for p, i in spec.inputs.items()]
+        self._arrival_cols = [(p, self._col[f"in/{i.topic}/arrival_ms"]) for p, i in spec.inputs.items()
+                              if i.record_arrival]
         self._scalar_cols = [(n, self._col[f"scalar/{n}"]) for n in self._scalar_names]
         self.events: list[tuple[str, str]] = []  # (level, text), drained by the caller
         self.last_outputs_seq: dict[str, int] = {}
 
     # -- inputs ---------------------------------------------------------------
-    def offer(self, port: str, payload: bytes) -> bool:
-        """Decode a payload for `port`; a bad one is counted and dropped (returns False)."""
+    def offer(self, port: str, payload: bytes, arrival_wall_s: float = math.nan) -> bool:
+        """Decode a payload for `port`; a bad one is counted and dropped (returns False).
+
+        `arrival_wall_s`: when it arrived (time.monotonic), for inputs that record arrival.
+        """
         topic = self.spec.inputs[port].topic
         try:
             msg = decode(self._in_schema[port], payload)
@@ -74,6 +84,7 @@ class NodeRunner:
             self.counters[f"in/{topic}/rejected_malformed"] += 1
             return False
         self._latest[port] = msg
+        self._latest_arrival[port] = arrival_wall_s
         return True
 
     def latest_seq(self, port: str) -> int:
@@ -98,6 +109,8 @@ class NodeRunner:
                 age = now_s - msg.stamp_s
                 self._ages[port] = age * 1e3
                 self._fresh[port] = 1.0 if msg.seq != self._last_seen_seq[port] else 0.0
+                self._arrival_ms[port] = ((self._latest_arrival[port] - msg.wall_stamp_s) * 1e3
+                                          if self._fresh[port] else math.nan)
                 self._last_seen_seq[port] = msg.seq
                 stale = age > inp.max_age_s
                 if not stale:
@@ -155,6 +168,8 @@ class NodeRunner:
             row[i_age] = self._ages[port]
             row[i_fresh] = self._fresh[port]
             row[i_stale] = self._stale[port]
+        for port, i in self._arrival_cols:
+            row[i] = self._arrival_ms[port]
         if self._scalar_cols:
             values = self.node.scalars()
             for name, i in self._scalar_cols:

@@ -9,6 +9,8 @@ Entity paths:
     /nodes/<node>/inputs/<topic>/{age_ms, latency_ms, stale, rejected}
                                            age every tick; latency = age when a message is first seen;
                                            rejected = malformed/wrong-version messages so far
+    /nodes/<node>/inputs/<topic>/arrival_latency_ms
+                                           inputs with record_arrival: arrival - source wall stamp
     /nodes/<node>/scalars/<name>           the node's own scalars
     /nodes/<node>/errors                   warnings and errors with tracebacks (TextLog)
     /nodes/<node>/summary                  final counters (JSON): ticks, misses, rejected, stale
@@ -88,6 +90,8 @@ class Recorder:
                     send(f"{base}/inputs/{topic}/age_ms", age)
                     send(f"{base}/inputs/{topic}/latency_ms", age, (col[f"in/{topic}/fresh"] > 0) & np.isfinite(age))
                     send(f"{base}/inputs/{topic}/stale", col[f"in/{topic}/stale"])
+                    if f"in/{topic}/arrival_ms" in col:
+                        send(f"{base}/inputs/{topic}/arrival_latency_ms", col[f"in/{topic}/arrival_ms"])
                 elif c.startswith("scalar/"):
                     send(f"{base}/scalars/{c[len('scalar/'):]}", col[c])
             # Cumulative counters, one point per batch (at its last row): rejected messages per input.

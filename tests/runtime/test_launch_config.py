@@ -54,6 +54,9 @@ def test_demo_config_loads_and_round_trips():
     (lambda d: d["health"].__setitem__("heartbeat_timeout_s", 0.012), "heartbeat_timeout_s"),
     (lambda d: d["launch"].__setitem__("mode", "fast"), "expected one of"),
     (lambda d: d.pop("timing"), "'timing' is missing"),
+    (lambda d: d["nodes"]["plant"]["inputs"]["force"].pop("record_arrival"),
+     r"arrival_latency_p99_ms\.cartpole/force.*record_arrival = true"),
+    (lambda d: d["nodes"]["plant"]["inputs"]["force"].__setitem__("record_arrival", "yes"), "record_arrival"),
 ])
 def test_config_mistakes_name_the_key(edit, match):
     data = _demo_dict()

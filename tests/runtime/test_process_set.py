@@ -67,6 +67,13 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
     assert 1 <= plan_input["rejected_by_reason"]["rejected_malformed"] <= 4
     assert 1 <= plan_input["rejected_by_reason"]["rejected_version"] <= 4
     assert plan_input["messages"] > 150  # real plans kept arriving at 70 Hz
+    # Arrival of the plant's commands (record_arrival): after their source measurement, and never
+    # later than the plant's first use of them (the age at use), message for message.
+    force = next(i for i in nodes["plant"]["inputs"] if i["topic"] == "cartpole/force")
+    arrival = force["arrival_latency_ms"]
+    assert arrival["messages"] == force["messages"] > 0.9 * 3.0 * 400
+    assert 0 < arrival["p50"] <= force["latency_ms"]["p50"] + 1e-6
+    assert arrival["p99"] <= force["latency_ms"]["p99"] + 1e-6
     assert nodes["controller"]["errors"] == []
     # One recording holds every process, on both timelines, under the documented entity paths.
     from robot_stack.runtime.inspect_recording import read_recording
