@@ -66,39 +66,97 @@ class NominalDynamics:
         return pin.aba(self.model, self.data, q, v, B @ u).copy()
 
 
-class ErrorSampler:
-    """Acceleration-error samples y = qdd_measured - qdd_nominal from the plant's ground truth.
+def slope_weights(n_points: int, spacing_s: float) -> np.ndarray:
+    """w (n_points,): the least-squares slope of samples v_j at t_j = j * spacing_s is w @ v.
 
-    Each plant step records v and the nominal acceleration at (q, v, tau_applied);
-    `sample()` returns z (13,) of the latest state and y (8,) = (v_now - v_then) / (n dt)
-    minus the mean nominal acceleration over the same n steps (both are means over the
-    window, so the held-input discretisation cancels).
+    w_j = (j - mean(j)) / (spacing_s * sum_k (k - mean(k))^2); sum(w) = 0 and w @ t = 1.
+    """
+    if n_points < 2:
+        raise ValueError(f"n_points must be >= 2 for a slope, got {n_points}")
+    if not spacing_s > 0:
+        raise ValueError(f"spacing_s must be > 0, got {spacing_s}")
+    j = np.arange(n_points) - 0.5 * (n_points - 1)
+    return j / (spacing_s * float(j @ j))
+
+
+def acceleration_kernel(n_points: int, spacing_s: float) -> np.ndarray:
+    """c (n_points - 1,): the slope of v_0..v_{n-1} equals sum_s c_s a_s when v_{s+1} = v_s + spacing_s a_s.
+
+    c_s = spacing_s * sum_{j > s} w_j (`slope_weights`): a parabolic window, positive, summing to 1.
+    """
+    w = slope_weights(n_points, spacing_s)
+    return spacing_s * np.cumsum(w[::-1])[::-1][1:]
+
+
+def slope_noise_var(sigma: np.ndarray, n_points: int, spacing_s: float) -> np.ndarray:
+    """Variance of the least-squares slope of n_points samples with white noise of std `sigma`.
+
+    12 sigma^2 / (spacing_s^2 n (n^2 - 1)); n = 2 is the two-point difference, 2 sigma^2 / spacing_s^2.
+    """
+    w = slope_weights(n_points, spacing_s)
+    return np.asarray(sigma, dtype=float) ** 2 * float(w @ w)
+
+
+#: The sensor channel whose noise enters each velocity of the state (`state_from_sensors`):
+#: ball odometry for the ball, the gyro for the ZYX angle rates (about the identity near upright),
+#: the encoders' rates for the arm.
+VELOCITY_NOISE_CHANNELS = (("ball_vel_xy", 2), ("imu_gyro_body", 3), ("joint_v", 3))
+
+
+def velocity_noise_std(noise: Config, source: str) -> np.ndarray:
+    """Std (8,) of the noise on the controller's velocity v [m/s, rad/s]: zero for the ground truth."""
+    if source not in STATE_SOURCES:
+        raise ValueError(f"source must be one of {list(STATE_SOURCES)}, got {source!r}")
+    if source == "ground_truth":
+        return np.zeros(8)
+    return np.concatenate([np.full(n, noise.number(ch, min=0.0)) for ch, n in VELOCITY_NOISE_CHANNELS])
+
+
+class ErrorSampler:
+    """Acceleration-error samples from non-overlapping windows of `window` plant steps.
+
+    Each plant step records (q, v) at its start and the nominal acceleration at (q, v,
+    tau held over it). `sample(v_now)` fits the slope of the last `window` velocities
+    (the last window - 1 recorded ones and v_now, by least squares: `slope_weights`) and
+    returns z (13,) and y (8,) = slope - sum_s c_s a_nom_s, with c the parabolic kernel
+    (`acceleration_kernel`) by which the slope weighs each step's true acceleration: so y
+    is the c-weighted mean of the per-step acceleration error (no bias from the held
+    torque), z the c-weighted mean of the steps' states. Successive samples share no
+    velocity, so their noise is independent; its variance is `slope_noise_var` of the
+    velocity noise (12 sigma^2 / (dt^2 W (W^2 - 1)), about 0.22x that of the two-point
+    difference over the same window). A sample needs `window` steps recorded since the
+    previous one (None before).
     """
 
     def __init__(self, nominal: NominalDynamics, window: int, dt: float) -> None:
-        if window < 1:
-            raise ValueError(f"window must be >= 1 plant steps, got {window}")
+        if window < 2:
+            raise ValueError(f"window must be >= 2 plant steps, got {window}")
         self.nominal, self.window, self.dt = nominal, int(window), float(dt)
+        self.kernel = acceleration_kernel(self.window, self.dt)
+        self.weights = slope_weights(self.window, self.dt)
         self._v: list[np.ndarray] = []
         self._a: list[np.ndarray] = []
-        self._x: np.ndarray | None = None
+        self._x: list[np.ndarray] = []
+        self._since = 0
 
     def record(self, q: np.ndarray, v: np.ndarray, tau_applied: np.ndarray) -> None:
         """Call once per plant step with the state at its start and the torque held over it."""
         self._v.append(v.copy())
         self._a.append(self.nominal(q, v, tau_applied))
-        self._x = np.concatenate([q, v])
-        if len(self._v) > self.window + 1:
-            del self._v[0], self._a[0]
+        self._x.append(np.concatenate([q, v]))
+        self._since += 1
+        if len(self._v) > self.window - 1:
+            del self._v[0], self._a[0], self._x[0]
 
     def sample(self, v_now: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """(z, y) over the last window steps ending at v_now, or None before enough steps."""
-        if len(self._v) < self.window:
+        """(z, y) over the last window ending at v_now, or None before `window` new steps."""
+        if self._since < self.window:
             return None
-        v_then = self._v[-self.window]
-        a_nom = np.mean(self._a[-self.window:], axis=0)
-        y = (v_now - v_then) / (self.window * self.dt) - a_nom
-        return self._x[Z_INDEX].copy(), y
+        self._since = 0
+        v = np.vstack([*self._v, v_now])
+        y = self.weights @ v - self.kernel @ np.vstack(self._a)
+        z = self.kernel @ np.vstack(self._x)
+        return z[Z_INDEX], y
 
 
 @dataclass
@@ -124,19 +182,63 @@ class MpcController:
         self.solver.set_parameter("K", self.adapter.stacked_mean())
 
 
+SIGMA_R_MODES = ("measurement", "fixed")
+
+
+def kalman_sigma_r(cfg: Config, model: ErrorModel, measurement_var: np.ndarray) -> np.ndarray:
+    """Per-component measurement-noise variance of the Kalman filter [(m/s^2)^2, (rad/s^2)^2].
+
+    [learning] sigma_r_mode = "measurement" (paper Sec. IV: the measurement noise fixed to its
+    true value): the variance of the error sample's noise (`measurement_var`, from the sensor
+    noise, `slope_noise_var`) plus the model's own residual variance on its training tasks
+    (`ComponentModel.default_noise_var`: what its features cannot explain), at least
+    sigma_r_min. "fixed": sigma_r for every component.
+    """
+    lrn = cfg.table("learning")
+    mode = lrn.string("sigma_r_mode", "measurement", choices=SIGMA_R_MODES)
+    if mode == "fixed":
+        return np.full(model.n_outputs, lrn.positive("sigma_r"))
+    measurement_var = np.asarray(measurement_var, dtype=float)
+    if measurement_var.shape != (model.n_outputs,) or np.any(~np.isfinite(measurement_var)) \
+            or np.any(measurement_var < 0):
+        raise ValueError(f"measurement_var must be {model.n_outputs} finite variances >= 0, got {measurement_var}")
+    residual = np.array([c.default_noise_var for c in model.components])
+    return np.maximum(measurement_var + residual, lrn.positive("sigma_r_min"))
+
+
 def build_controller(cfg: Config, name: str, model: pin.Model, radius: float,
-                     error_model: ErrorModel | None = None, name_suffix: str = "") -> MpcController:
-    """An MPC on `model` (with `error_model` and a KalmanAdapter tuned by [learning] if given)."""
+                     error_model: ErrorModel | None = None, name_suffix: str = "",
+                     measurement_var: np.ndarray | None = None) -> MpcController:
+    """An MPC on `model` (with `error_model` and a KalmanAdapter tuned by [learning] if given).
+
+    `measurement_var` (8,): the variance of the error samples' noise (`kalman_sigma_r`; zeros
+    if None, as for ground-truth states).
+    """
     ocp = ballbot_ocp(cfg, model, radius, error_model, name_suffix)
     solver = RTISolver(ocp, SolverOptions.from_config(cfg.table("solver")))
-    adapter = None
+    adapter, info = None, {"n_compilations": solver.n_compilations}
     if error_model is not None:
         lrn = cfg.table("learning")
-        sigma_r = None if lrn.get("estimate_sigma_r", False, type=bool) else lrn.positive("sigma_r")
-        adapter = KalmanAdapter(error_model, sigma_q=lrn.number("sigma_q", min=0.0), sigma_r=sigma_r,
+        mvar = np.zeros(error_model.n_outputs) if measurement_var is None else measurement_var
+        sigma_r = None if lrn.get("estimate_sigma_r", False, type=bool) else kalman_sigma_r(cfg, error_model, mvar)
+        adapter = KalmanAdapter(error_model, sigma_q=lrn.number("sigma_q", min=0.0),
+                                sigma_r=None if sigma_r is None else list(sigma_r),
                                 init_batch=lrn.integer("sigma_r_batch", 50, min=2))
         solver.set_parameter("K", adapter.stacked_mean())
-    return MpcController(name, solver, error_model, adapter, {"n_compilations": solver.n_compilations})
+        info["sigma_r"] = None if sigma_r is None else [float(r) for r in sigma_r]
+    return MpcController(name, solver, error_model, adapter, info)
+
+
+def sampler_noise_var(cfg: Config, task_name: str) -> np.ndarray:
+    """Variance (8,) of the lockstep error samples' noise for a run on plant task `task_name`
+    with the config's state source (`ErrorSampler`: slope over [learning] accel_window steps)."""
+    from sim_bridge.tasks import load_task
+
+    cl = cfg.table("closed_loop")
+    sigma_v = velocity_noise_std(load_task(task_name).noise_table(), cl.string("state_source", "ground_truth",
+                                                                              choices=STATE_SOURCES))
+    return slope_noise_var(sigma_v, cfg.table("learning").integer("accel_window", min=2),
+                           1.0 / cl.positive("plant_rate_hz"))
 
 
 def feedback_node(cfg: Config, model: pin.Model, radius: float, dt_plan: float) -> FeedbackNode:
@@ -173,7 +275,7 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
     fall_deg = cl.positive("fall_tilt_deg")
     source = cl.string("state_source", "ground_truth", choices=STATE_SOURCES)
     lrn = cfg.table("learning")
-    sampler = ErrorSampler(NominalDynamics(nominal_model, radius), lrn.integer("accel_smoothing", min=1), plant_dt)
+    sampler = ErrorSampler(NominalDynamics(nominal_model, radius), lrn.integer("accel_window", min=2), plant_dt)
     node = feedback_node(cfg, nominal_model, radius, controller.solver.ocp.dt)
     q0 = np.array(cl.vector("q0", length=8))
     plant.reset(q=q0)

@@ -22,10 +22,12 @@ from robot_stack.config import Config
 from robot_stack.models.ballbot_description import BallbotParameters
 from robot_stack.mpc.rti_solver import Plan
 from robot_stack.runtime.messages import ANY, Message, Schema
-from robot_stack.scenarios.ballbot.closed_loop import Z_INDEX, NominalDynamics, feedback_node, state_from_sensors
+from robot_stack.scenarios.ballbot.closed_loop import (Z_INDEX, NominalDynamics, feedback_node, slope_noise_var,
+                                                      state_from_sensors, velocity_noise_std)
 from robot_stack.scenarios.ballbot.scenario import make_controller, scenario_config
 from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
 from sim_bridge.ballbot_plant_node import BALLBOT_SENSORS, BALLBOT_TAU
+from sim_bridge.tasks import load_task
 
 BALLBOT_PLAN = Schema("ballbot/plan", 1, {"t0": (1,), "dt": (1,), "x": (ANY, 16), "u": (ANY, 6)})
 
@@ -45,7 +47,11 @@ class BallbotMpcNode:
         self.cfg = scenario_config(params.get("overrides", [], type=list))
         self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "sensors"))
         task = params.string("task", "ballbot_perturbed")
-        self.controller, nominal = make_controller(self.cfg, params.string("controller", "nominal"), task, Path("out"))
+        # the node's error sample is a two-point velocity difference over one tick
+        sigma_v = velocity_noise_std(load_task(task).noise_table(), self.source)
+        mvar = slope_noise_var(sigma_v, 2, 1.0 / rate_hz)
+        self.controller, nominal = make_controller(self.cfg, params.string("controller", "nominal"), task, Path("out"),
+                                                   measurement_var=mvar)
         self.nominal = NominalDynamics(nominal, BallbotParameters.from_config().ball_radius)
         self.trajectory = load_trajectory(self.cfg, params.string("trajectory", trajectory_names(self.cfg)[1]))
         self._prev: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None

@@ -19,7 +19,8 @@ from robot_stack.config import Config, ConfigError, repo_configs_dir
 from robot_stack.learning.task_data import TaskData
 from robot_stack.models.ballbot_description import BallbotParameters
 from robot_stack.models.robots import robot
-from robot_stack.scenarios.ballbot.closed_loop import build_controller, run_lockstep, summarize
+from robot_stack.scenarios.ballbot.closed_loop import (build_controller, run_lockstep, sampler_noise_var,
+                                                      summarize)
 from robot_stack.scenarios.ballbot.ocp import EE_FRAME, ERROR_INPUTS, ERROR_OUTPUTS
 from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
 
@@ -47,8 +48,13 @@ def _ee_function(model: pin.Model):
     return ee
 
 
-def make_controller(cfg: Config, name: str, task_name: str, out_dir: Path, seed: int = 0, progress=None):
-    """The controller `name` for a run on plant task `task_name` (training a model if needed)."""
+def make_controller(cfg: Config, name: str, task_name: str, out_dir: Path, seed: int = 0, progress=None,
+                    measurement_var: np.ndarray | None = None):
+    """The controller `name` for a run on plant task `task_name` (training a model if needed).
+
+    `measurement_var` (8,): the error samples' noise variance for the Kalman filter; default
+    that of the lockstep `ErrorSampler` on this task with the config's state source.
+    """
     from sim_bridge.tasks import load_task
 
     if name not in CONTROLLERS:
@@ -64,8 +70,23 @@ def make_controller(cfg: Config, name: str, task_name: str, out_dir: Path, seed:
         return build_controller(cfg, name, truth, radius, name_suffix=suffix), nominal
     from robot_stack.scenarios.ballbot.training import trained_model
 
-    model = trained_model(cfg, name, out_dir, seed=seed, progress=progress)
-    return build_controller(cfg, name, nominal, radius, error_model=model, name_suffix=f"_{name}"), nominal
+    model = guarded(cfg, trained_model(cfg, name, out_dir, seed=seed, progress=progress), out_dir)
+    if measurement_var is None:
+        measurement_var = sampler_noise_var(cfg, task_name)
+    return build_controller(cfg, name, nominal, radius, error_model=model, name_suffix=f"_{name}",
+                            measurement_var=measurement_var), nominal
+
+
+def guarded(cfg: Config, model, out_dir: Path):
+    """`model` with its predictions bounded to its training errors' range ([learning.guard], prediction_guard.py)."""
+    from robot_stack.scenarios.ballbot.prediction_guard import BoundedErrorModel, prediction_bounds
+    from robot_stack.scenarios.ballbot.training import y_range
+
+    g = cfg.table("learning").table("guard")
+    if not g.get("enabled", True, type=bool):
+        return model
+    low, high = prediction_bounds(*y_range(model, out_dir), g.number("margin", min=0.0), g.positive("min_width"))
+    return BoundedErrorModel(model, low, high, g.positive("smoothness"))
 
 
 def run(options) -> dict:

@@ -1,0 +1,95 @@
+"""A guard on every learned error model of the ballbot MPC: its prediction is bounded to
+the range of errors its training data showed.
+
+Why: the MPC optimises through the model. A trigonometric model adapted on a few noisy
+samples (above all the single-task SSGP, fitted to one trajectory with large prior
+variances and high frequencies) predicts errors of tens of m/s^2 a short way from where it
+was fitted; the MPC then exploits that fake dynamics (the arm whips, the base falls).
+Each component's prediction passes through a smooth clip to [low, high], the range of the
+training tasks' measured errors widened by a margin (`prediction_bounds`): inside, the
+prediction is unchanged (to within `smoothness * log 2` at the edges); outside it saturates.
+A learned model is thus never trusted beyond what it was trained on; a model that stays
+inside its data (offset, a good multi-task fit) is not affected.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import casadi as ca
+import numpy as np
+
+from robot_stack.learning.error_model import ErrorModel
+
+
+def prediction_bounds(y_min: Sequence[float], y_max: Sequence[float], margin: float,
+                      min_width: float) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) per component: the training range [y_min, y_max] (at least min_width wide,
+    about its middle) widened by margin * width on each side."""
+    y_min, y_max = np.asarray(y_min, dtype=float), np.asarray(y_max, dtype=float)
+    if y_min.shape != y_max.shape or not (np.all(np.isfinite(y_min)) and np.all(np.isfinite(y_max))):
+        raise ValueError(f"y_min and y_max must be finite and of one shape, got {y_min}, {y_max}")
+    if np.any(y_max < y_min):
+        raise ValueError(f"y_max must be >= y_min, got {y_min}, {y_max}")
+    if not (np.isfinite(margin) and margin >= 0) or not (np.isfinite(min_width) and min_width > 0):
+        raise ValueError(f"margin must be >= 0 and min_width > 0, got {margin}, {min_width}")
+    width = np.maximum(y_max - y_min, min_width)
+    mid = 0.5 * (y_min + y_max)
+    return mid - (0.5 + margin) * width, mid + (0.5 + margin) * width
+
+
+def _softplus_np(x: np.ndarray) -> np.ndarray:
+    return np.maximum(x, 0.0) + np.log1p(np.exp(-np.abs(x)))
+
+
+def _softplus_ca(x: Any) -> Any:
+    return ca.fmax(x, 0.0) + ca.log1p(ca.exp(-ca.fabs(x)))
+
+
+def soft_clip(e: Any, low: np.ndarray, high: np.ndarray, smoothness: np.ndarray) -> Any:
+    """e - s softplus((e - high) / s) + s softplus((low - e) / s), elementwise (numpy or CasADi).
+
+    Identity inside [low, high] up to s log 2 at the edges, saturating at low / high outside,
+    smooth everywhere (the MPC differentiates it).
+    """
+    if isinstance(e, (ca.SX, ca.MX, ca.DM)):
+        lo, hi, s = (ca.DM(np.asarray(a, float).reshape(-1, 1)) for a in (low, high, smoothness))
+        return e - s * _softplus_ca((e - hi) / s) + s * _softplus_ca((lo - e) / s)
+    e = np.asarray(e, dtype=float)
+    return e - smoothness * _softplus_np((e - high) / smoothness) + smoothness * _softplus_np((low - e) / smoothness)
+
+
+class BoundedErrorModel(ErrorModel):
+    """An ErrorModel whose mean prediction (numpy and CasADi) is `soft_clip`ped to [low, high].
+
+    Same components, parameters and K layout as the wrapped model (the Kalman filter adapts
+    K of the unbounded linear model; the MPC sees the bounded prediction).
+    """
+
+    def __init__(self, model: ErrorModel, low: Sequence[float], high: Sequence[float],
+                 smoothness_fraction: float) -> None:
+        super().__init__(components=model.components, input_names=list(model.input_names),
+                         output_names=list(model.output_names), task_names=list(model.task_names),
+                         method=model.method, info=dict(model.info))
+        low, high = np.asarray(low, dtype=float).ravel(), np.asarray(high, dtype=float).ravel()
+        n = model.n_outputs
+        if low.shape != (n,) or high.shape != (n,):
+            raise ValueError(f"low and high need {n} entries (one per component), got {low.shape}, {high.shape}")
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
+            raise ValueError(f"bounds must be finite with high > low, got low {low}, high {high}")
+        if not 0 < smoothness_fraction < 0.5:
+            raise ValueError(f"smoothness_fraction must be in (0, 0.5), got {smoothness_fraction}")
+        self.low, self.high = low, high
+        self.smoothness = smoothness_fraction * (high - low)
+
+    def casadi_mean(self, z_col: Any, k_stacked: Any) -> Any:
+        return soft_clip(super().casadi_mean(z_col, k_stacked), self.low, self.high, self.smoothness)
+
+    def bounded(self, e: np.ndarray) -> np.ndarray:
+        """The guard applied to raw predictions e (N, n_e) or (n_e,)."""
+        return soft_clip(e, self.low, self.high, self.smoothness)
+
+    def predict(self, z: np.ndarray, include_noise: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Prior predictive mean (bounded) and the unbounded model's variance."""
+        mean, var = super().predict(z, include_noise)
+        return self.bounded(mean), var
