@@ -45,3 +45,26 @@ def test_offset_model_is_trained_once_cached_and_recovers_the_offset(tmp_path):
 def test_unknown_model_kind_is_rejected(tmp_path):
     with pytest.raises(ValueError, match="kind must be one of"):
         trained_model(scenario_config(), "nn", tmp_path)
+
+
+def test_every_learned_controller_gets_the_guard_and_a_sigma_r_from_the_sensor_noise(tmp_path):
+    """make_controller wraps the learned model in the prediction guard (bounds from its training
+    tasks' error range) and tunes the Kalman filter's sigma_r to the error samples' noise."""
+    from robot_stack.scenarios.ballbot.closed_loop import sampler_noise_var
+    from robot_stack.scenarios.ballbot.prediction_guard import BoundedErrorModel, prediction_bounds
+    from robot_stack.scenarios.ballbot.scenario import make_controller
+
+    cfg = scenario_config(["solver.codegen.codegen=false", "closed_loop.state_source=sensors"])
+    names = trajectory_names(cfg)[0]
+    _fake_tasks(tmp_path / "tasks" / "ballbot", names, [np.full(8, 0.1 * i) for i in range(len(names))])
+    controller, _ = make_controller(cfg, "offset", "ballbot_perturbed", tmp_path)
+    model = controller.error_model
+    assert isinstance(model, BoundedErrorModel)
+    ys = np.vstack([TaskData.load(tmp_path / "tasks" / "ballbot" / f"{n}.npz").y for n in names])
+    g = cfg.table("learning").table("guard")
+    low, high = prediction_bounds(ys.min(axis=0), ys.max(axis=0), g.number("margin"), g.number("min_width"))
+    np.testing.assert_allclose(model.low, low)
+    np.testing.assert_allclose(model.high, high)
+    residual = np.array([c.default_noise_var for c in model.components])
+    np.testing.assert_allclose(controller.adapter.sigma_r, sampler_noise_var(cfg, "ballbot_perturbed") + residual)
+    assert min(controller.adapter.sigma_r) > 0.4  # sensors: 0.44 (m/s^2)^2 from 0.01 velocity noise
