@@ -126,3 +126,39 @@ def test_guard_takes_the_range_of_the_model_s_training_tasks(tmp_path):
     model.info.pop("y_range")
     with pytest.raises(FileNotFoundError, match="missing"):
         y_range(model, tmp_path)
+
+
+def test_domain_weight_is_one_inside_and_fades_outside():
+    from robot_stack.scenarios.ballbot.prediction_guard import domain_weight
+
+    low, high, s = np.array([0.0, -1.0]), np.array([1.0, 1.0]), np.array([0.1, 0.2])
+    inside = np.array([[0.0, -1.0], [0.5, 0.3], [1.0, 1.0]])
+    np.testing.assert_array_equal(domain_weight(inside, low, high, s), np.ones(3))
+    assert domain_weight(np.array([1.1, 0.0]), low, high, s) == pytest.approx(np.exp(-1.0))
+    assert domain_weight(np.array([1.1, -1.2]), low, high, s) == pytest.approx(np.exp(-2.0))
+    assert domain_weight(np.array([5.0, 0.0]), low, high, s) == 0.0
+    x = ca.SX.sym("z", 2)
+    f = ca.Function("w", [x], [domain_weight(x, low, high, s)])
+    for z in ([0.5, 0.0], [1.05, 1.3], [-0.2, -1.1]):
+        assert float(f(z)) == pytest.approx(float(domain_weight(np.array(z), low, high, s)), abs=1e-14)
+
+
+def test_outside_its_input_domain_the_prediction_fades_to_the_middle_of_its_bounds():
+    model = _trig_model(amplitude=30.0)
+    low, high = np.full(8, 10.0), np.full(8, 18.0)
+    z_low, z_high = np.full(13, -0.5), np.full(13, 0.5)
+    g = BoundedErrorModel(model, low, high, 0.05, z_low, z_high, 0.1)
+    unbounded_domain = BoundedErrorModel(model, low, high, 0.05)
+    z_in = np.random.default_rng(3).uniform(-0.4, 0.4, (20, 13))
+    np.testing.assert_allclose(g.predict(z_in)[0], unbounded_domain.predict(z_in)[0], atol=1e-12)
+    z_far = z_in.copy()
+    z_far[:, 4] = 3.0  # one input far outside the training box
+    np.testing.assert_allclose(g.predict(z_far)[0], 14.0, atol=1e-9)
+    # the CasADi mean (what the MPC embeds) agrees
+    zc, kc = ca.SX.sym("z", 13), ca.SX.sym("k", model.n_parameters)
+    f = ca.Function("e", [zc, kc], [g.casadi_mean(zc, kc)])
+    k = model.stacked_prior_mean()
+    for z in (z_in[0], z_far[0], np.full(13, 0.55)):
+        np.testing.assert_allclose(np.array(f(z, k)).ravel(), g.predict(z)[0].ravel(), atol=1e-9)
+    with pytest.raises(ValueError, match="z_low"):
+        BoundedErrorModel(model, low, high, 0.05, z_low, None)

@@ -65,6 +65,11 @@ def test_every_learned_controller_gets_the_guard_and_a_sigma_r_from_the_sensor_n
     low, high = prediction_bounds(ys.min(axis=0), ys.max(axis=0), g.number("margin"), g.number("min_width"))
     np.testing.assert_allclose(model.low, low)
     np.testing.assert_allclose(model.high, high)
+    zs = np.vstack([TaskData.load(tmp_path / "tasks" / "ballbot" / f"{n}.npz").z for n in names])
+    z_low, z_high = prediction_bounds(zs.min(axis=0), zs.max(axis=0), g.number("domain_margin"),
+                                      g.number("domain_min_width"))
+    np.testing.assert_allclose(model.z_low, z_low)
+    np.testing.assert_allclose(model.z_high, z_high)
     residual = np.array([c.default_noise_var for c in model.components])
     np.testing.assert_allclose(controller.adapter.sigma_r, sampler_noise_var(cfg, "ballbot_perturbed") + residual)
     assert min(controller.adapter.sigma_r) > 0.4  # sensors: 0.44 (m/s^2)^2 from 0.01 velocity noise

@@ -38,6 +38,21 @@ def prediction_bounds(y_min: Sequence[float], y_max: Sequence[float], margin: fl
     return mid - (0.5 + margin) * width, mid + (0.5 + margin) * width
 
 
+def domain_weight(z: Any, low: np.ndarray, high: np.ndarray, softness: np.ndarray) -> Any:
+    """exp(-sum_i (d_i / s_i)^2), d_i the distance of z_i outside [low_i, high_i] (0 inside).
+
+    Exactly 1 inside the box, a Gaussian fade outside, continuously differentiable.
+    z: (d,) / (N, d) numpy, or a CasADi column (d, 1).
+    """
+    if isinstance(z, (ca.SX, ca.MX, ca.DM)):
+        lo, hi, s = (ca.DM(np.asarray(a, float).reshape(-1, 1)) for a in (low, high, softness))
+        d = (ca.fmax(z - hi, 0) + ca.fmax(lo - z, 0)) / s
+        return ca.exp(-ca.sumsqr(d))
+    z = np.asarray(z, dtype=float)
+    d = (np.maximum(z - high, 0.0) + np.maximum(low - z, 0.0)) / softness
+    return np.exp(-np.sum(d * d, axis=-1))
+
+
 def _softplus_np(x: np.ndarray) -> np.ndarray:
     return np.maximum(x, 0.0) + np.log1p(np.exp(-np.abs(x)))
 
@@ -67,7 +82,8 @@ class BoundedErrorModel(ErrorModel):
     """
 
     def __init__(self, model: ErrorModel, low: Sequence[float], high: Sequence[float],
-                 smoothness_fraction: float) -> None:
+                 smoothness_fraction: float, z_low: Sequence[float] | None = None,
+                 z_high: Sequence[float] | None = None, z_softness_fraction: float = 0.1) -> None:
         super().__init__(components=model.components, input_names=list(model.input_names),
                          output_names=list(model.output_names), task_names=list(model.task_names),
                          method=model.method, info=dict(model.info))
@@ -80,16 +96,44 @@ class BoundedErrorModel(ErrorModel):
         if not 0 < smoothness_fraction < 0.5:
             raise ValueError(f"smoothness_fraction must be in (0, 0.5), got {smoothness_fraction}")
         self.low, self.high = low, high
+        self.center = 0.5 * (low + high)
         self.smoothness = smoothness_fraction * (high - low)
+        self.z_low = self.z_high = self.z_softness = None
+        if (z_low is None) != (z_high is None):
+            raise ValueError("give both z_low and z_high (the input domain) or neither")
+        if z_low is not None:
+            z_low, z_high = np.asarray(z_low, dtype=float).ravel(), np.asarray(z_high, dtype=float).ravel()
+            d = model.input_dim
+            if z_low.shape != (d,) or z_high.shape != (d,) or not np.all(z_high > z_low) \
+                    or not (np.all(np.isfinite(z_low)) and np.all(np.isfinite(z_high))):
+                raise ValueError(f"z_low, z_high must be {d} finite entries with z_high > z_low")
+            if not 0 < z_softness_fraction < 0.5:
+                raise ValueError(f"z_softness_fraction must be in (0, 0.5), got {z_softness_fraction}")
+            self.z_low, self.z_high = z_low, z_high
+            self.z_softness = z_softness_fraction * (z_high - z_low)
 
     def casadi_mean(self, z_col: Any, k_stacked: Any) -> Any:
-        return soft_clip(super().casadi_mean(z_col, k_stacked), self.low, self.high, self.smoothness)
+        e = soft_clip(super().casadi_mean(z_col, k_stacked), self.low, self.high, self.smoothness)
+        if self.z_low is None:
+            return e
+        c = ca.DM(self.center.reshape(-1, 1))
+        return c + domain_weight(z_col, self.z_low, self.z_high, self.z_softness) * (e - c)
 
-    def bounded(self, e: np.ndarray) -> np.ndarray:
-        """The guard applied to raw predictions e (N, n_e) or (n_e,)."""
-        return soft_clip(e, self.low, self.high, self.smoothness)
+    def bounded(self, e: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
+        """The guard applied to raw predictions e (N, n_e) or (n_e,) at inputs z (N, d) / (d,)
+        (z needed when the model has an input domain)."""
+        e = soft_clip(e, self.low, self.high, self.smoothness)
+        if self.z_low is None:
+            return e
+        if z is None:
+            raise ValueError("z is needed: this guard fades the prediction outside its input domain")
+        w = np.asarray(domain_weight(z, self.z_low, self.z_high, self.z_softness))
+        return self.center + (w[..., None] if np.ndim(e) > np.ndim(w) else w) * (e - self.center)
 
     def predict(self, z: np.ndarray, include_noise: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Prior predictive mean (bounded) and the unbounded model's variance."""
         mean, var = super().predict(z, include_noise)
-        return self.bounded(mean), var
+        zz = self._check_z(z)
+        if self.n_outputs == 1:
+            return self.bounded(mean[:, None], zz)[:, 0], var
+        return self.bounded(mean, zz), var

@@ -80,13 +80,19 @@ def make_controller(cfg: Config, name: str, task_name: str, out_dir: Path, seed:
 def guarded(cfg: Config, model, out_dir: Path):
     """`model` with its predictions bounded to its training errors' range ([learning.guard], prediction_guard.py)."""
     from robot_stack.scenarios.ballbot.prediction_guard import BoundedErrorModel, prediction_bounds
-    from robot_stack.scenarios.ballbot.training import y_range
+    from robot_stack.scenarios.ballbot.training import data_range
 
     g = cfg.table("learning").table("guard")
     if not g.get("enabled", True, type=bool):
         return model
-    low, high = prediction_bounds(*y_range(model, out_dir), g.number("margin", min=0.0), g.positive("min_width"))
-    return BoundedErrorModel(model, low, high, g.positive("smoothness"))
+    low, high = prediction_bounds(*data_range(model, out_dir, "y"), g.number("margin", min=0.0),
+                                  g.positive("min_width"))
+    z_low = z_high = None
+    if g.get("domain", True, type=bool):
+        z_low, z_high = prediction_bounds(*data_range(model, out_dir, "z"), g.number("domain_margin", min=0.0),
+                                          g.positive("domain_min_width"))
+    return BoundedErrorModel(model, low, high, g.positive("smoothness"), z_low, z_high,
+                             g.positive("domain_softness"))
 
 
 def run(options) -> dict:

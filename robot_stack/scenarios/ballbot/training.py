@@ -69,26 +69,34 @@ def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress
             progress(f"single-task model on training task {tasks[pick].name!r}")
         model = fit_singletask(tasks[pick], n_frequencies=n_freq, seed=seed, progress=progress)
     used = [t for t in full if t.name in model.task_names]
-    model.info["y_range"] = {"min": np.vstack([t.y for t in used]).min(axis=0).tolist(),
-                             "max": np.vstack([t.y for t in used]).max(axis=0).tolist()}
+    for name in ("y", "z"):
+        values = np.vstack([getattr(t, name) for t in used])
+        model.info[f"{name}_range"] = {"min": values.min(axis=0).tolist(), "max": values.max(axis=0).tolist()}
     path.parent.mkdir(parents=True, exist_ok=True)
     model.save(path)
     return model
 
 
-def y_range(model: ErrorModel, out_dir: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(min, max) per component of the errors y of the tasks `model` was trained on.
+def data_range(model: ErrorModel, out_dir: Path, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) per entry of the errors y (name "y") or inputs z ("z") of the tasks `model` was trained on.
 
     From the model's info (written by `trained_model`), else from the task files of its
     `task_names` in out_dir/tasks/ballbot/ (FileNotFoundError naming the missing ones).
     """
-    stored = model.info.get("y_range")
+    if name not in ("y", "z"):
+        raise ValueError(f"name must be 'y' or 'z', got {name!r}")
+    stored = model.info.get(f"{name}_range")
     if stored is not None:
         return np.asarray(stored["min"], dtype=float), np.asarray(stored["max"], dtype=float)
     folder = Path(out_dir) / "tasks" / "ballbot"
     missing = [n for n in model.task_names if not (folder / f"{n}.npz").is_file()]
     if missing or not model.task_names:
-        raise FileNotFoundError(f"no y range in the {model.method} model and no task files {missing} in {folder}: "
-                                "retrain it (delete its file under out/models/)")
-    y = np.vstack([TaskData.load(folder / f"{n}.npz").y for n in model.task_names])
-    return y.min(axis=0), y.max(axis=0)
+        raise FileNotFoundError(f"no {name} range in the {model.method} model and no task files {missing} in "
+                                f"{folder}: retrain it (delete its file under out/models/)")
+    values = np.vstack([getattr(TaskData.load(folder / f"{n}.npz"), name) for n in model.task_names])
+    return values.min(axis=0), values.max(axis=0)
+
+
+def y_range(model: ErrorModel, out_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """`data_range` of the errors y."""
+    return data_range(model, out_dir, "y")
