@@ -136,3 +136,11 @@ def test_kalman_sigma_r_is_measurement_plus_model_residual_with_a_floor():
     np.testing.assert_array_equal(kalman_sigma_r(fixed, model, meas), np.full(8, 0.7))
     with pytest.raises(ValueError, match="measurement_var"):
         kalman_sigma_r(cfg, model, np.full(3, 0.1))
+
+
+def test_sigma_q_per_model_overrides_the_common_value():
+    from robot_stack.scenarios.ballbot.closed_loop import kalman_sigma_q
+
+    cfg = scenario_config(["learning.sigma_q=2e-5", "learning.sigma_q_per_model.offset=3e-4"])
+    assert kalman_sigma_q(cfg, "offset") == 3e-4
+    assert kalman_sigma_q(cfg, "some_other_model") == 2e-5

@@ -206,6 +206,16 @@ def kalman_sigma_r(cfg: Config, model: ErrorModel, measurement_var: np.ndarray) 
     return np.maximum(measurement_var + residual, lrn.positive("sigma_r_min"))
 
 
+def kalman_sigma_q(cfg: Config, name: str) -> float:
+    """The Kalman random-walk variance of controller `name`: [learning.sigma_q_per_model] name,
+    else [learning] sigma_q (per-model values chosen on the training trajectories, README)."""
+    lrn = cfg.table("learning")
+    per_model = lrn.table("sigma_q_per_model", {})
+    if name in per_model.keys():
+        return per_model.number(name, min=0.0)
+    return lrn.number("sigma_q", min=0.0)
+
+
 def build_controller(cfg: Config, name: str, model: pin.Model, radius: float,
                      error_model: ErrorModel | None = None, name_suffix: str = "",
                      measurement_var: np.ndarray | None = None) -> MpcController:
@@ -221,11 +231,12 @@ def build_controller(cfg: Config, name: str, model: pin.Model, radius: float,
         lrn = cfg.table("learning")
         mvar = np.zeros(error_model.n_outputs) if measurement_var is None else measurement_var
         sigma_r = None if lrn.get("estimate_sigma_r", False, type=bool) else kalman_sigma_r(cfg, error_model, mvar)
-        adapter = KalmanAdapter(error_model, sigma_q=lrn.number("sigma_q", min=0.0),
+        adapter = KalmanAdapter(error_model, sigma_q=kalman_sigma_q(cfg, name),
                                 sigma_r=None if sigma_r is None else list(sigma_r),
                                 init_batch=lrn.integer("sigma_r_batch", 50, min=2))
         solver.set_parameter("K", adapter.stacked_mean())
         info["sigma_r"] = None if sigma_r is None else [float(r) for r in sigma_r]
+        info["sigma_q"] = kalman_sigma_q(cfg, name)
     return MpcController(name, solver, error_model, adapter, info)
 
 
