@@ -8,6 +8,9 @@ was fitted; the MPC then exploits that fake dynamics (the arm whips, the base fa
 Each component's prediction passes through a smooth clip to [low, high], the range of the
 training tasks' measured errors widened by a margin (`prediction_bounds`): inside, the
 prediction is unchanged (to within `smoothness * log 2` at the edges); outside it saturates.
+Optionally (`z_low`, `z_high`) the prediction also fades to the middle of its bounds outside
+the box of the training inputs (`domain_weight`): a frequency the training tasks could not
+resolve on an input they barely moved otherwise flips the prediction between its bounds.
 A learned model is thus never trusted beyond what it was trained on; a model that stays
 inside its data (offset, a good multi-task fit) is not affected.
 """
