@@ -162,3 +162,33 @@ def test_outside_its_input_domain_the_prediction_fades_to_the_middle_of_its_boun
         np.testing.assert_allclose(np.array(f(z, k)).ravel(), g.predict(z)[0].ravel(), atol=1e-9)
     with pytest.raises(ValueError, match="z_low"):
         BoundedErrorModel(model, low, high, 0.05, z_low, None)
+
+
+@pytest.mark.slow
+def test_single_task_controller_balances_on_the_test_trajectory(tmp_path):
+    """Regression (issue 7): the paper's single-task model (SSGP on one training task, here
+    arm_reach, the one seed 0 draws) made the MPC fall on the test trajectory (with sensors in
+    half the seeds; on ground-truth states with the value bound alone). With the guard it balances."""
+    from robot_stack.learning import fit_singletask
+    from robot_stack.scenarios import CollectOptions
+    from robot_stack.scenarios.ballbot.closed_loop import run_lockstep
+    from robot_stack.scenarios.ballbot.scenario import _ee_function, collect, make_controller
+    from robot_stack.scenarios.ballbot.trajectories import load_trajectory
+    from robot_stack.scenarios.ballbot.training import _strided, model_path
+    from sim_bridge.plant import Plant
+
+    cfg = scenario_config()
+    folder = tmp_path / "tasks" / "ballbot"
+    collect(CollectOptions(out_dir=str(folder), tasks=["arm_reach"], quiet=True))
+    task = TaskData.load(folder / "arm_reach.npz")
+    lrn = cfg.table("learning")
+    model = fit_singletask(_strided(task, lrn.integer("train_stride")), n_frequencies=lrn.integer("n_frequencies"))
+    model_path(tmp_path, "singletask").parent.mkdir(parents=True)
+    model.save(model_path(tmp_path, "singletask"))
+    controller, nominal = make_controller(cfg, "singletask", "ballbot_perturbed", tmp_path)
+    assert isinstance(controller.error_model, BoundedErrorModel) and controller.error_model.z_low is not None
+    logs = run_lockstep(cfg, controller, Plant("ballbot_perturbed", seed=0), load_trajectory(cfg, "test_mix"), 8.0,
+                        nominal, RADIUS, _ee_function(nominal))
+    assert not logs["fell"]
+    assert np.max(logs["tilt_deg"]) < 10.0
+    assert all(s == "ok" for s in logs["status"])
