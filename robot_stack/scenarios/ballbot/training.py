@@ -55,7 +55,8 @@ def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress
         return ErrorModel.load(path)
     lrn = cfg.table("learning")
     stride = lrn.integer("train_stride", 1, min=1)
-    tasks = [_strided(t, stride) for t in training_tasks(cfg, out_dir, seed, progress)]
+    full = training_tasks(cfg, out_dir, seed, progress)
+    tasks = [_strided(t, stride) for t in full]
     n_freq = lrn.integer("n_frequencies", min=1)
     if kind == "offset":
         model = fit_offset(tasks, seed=seed, progress=progress)
@@ -67,6 +68,35 @@ def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress
         if progress:
             progress(f"single-task model on training task {tasks[pick].name!r}")
         model = fit_singletask(tasks[pick], n_frequencies=n_freq, seed=seed, progress=progress)
+    used = [t for t in full if t.name in model.task_names]
+    for name in ("y", "z"):
+        values = np.vstack([getattr(t, name) for t in used])
+        model.info[f"{name}_range"] = {"min": values.min(axis=0).tolist(), "max": values.max(axis=0).tolist()}
     path.parent.mkdir(parents=True, exist_ok=True)
     model.save(path)
     return model
+
+
+def data_range(model: ErrorModel, out_dir: Path, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) per entry of the errors y (name "y") or inputs z ("z") of the tasks `model` was trained on.
+
+    From the model's info (written by `trained_model`), else from the task files of its
+    `task_names` in out_dir/tasks/ballbot/ (FileNotFoundError naming the missing ones).
+    """
+    if name not in ("y", "z"):
+        raise ValueError(f"name must be 'y' or 'z', got {name!r}")
+    stored = model.info.get(f"{name}_range")
+    if stored is not None:
+        return np.asarray(stored["min"], dtype=float), np.asarray(stored["max"], dtype=float)
+    folder = Path(out_dir) / "tasks" / "ballbot"
+    missing = [n for n in model.task_names if not (folder / f"{n}.npz").is_file()]
+    if missing or not model.task_names:
+        raise FileNotFoundError(f"no {name} range in the {model.method} model and no task files {missing} in "
+                                f"{folder}: retrain it (delete its file under out/models/)")
+    values = np.vstack([getattr(TaskData.load(folder / f"{n}.npz"), name) for n in model.task_names])
+    return values.min(axis=0), values.max(axis=0)
+
+
+def y_range(model: ErrorModel, out_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """`data_range` of the errors y."""
+    return data_range(model, out_dir, "y")
