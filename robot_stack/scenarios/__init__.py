@@ -20,6 +20,7 @@ from types import ModuleType
 SCENARIOS: dict[str, str] = {
     "b1_z1_load": "robot_stack.scenarios.b1_z1_load",
     "ballbot": "robot_stack.scenarios.ballbot",
+    "b1_z1_door": "robot_stack.scenarios.b1_z1_door",
 }
 
 

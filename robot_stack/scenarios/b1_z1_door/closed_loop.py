@@ -1,0 +1,275 @@
+"""The lockstep closed loop of the door: plant 1 kHz, MPC (RTI) 70 Hz, whole-body QP 400 Hz.
+
+Per physics tick (1 ms): the plant advances; the door's constant-acceleration filter takes
+the measured alpha and alpha_dot (`configs/estimation/door_acceleration.toml`). On an MPC
+tick: the error sample y = alpha_ddot_hat - f_n(x_o, f_ee) (f_n the nominal DoorHinge,
+f_ee the force the plan applies now) goes to the Kalman adapter, its K to the MPC, then
+one RTI step from the measured state. On a WBC tick: the plan interpolated at t becomes a
+WholeBodyPlan (the handle's planned position, velocity and acceleration as the
+end-effector task, -f_ee as the object force on the robot) and the QP gives the torques.
+Robot state: ground truth or the FloatingBaseEstimator (`closed_loop.state_source`); the
+door state is always the noisy `object_q`, `object_v` sensors.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from robot_stack.config import Config, repo_configs_dir
+from robot_stack.estimation import ConstantAccelerationFilter, ErrorMeasurement
+from robot_stack.learning.error_model import ErrorModel
+from robot_stack.learning.kalman_adapter import KalmanAdapter
+from robot_stack.models import robot
+from robot_stack.models.object_models import DoorHinge
+from robot_stack.mpc import RTISolver, SolverOptions
+from robot_stack.scenarios.b1_z1_door import mpc_model as dm
+from robot_stack.scenarios.b1_z1_load.closed_loop import mpc_state, rigid_body
+from robot_stack.wbc import WholeBodyController, WholeBodyPlan
+from robot_stack.wbc.plan import FOOT_NAMES
+
+ARM_Q = slice(19, 25)    # joint1..6 in the Pinocchio q (free-flyer 7 + 12 leg joints)
+ARM_V = slice(18, 24)
+
+
+def scenario_config(overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """configs/scenarios/b1_z1_door.toml with `--set` overrides."""
+    return Config.load(repo_configs_dir() / "scenarios" / "b1_z1_door.toml").with_overrides(list(overrides))
+
+
+def reference_points(cfg: Config, table: str = "reference") -> np.ndarray:
+    """The [time s, angle rad] rows of `<table>.points` (times strictly increasing)."""
+    rows = cfg.table(table).get("points", type=list)
+    if not rows or any(not isinstance(r, list) or len(r) != 2 for r in rows):
+        raise ValueError(f"{table}.points must be a non-empty list of [time s, angle rad] rows")
+    pts = np.array(rows, dtype=float)
+    if not np.all(np.isfinite(pts)) or np.any(np.diff(pts[:, 0]) <= 0.0):
+        raise ValueError(f"{table}.points must be finite with strictly increasing times, got {rows}")
+    return pts
+
+
+def door_reference(points: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(alpha_des rad, alpha_dot_des rad/s) at times t: piecewise linear, held outside the points."""
+    t = np.asarray(t, float)
+    alpha = np.interp(t, points[:, 0], points[:, 1])
+    if points.shape[0] < 2:
+        return alpha, np.zeros_like(t)
+    slopes = np.diff(points[:, 1]) / np.diff(points[:, 0])
+    idx = np.searchsorted(points[:, 0], t, side="right") - 1
+    inside = (idx >= 0) & (idx < points.shape[0] - 1)
+    rate = np.where(inside, slopes[np.clip(idx, 0, slopes.size - 1)], 0.0)
+    return alpha, rate
+
+
+def plant_overrides(cfg: Config) -> dict:
+    """Task overrides of the plant: the arm's grasping posture ([plant].arm_home, joint -> rad)."""
+    arm = cfg.table("plant").table("arm_home").to_dict()
+    return {"scene_overrides": {"robot": {"home": {"joint_q": {k: float(v) for k, v in arm.items()}}}}}
+
+
+@dataclass
+class LoopResult:
+    """Logged closed loop (arrays per MPC tick)."""
+
+    t: np.ndarray
+    alpha: np.ndarray             # (n,) rad, measured
+    alpha_dot: np.ndarray         # (n,) rad/s, measured
+    alpha_true: np.ndarray        # (n,) rad, ground truth
+    alpha_des: np.ndarray         # (n,) rad
+    alpha_dot_des: np.ndarray     # (n,) rad/s
+    f_ee: np.ndarray              # (n, 3) N, the plan's gripper force on the handle now
+    base_height: np.ndarray       # (n,) m, true
+    base_height0: float
+    k: np.ndarray                 # (n, n_parameters)
+    y: np.ndarray                 # (n,) measured error rad/s^2
+    z: np.ndarray                 # (n, 2) error-model inputs
+    e_pred: np.ndarray            # (n,) the model's prediction at z with the current K
+    rti_ms: np.ndarray            # (n,)
+    grasp_error: np.ndarray       # (n,) m, |tool point - handle| (true)
+    disturbance: np.ndarray       # (n,) N m, the task's disturbance torque (human pushes)
+    statuses: list[str] = field(default_factory=list)
+    wbc_fallbacks: int = 0
+    fell: bool = False
+
+
+class DoorMpc:
+    """The RTI solver of the door OCP with the per-tick parameters (feet, CoM, references, K)."""
+
+    def __init__(self, cfg: Config, body, door: DoorHinge, error_model: ErrorModel) -> None:
+        self.ocp = dm.build_ocp(cfg, body, door, error_model)
+        self.solver = RTISolver(self.ocp, SolverOptions.from_config(cfg.table("solver")))
+        self.dt = self.ocp.T / self.ocp.N
+
+    def step(self, x0: np.ndarray, feet: np.ndarray, com_offset: np.ndarray, x_ref_stages: np.ndarray,
+             k: np.ndarray):
+        s = self.solver
+        s.set_parameter("feet", feet)
+        s.set_parameter("com_offset", com_offset)
+        s.set_parameter("x_ref", x_ref_stages)
+        s.set_parameter("K", k)
+        return s.step(x0)
+
+
+def _interp(traj: np.ndarray, s: float) -> np.ndarray:
+    """Linear interpolation of the rows of traj at fractional index s (clamped)."""
+    s = min(max(s, 0.0), traj.shape[0] - 1.0)
+    i = min(int(s), traj.shape[0] - 2)
+    a = s - i
+    return (1.0 - a) * traj[i] + a * traj[i + 1]
+
+
+def handle_kinematics_function(door: DoorHinge) -> ca.Function:
+    """(alpha, alpha_dot, alpha_ddot) -> (p, v, a) of the handle (m, m/s, m/s^2, world)."""
+    a, ad, add = ca.SX.sym("a"), ca.SX.sym("ad"), ca.SX.sym("add")
+    return ca.Function("handle_kinematics", [a, ad, add],
+                       [door.handle_position(a), door.handle_velocity(a, ad), door.handle_acceleration(a, ad, add)])
+
+
+def error_mean(model: ErrorModel, z: np.ndarray, k: np.ndarray) -> float:
+    """e(z; K) of the single-output model: phi(z) . K."""
+    phi = model.components[0].features.numpy(np.asarray(z, float).reshape(1, -1)).reshape(-1)
+    return float(phi @ np.asarray(k, float)[: phi.size])
+
+
+def door_error_measurement(door: DoorHinge, est_cfg: Config) -> ErrorMeasurement:
+    """y = alpha_ddot_hat - f_n(x_o, f_ee), f_n = row 1 of the nominal DoorHinge, z = (alpha, alpha_dot)."""
+    return ErrorMeasurement.from_config(est_cfg.table("error_measurement"), door.function("dynamics"),
+                                        locations=lambda x, u: np.asarray(x, float)[0:2], output_rows=(1,))
+
+
+def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, adapt: bool,
+             duration_s: float, seed: int = 0, progress=None, reference: np.ndarray | None = None) -> LoopResult:
+    """One closed-loop run of `task` (reference: [time, angle] points, default [reference].points)."""
+    from sim_bridge.plant import Plant  # heavy (MuJoCo)
+    from robot_stack.estimation import FloatingBaseEstimator
+
+    say = progress or (lambda s: None)
+    cl = cfg.table("closed_loop")
+    points = reference_points(cfg) if reference is None else np.asarray(reference, float)
+    plant = Plant(task, seed=seed, **plant_overrides(cfg))
+    dt = plant.dt
+    out = plant.step(0.0, {})
+    q, v = out["ground_truth"]["q_pin"].copy(), out["ground_truth"]["v_pin"].copy()
+    model = robot("b1_z1")
+    data = model.createData()
+    body, _ = rigid_body(model, q)
+    foot_ids = [model.getFrameId(n, pin.FrameType.BODY) if model.existFrame(n, pin.FrameType.BODY)
+                else model.getFrameId(n) for n in FOOT_NAMES]
+    tool_id = model.getFrameId("tool_point")
+    pin.framesForwardKinematics(model, data, q)
+    door = dm.door_model(cfg, data.oMf[tool_id].translation.copy())
+    handle_kin = handle_kinematics_function(door)
+    door_f = door.function("dynamics")
+    wbc = WholeBodyController.from_config_file(overrides=list(cfg.table("wbc").get("overrides", type=list)))
+    mpc = DoorMpc(cfg, body, door, error_model)
+    n_stages = mpc.ocp.N + 1
+
+    est_cfg = Config.load(repo_configs_dir() / "estimation" / "door_acceleration.toml")
+    acc_filter = ConstantAccelerationFilter.from_config(est_cfg.table("filter"))
+    meas = door_error_measurement(door, est_cfg)
+    a_cfg = cfg.table("adaptation")
+    adapter = KalmanAdapter(error_model, sigma_q=a_cfg.positive("sigma_q"), sigma_r=a_cfg.positive("sigma_r"))
+    k = np.asarray(k0, float).copy()
+    estimator = None
+    if cl.string("state_source", choices=["ground_truth", "estimator"]) == "estimator":
+        estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
+
+    x18, feet, com_off = mpc_state(model, data, q, v, np.zeros(3), np.zeros(3), foot_ids)
+    x_ref_base = np.concatenate([x18[0:12], [0.0, 0.0]])
+    x_ref_base[6:12] = 0.0
+    base_z0 = q[2]
+    horizon_t = np.arange(n_stages) * mpc.dt
+    settle_s = cl.number("settle_s", min=0.0)
+    fall_tol = cl.positive("fall_height_tolerance_m")
+
+    mpc_period, wbc_period = 1.0 / cl.positive("mpc_rate_hz"), 1.0 / cl.positive("wbc_rate_hz")
+    n_steps = int(round(duration_s / dt))
+    next_mpc, next_wbc = 0.0, 0.0
+    plan, plan_t = None, 0.0
+    keys = ("t", "a", "ad", "at", "ades", "addes", "f", "zb", "k", "y", "z", "e", "ms", "g", "d")
+    log: dict[str, list] = {k_: [] for k_ in keys}
+    statuses: list[str] = []
+    fell = False
+    wall0 = time.perf_counter()
+    for step in range(n_steps + 1):
+        t = step * dt
+        if step > 0:
+            out = plant.step(t, {})
+        sens, gt = out["sensors"], out["ground_truth"]
+        alpha, alpha_dot = float(sens["object_q"][0]), float(sens["object_v"][0])
+        a_hat = float(acc_filter.update(t, sens["object_q"], sens["object_v"]).acceleration[0])
+        if estimator is not None:
+            est = estimator.step(t, sens)
+            q, v = est["q"], est["v"]
+        else:
+            q, v = gt["q_pin"], gt["v_pin"]
+        if t + 1e-9 >= next_mpc:
+            next_mpc += mpc_period
+            x18, feet, com_off = mpc_state(model, data, q, v, np.zeros(3), np.zeros(3), foot_ids)
+            x0 = np.concatenate([x18[0:12], [alpha, alpha_dot]])
+            f_now = _interp(plan.u, (t - plan_t) / mpc.dt)[dm.IDX_EE_FORCE] if plan is not None else np.zeros(3)
+            sample = meas.measure(t, [a_hat], x0[dm.IDX_DOOR], f_now)
+            if adapt and t >= settle_s:
+                adapter.update(sample.z, sample.y)
+                k = adapter.stacked_mean()
+            a_des, ad_des = door_reference(points, t + horizon_t)
+            ref = np.tile(x_ref_base, (n_stages, 1))
+            ref[:, 12], ref[:, 13] = a_des, ad_des
+            plan = mpc.step(x0, feet, com_off, ref, k)
+            plan_t = t
+            statuses.append(plan.status)
+            pin.framesForwardKinematics(model, data, gt["q_pin"])
+            p_h_true = np.array(handle_kin(float(gt["object_q"][0]), 0.0, 0.0)[0]).reshape(-1)
+            log["t"].append(t)
+            log["a"].append(alpha)
+            log["ad"].append(alpha_dot)
+            log["at"].append(float(gt["object_q"][0]))
+            log["ades"].append(float(a_des[0]))
+            log["addes"].append(float(ad_des[0]))
+            log["f"].append(f_now.copy())
+            log["zb"].append(float(gt["q_pin"][2]))
+            log["k"].append(k.copy())
+            log["y"].append(float(sample.y[0]))
+            log["z"].append(sample.z.copy())
+            log["e"].append(error_mean(error_model, sample.z, k))
+            log["ms"].append(plan.total_ms)
+            log["g"].append(float(np.linalg.norm(data.oMf[tool_id].translation - p_h_true)))
+            log["d"].append(float(gt["disturbance"][0]) if gt["disturbance"].size else 0.0)
+            if abs(gt["q_pin"][2] - base_z0) > 4 * fall_tol:
+                say(f"t={t:.2f}s: the robot fell (base height {gt['q_pin'][2]:.3f} m); stopping")
+                fell = True
+                break
+        if t + 1e-9 >= next_wbc:
+            next_wbc += wbc_period
+            s = (t - plan_t) / mpc.dt
+            xs, us = _interp(plan.x, s), _interp(plan.u, s)
+            x_next = _interp(plan.x, s + 1.0)
+            acc_base = (x_next[6:12] - xs[6:12]) / mpc.dt
+            quat_xyzw = pin.Quaternion(pin.exp3(xs[3:6])).coeffs()
+            f_ee = us[dm.IDX_EE_FORCE]
+            a_s, ad_s = float(xs[12]), float(xs[13])
+            add_s = float(door_f([a_s, ad_s], f_ee, 0.0)[1]) + error_mean(error_model, [a_s, ad_s], k)
+            p_h, v_h, acc_h = (np.array(o).reshape(-1) for o in handle_kin(a_s, ad_s, add_s))
+            q_w = gt["q_pin"] if estimator is None else q
+            v_w = gt["v_pin"] if estimator is None else v
+            wplan = WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
+                                  base_vel_world=xs[6:12], base_acc_world=acc_base,
+                                  arm_q=q_w[ARM_Q].copy(), arm_v=v_w[ARM_V].copy(),
+                                  contact_forces_world=us[0:12].reshape(4, 3), ee_force_on_robot_world=-f_ee,
+                                  ee_pos_world=p_h, ee_vel_world=v_h, ee_acc_world=acc_h)
+            tau = wbc.step(t, q_w, v_w, wplan)
+            out = plant.step(t, {"tau": tau})
+        if step % 1000 == 0 and step > 0:
+            say(f"t={t:.1f}s alpha={alpha:.3f} ref={log['ades'][-1]:.3f} base z={gt['q_pin'][2]:.3f} "
+                f"K={np.round(k, 2).tolist()} wall={time.perf_counter() - wall0:.1f}s")
+    return LoopResult(t=np.array(log["t"]), alpha=np.array(log["a"]), alpha_dot=np.array(log["ad"]),
+                      alpha_true=np.array(log["at"]), alpha_des=np.array(log["ades"]),
+                      alpha_dot_des=np.array(log["addes"]), f_ee=np.array(log["f"]),
+                      base_height=np.array(log["zb"]), base_height0=float(base_z0), k=np.array(log["k"]),
+                      y=np.array(log["y"]), z=np.array(log["z"]), e_pred=np.array(log["e"]),
+                      rti_ms=np.array(log["ms"]), grasp_error=np.array(log["g"]), disturbance=np.array(log["d"]),
+                      statuses=statuses, wbc_fallbacks=int(wbc.fallback_ticks), fell=fell)
