@@ -94,6 +94,7 @@ class LoopResult:
     statuses: list[str] = field(default_factory=list)
     wbc_fallbacks: int = 0
     fell: bool = False
+    q_final: np.ndarray | None = None   # (26,) the robot's true Pinocchio q at the end
 
 
 class DoorMpc:
@@ -272,4 +273,5 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                       base_height=np.array(log["zb"]), base_height0=float(base_z0), k=np.array(log["k"]),
                       y=np.array(log["y"]), z=np.array(log["z"]), e_pred=np.array(log["e"]),
                       rti_ms=np.array(log["ms"]), grasp_error=np.array(log["g"]), disturbance=np.array(log["d"]),
-                      statuses=statuses, wbc_fallbacks=int(wbc.fallback_ticks), fell=fell)
+                      statuses=statuses, wbc_fallbacks=int(wbc.fallback_ticks), fell=fell,
+                      q_final=out["ground_truth"]["q_pin"].copy())
