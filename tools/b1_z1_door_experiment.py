@@ -86,15 +86,16 @@ def protocol(args) -> dict:
 
 def table(results: dict, controllers: list[str], seeds: int) -> str:
     """Markdown: median [min, max] door-angle tracking RMSE (deg) over the seeds, per task."""
-    head = "| controller | " + " | ".join(label for label, _ in TEST_TASKS) + " |"
+    head = "| controller (seeds) | " + " | ".join(label for label, _ in TEST_TASKS) + " |"
     lines = [head, "|---" * (len(TEST_TASKS) + 1) + "|"]
     for c in controllers:
         cells = []
+        n_seeds = len({k.split("|")[2] for k in results["runs"] if k.startswith(c + "|")})
         for _, task in TEST_TASKS:
             vals = [results["runs"][f"{c}|{task}|{s}"]["tracking_rmse_deg"] for s in range(seeds)
                     if f"{c}|{task}|{s}" in results["runs"]]
             cells.append(f"{np.median(vals):.2f} [{min(vals):.2f}, {max(vals):.2f}]" if vals else "-")
-        lines.append(f"| {LABELS.get(c, c)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {LABELS.get(c, c)} ({n_seeds}) | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -165,19 +166,22 @@ def spring(args) -> dict:
     overrides = list(args.set) + [f"reference.points={points}"]
     out, traces = {}, {}
     for c in ("multitask", "offset"):
-        rates, finals = [], []
+        rates, rates_max, finals = [], [], []
         for seed in range(args.spring_seeds):
             summary, r = _run(c, "door_spring", seed, args.duration, overrides)
             late = r.t >= r.t[-1] - args.late_s
-            # mean |dK/dt| over the last late_s seconds (a least-squares slope per component)
-            slopes = np.polyfit(r.t[late], r.k[late], 1)[0]
-            rates.append(float(np.linalg.norm(np.atleast_1d(slopes))))
+            # dK/dt over the last late_s seconds (a least-squares slope per component): its norm and
+            # its largest component
+            slopes = np.atleast_1d(np.polyfit(r.t[late], r.k[late], 1)[0])
+            rates.append(float(np.linalg.norm(slopes)))
+            rates_max.append(float(np.max(np.abs(slopes))))
             finals.append(summary)
             if seed == 0:
                 traces[c] = r
             print(f"spring {c} seed {seed}: rmse {summary['tracking_rmse_deg']:.2f} deg, |dK/dt| late {rates[-1]:.4f}/s,"
                   f" fell {summary['fell']}", flush=True)
         out[c] = {"k_rate_late_median": float(np.median(rates)), "k_rate_late": rates,
+                  "k_rate_late_max_component_median": float(np.median(rates_max)),
                   "tracking_rmse_deg": [s["tracking_rmse_deg"] for s in finals],
                   "fell": [s["fell"] for s in finals], "k_final_seed0": traces[c].k[-1].tolist(),
                   "k_norm_final_seed0": float(np.linalg.norm(traces[c].k[-1]))}
@@ -213,7 +217,8 @@ def main() -> int:
     ap.add_argument("--out", default="out/experiments/b1_z1_door/protocol.json")
     ap.add_argument("--plots", default="out/experiments/b1_z1_door")
     ap.add_argument("--resume", action="store_true", help="keep the runs already in --out")
-    ap.add_argument("--report-only", action="store_true", help="table and plots from --out, no runs")
+    ap.add_argument("--report-only", action="store_true", help="table and plots from --out (and --merge), no runs")
+    ap.add_argument("--merge", nargs="*", default=[], help="further result files to merge into the report")
     ap.add_argument("--spring", action="store_true", help="the spring comparison (multi-task vs offset)")
     ap.add_argument("--spring-seeds", type=int, default=3)
     ap.add_argument("--spring-reference", default="[[0.0, 0.0], [0.5, 0.0], [3.1, 0.52], [5.0, 0.52], "
@@ -232,6 +237,10 @@ def main() -> int:
         print(f"plot: {out['plot']}")
         return 0
     results = _load(Path(args.out)) if args.report_only else protocol(args)
+    for extra in args.merge:
+        more = _load(Path(extra))
+        results["runs"].update(more["runs"])
+        results["traces"].update(more["traces"])
     print(table(results, args.controllers, args.seeds))
     print("\n".join(verdict(results, args.seeds)))
     for f in figure5(results, args.seeds, Path(args.plots)):
