@@ -117,7 +117,7 @@ def verdict(results: dict, seeds: int) -> list[str]:
 
 def figure5(results: dict, seeds: int, folder: Path) -> list[str]:
     """Tracking error over time (mean over seeds) per friction task: multi-task left, nominal right;
-    and the human-disturbance run, multi-task vs nominal (paper Figs. 5 and 6)."""
+    and the human-disturbance run of seed 0, multi-task vs nominal (paper Figs. 5 and 6)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -125,8 +125,9 @@ def figure5(results: dict, seeds: int, folder: Path) -> list[str]:
     os.makedirs(folder, exist_ok=True)
     files = []
 
-    def mean_trace(c, task):
-        tr = [results["traces"][f"{c}|{task}|{s}"] for s in range(seeds) if f"{c}|{task}|{s}" in results["traces"]]
+    def mean_trace(c, task, only_seed=None):
+        which = range(seeds) if only_seed is None else [only_seed]
+        tr = [results["traces"][f"{c}|{task}|{s}"] for s in which if f"{c}|{task}|{s}" in results["traces"]]
         if not tr:
             return None, None
         n = min(len(x["t"]) for x in tr)
@@ -146,11 +147,11 @@ def figure5(results: dict, seeds: int, folder: Path) -> list[str]:
     fig.tight_layout(), fig.savefig(files[-1], dpi=120), plt.close(fig)
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for c, style in (("multitask", "-"), ("nominal", "--")):
-        t, e = mean_trace(c, HUMAN_TASK[1])
+        t, e = mean_trace(c, HUMAN_TASK[1], only_seed=0)   # one run: the pushes differ per seed
         if t is not None:
             ax.plot(t, e, style, label=f"{LABELS[c]} MPC")
     ax.set_xlabel("t [s]"), ax.set_ylabel("tracking error [deg]"), ax.grid(alpha=0.3), ax.legend()
-    ax.set_title(f"Human disturbance (mean over {seeds} seeds)")
+    ax.set_title("Human disturbance (seed 0: the same pushes for both)")
     files.append(str(folder / "fig6_human_tracking_error.png"))
     fig.tight_layout(), fig.savefig(files[-1], dpi=120), plt.close(fig)
     return files
