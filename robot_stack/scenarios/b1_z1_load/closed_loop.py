@@ -118,6 +118,119 @@ def mpc_state(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, lo
     return x, feet, com - q[0:3]
 
 
+class LoadObject:
+    """The carried object as the loop and the runtime nodes see it (a door scenario swaps this).
+
+    The load is a point mass (configs [model]): its MPC state is (p_o, v_o) (6, world), the
+    plan's input on it is f_ee (N, world, `mm.IDX_EE_FORCE`), its acceleration is estimated
+    by a ConstantAccelerationFilter on the measured position and velocity
+    (configs/estimation/load_acceleration.toml), and the error sample is
+    y = a_hat_z - f_n(x_o, f_ee)_z at z = the first `input_dim` of (p_o_z, v_o_z).
+    """
+
+    FILTER_CONFIG = "load_acceleration.toml"
+    Z_ROWS = (2, 5)   # the error model's input locations in x_o: load height, vertical velocity
+    OUTPUT_ROWS = (5,)  # the error acts on the vertical acceleration of x_o_dot = [v_o; v_o_dot]
+
+    def __init__(self, cfg: Config) -> None:
+        m_cfg = cfg.table("model")
+        self.mass, self.g = m_cfg.positive("load_mass_kg"), m_cfg.positive("gravity_m_s2")
+
+    def acceleration_filter(self) -> ConstantAccelerationFilter:
+        est_cfg = Config.load(repo_configs_dir() / "estimation" / self.FILTER_CONFIG)
+        return ConstantAccelerationFilter.from_config(est_cfg.table("filter"))
+
+    def measurement(self, input_names: list[str]) -> ErrorMeasurement:
+        """y = a_hat - f_n(x_o, f_ee) on the vertical row, z = the named locations (load height first)."""
+        rows = list(self.Z_ROWS[:len(input_names)])
+        return ErrorMeasurement(PointMassLoad(self.mass, [0.0, 0.0, -self.g]).function("dynamics"),
+                                input_names=list(input_names), output_names=["load_acc_z"],
+                                locations=lambda x, u: x[rows], output_rows=self.OUTPUT_ROWS)
+
+    @staticmethod
+    def acceleration_of_interest(a_hat: np.ndarray) -> list[float]:
+        """The filtered accelerations that y compares with f_n (here the vertical one)."""
+        return [float(a_hat[2])]
+
+    def rest_input(self) -> np.ndarray:
+        """f_ee (3,) N before any plan: the load's weight held."""
+        return np.array([0.0, 0.0, self.mass * self.g])
+
+    @staticmethod
+    def applied_input(plan_u: np.ndarray | None, plan_t: float, dt: float, t: float, rest: np.ndarray) -> np.ndarray:
+        """The object input (f_ee, N) the plan applies at t (linear between its knots), `rest` without a plan."""
+        return rest if plan_u is None else _interp(plan_u, (t - plan_t) / dt)[mm.IDX_EE_FORCE]
+
+
+class LoadPlanner:
+    """One RTI step per MPC tick from the robot's and the load's state: the MPC state, the
+    feet and CoM parameters, the load reference (set-point changes of [closed_loop]) and K."""
+
+    def __init__(self, cfg: Config, error_model: ErrorModel, q0: np.ndarray, v0: np.ndarray,
+                 load_pos0: np.ndarray) -> None:
+        self.cfg = cfg
+        self.model = robot("b1_z1")
+        self.data = self.model.createData()
+        body, _ = rigid_body(self.model, q0)
+        self.foot_ids = [self.model.getFrameId(n, pin.FrameType.BODY) if self.model.existFrame(n, pin.FrameType.BODY)
+                         else self.model.getFrameId(n) for n in FOOT_NAMES]
+        self.mpc = LoadMpc(cfg, body, error_model)
+        self.dt = self.mpc.dt
+        self.n_stages = self.mpc.ocp.N + 1
+        self.load_pos0 = np.array(load_pos0, float)
+        x0, _, _ = mpc_state(self.model, self.data, q0, v0, self.load_pos0, np.zeros(3), self.foot_ids)
+        self.x_ref_base = x0.copy()
+        self.x_ref_base[6:12] = 0.0
+        self.x_ref_base[15:18] = 0.0
+        self.horizon_t = np.arange(self.n_stages) * self.dt
+
+    def reference(self, t: float) -> np.ndarray:
+        """x_ref (N+1, 18) over the horizon from t: standing base, load at its offset reference."""
+        ref = np.tile(self.x_ref_base, (self.n_stages, 1))
+        ref[:, 13] = self.load_pos0[1] + height_reference(self.cfg, t + self.horizon_t, "lateral_reference")
+        ref[:, 14] = self.load_pos0[2] + height_reference(self.cfg, t + self.horizon_t)
+        return ref
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, load_pos: np.ndarray, load_vel: np.ndarray,
+             k: np.ndarray):
+        """(Plan, x_ref) of one RTI step at t from the state (Pinocchio q, v; load p_o, v_o) with K = k."""
+        x0, feet, com_off = mpc_state(self.model, self.data, q, v, load_pos, load_vel, self.foot_ids)
+        ref = self.reference(t)
+        return self.mpc.step(x0, feet, com_off, ref, k), ref
+
+
+def whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, dt: float, t: float,
+                    error_model: ErrorModel, k: np.ndarray, load: LoadObject, arm_q: np.ndarray) -> WholeBodyPlan:
+    """The MPC plan (knots every dt s from plan_t) interpolated at t as the WBC's WholeBodyPlan:
+    base pose / velocity, finite-difference base acceleration, foot forces, the load's
+    position / velocity as the end effector's, its acceleration f_ee / m + g + e(z; K), and
+    -f_ee on the robot."""
+    s = (t - plan_t) / dt
+    xs, us = _interp(plan_x, s), _interp(plan_u, s)
+    x_next = _interp(plan_x, s + 1.0)
+    acc_base = (x_next[6:12] - xs[6:12]) / dt
+    R = pin.exp3(xs[3:6])
+    quat_xyzw = pin.Quaternion(R).coeffs()
+    a_load = us[mm.IDX_EE_FORCE] / load.mass + np.array([0.0, 0.0, -load.g])
+    a_load[2] += _mean(error_model, xs[[14, 17]][:error_model.input_dim], k)
+    return WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
+                         base_vel_world=xs[6:12], base_acc_world=acc_base, arm_q=arm_q,
+                         contact_forces_world=us[0:12].reshape(4, 3),
+                         ee_force_on_robot_world=-us[mm.IDX_EE_FORCE],
+                         ee_pos_world=xs[12:15], ee_vel_world=xs[15:18], ee_acc_world=a_load)
+
+
+def make_wbc(cfg: Config) -> WholeBodyController:
+    """The whole-body QP with the scenario's [wbc] overrides."""
+    return WholeBodyController.from_config_file(overrides=list(cfg.table("wbc").get("overrides", type=list)))
+
+
+def make_adapter(cfg: Config, error_model: ErrorModel) -> KalmanAdapter:
+    """The Kalman adapter of K with the scenario's [adaptation] tuning."""
+    a_cfg = cfg.table("adaptation")
+    return KalmanAdapter(error_model, sigma_q=a_cfg.positive("sigma_q"), sigma_r=a_cfg.positive("sigma_r"))
+
+
 def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, adapt: bool,
              duration_s: float, seed: int = 0, progress=None) -> LoopResult:
     """One closed-loop run of `task` with the MPC's error model (K = k0, adapted if `adapt`)."""
@@ -130,48 +243,28 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     dt = plant.dt
     out = plant.step(0.0, {})
     q, v = out["ground_truth"]["q_pin"].copy(), out["ground_truth"]["v_pin"].copy()
-    model = robot("b1_z1")
-    data = model.createData()
-    body, _ = rigid_body(model, q)
-    foot_ids = [model.getFrameId(n, pin.FrameType.BODY) if model.existFrame(n, pin.FrameType.BODY)
-                else model.getFrameId(n) for n in FOOT_NAMES]
-    wbc = WholeBodyController.from_config_file(overrides=list(cfg.table("wbc").get("overrides", type=list)))
+    wbc = make_wbc(cfg)
     arm_q0 = wbc.hold_plan(0.0, q).arm_q.copy()
-    mpc = LoadMpc(cfg, body, error_model)
-    n_stages = mpc.ocp.N + 1
-    m_cfg = cfg.table("model")
-    m_load, g = m_cfg.positive("load_mass_kg"), m_cfg.positive("gravity_m_s2")
-
-    est_cfg = Config.load(repo_configs_dir() / "estimation" / "load_acceleration.toml")
-    acc_filter = ConstantAccelerationFilter.from_config(est_cfg.table("filter"))
-    z_rows = [2, 5][:error_model.input_dim]
-    meas = ErrorMeasurement(PointMassLoad(m_load, [0.0, 0.0, -g]).function("dynamics"),
-                            input_names=list(error_model.input_names), output_names=["load_acc_z"],
-                            locations=lambda x, u: x[z_rows], output_rows=(5,))
-    a_cfg = cfg.table("adaptation")
-    adapter = KalmanAdapter(error_model, sigma_q=a_cfg.positive("sigma_q"), sigma_r=a_cfg.positive("sigma_r"))
+    load = LoadObject(cfg)
+    load_pos0 = out["sensors"]["object_q"].copy()
+    planner = LoadPlanner(cfg, error_model, q, v, load_pos0)
+    acc_filter = load.acceleration_filter()
+    meas = load.measurement(list(error_model.input_names))
+    adapter = make_adapter(cfg, error_model)
     k = np.asarray(k0, float).copy()
     estimator = None
     if cl.string("state_source", choices=["ground_truth", "estimator"]) == "estimator":
         estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
 
-    load_pos0 = out["sensors"]["object_q"].copy()
-    x0, feet, com_off = mpc_state(model, data, q, v, load_pos0, np.zeros(3), foot_ids)
-    x_ref_base = x0.copy()
-    x_ref_base[6:12] = 0.0
-    x_ref_base[15:18] = 0.0
     base_z0 = q[2]
-    horizon_t = np.arange(n_stages) * mpc.dt
     settle_s = cl.number("settle_s", min=0.0)
-
     mpc_period, wbc_period = 1.0 / cl.positive("mpc_rate_hz"), 1.0 / cl.positive("wbc_rate_hz")
     n_steps = int(round(duration_s / dt))
     next_mpc, next_wbc = 0.0, 0.0
     plan, plan_t = None, 0.0
-    tau = np.zeros(len(plant.input_names))
     log: dict[str, list] = {k_: [] for k_ in ("t", "p", "v", "ref", "f", "zb", "k", "y", "z", "e", "ms", "d", "bz")}
     statuses: list[str] = []
-    a_hat = 0.0
+    a_hat = [0.0]
     wall0 = time.perf_counter()
     for step in range(n_steps + 1):
         t = step * dt
@@ -179,7 +272,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             out = plant.step(t, {})
         sens, gt = out["sensors"], out["ground_truth"]
         load_pos, load_vel = sens["object_q"], sens["object_v"]
-        a_hat = float(acc_filter.update(t, load_pos, load_vel).acceleration[2])
+        a_hat = load.acceleration_of_interest(acc_filter.update(t, load_pos, load_vel).acceleration)
         if estimator is not None:
             est = estimator.step(t, sens)
             q, v = est["q"], est["v"]
@@ -187,18 +280,12 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             q, v = gt["q_pin"], gt["v_pin"]
         if t + 1e-9 >= next_mpc:
             next_mpc += mpc_period
-            x0, feet, com_off = mpc_state(model, data, q, v, load_pos, load_vel, foot_ids)
-            f_now = _interp(plan.u, (t - plan_t) / mpc.dt)[mm.IDX_EE_FORCE] if plan is not None else \
-                np.array([0.0, 0.0, m_load * g])
-            x_load = np.concatenate([load_pos, load_vel])
-            sample = meas.measure(t, [a_hat], x_load, f_now)
+            f_now = load.applied_input(None if plan is None else plan.u, plan_t, planner.dt, t, load.rest_input())
+            sample = meas.measure(t, a_hat, np.concatenate([load_pos, load_vel]), f_now)
             if adapt and t >= settle_s:
                 adapter.update(sample.z, sample.y)
                 k = adapter.stacked_mean()
-            ref = np.tile(x_ref_base, (n_stages, 1))
-            ref[:, 13] = load_pos0[1] + height_reference(cfg, t + horizon_t, "lateral_reference")
-            ref[:, 14] = load_pos0[2] + height_reference(cfg, t + horizon_t)
-            plan = mpc.step(x0, feet, com_off, ref, k)
+            plan, ref = planner.step(t, q, v, load_pos, load_vel, k)
             plan_t = t
             statuses.append(plan.status)
             log["t"].append(t)
@@ -219,19 +306,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                 break
         if t + 1e-9 >= next_wbc:
             next_wbc += wbc_period
-            s = (t - plan_t) / mpc.dt
-            xs, us = _interp(plan.x, s), _interp(plan.u, s)
-            x_next = _interp(plan.x, s + 1.0)
-            acc_base = (x_next[6:12] - xs[6:12]) / mpc.dt
-            R = pin.exp3(xs[3:6])
-            quat_xyzw = pin.Quaternion(R).coeffs()
-            a_load = us[mm.IDX_EE_FORCE] / m_load + np.array([0.0, 0.0, -g])
-            a_load[2] += _mean(error_model, xs[[14, 17]][:error_model.input_dim], k)
-            wplan = WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
-                                  base_vel_world=xs[6:12], base_acc_world=acc_base, arm_q=arm_q0,
-                                  contact_forces_world=us[0:12].reshape(4, 3),
-                                  ee_force_on_robot_world=-us[mm.IDX_EE_FORCE],
-                                  ee_pos_world=xs[12:15], ee_vel_world=xs[15:18], ee_acc_world=a_load)
+            wplan = whole_body_plan(plan.x, plan.u, plan_t, planner.dt, t, error_model, k, load, arm_q0)
             tau = wbc.step(t, gt["q_pin"] if estimator is None else q, gt["v_pin"] if estimator is None else v, wplan)
             out = plant.step(t, {"tau": tau})
         if step % 1000 == 0 and step > 0:
