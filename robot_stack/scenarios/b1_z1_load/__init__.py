@@ -21,7 +21,7 @@ from robot_stack.scenarios import CollectOptions, RunOptions
 from robot_stack.scenarios.b1_z1_load.controllers import CONTROLLERS, check_controller
 
 DEFAULT_TASK = "load_sin_w2"
-MODES = ("lockstep",)
+MODES = ("lockstep", "realtime")
 
 __all__ = ["CONTROLLERS", "DEFAULT_TASK", "collect", "collect_tasks", "run", "summarise"]
 
@@ -128,12 +128,15 @@ def collect(options: CollectOptions) -> list[str]:
 
 
 def run(options: RunOptions) -> dict:
-    """One closed-loop run; the summary of `summarise` plus controller, task and plot files."""
+    """One closed-loop run; the summary of `summarise` plus controller, task and plot files.
+
+    lockstep: the single-process loop (closed_loop.run_loop); with `--record PATH` the node
+    set of configs/launch/b1_z1_load.toml in lockstep instead, recorded. realtime: that node
+    set as processes on the wall clock, with the inspect report's budget verdict
+    (process_set.py)."""
     check_controller(options.controller)
     if options.mode not in MODES:
         raise ValueError(f"b1_z1_load runs in mode {', '.join(MODES)} only (got {options.mode!r})")
-    if options.record:
-        raise ValueError("b1_z1_load: --record is not supported yet (the lockstep loop writes PNG plots)")
     from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop, scenario_config
     from robot_stack.scenarios.b1_z1_load.controllers import controller_model
 
@@ -143,12 +146,19 @@ def run(options: RunOptions) -> dict:
     root = Path.cwd()
     duration = options.duration_s if options.duration_s is not None else cfg.positive("duration_s")
     tasks_dir = root / cfg.string("tasks_dir")
+    # (a learned model is trained here, before any node process starts)
     model, k0, adapt = controller_model(
         options.controller, cfg, task, root, lambda names: collect_tasks(cfg, names, tasks_dir, 0, say), say)
-    say(f"b1_z1_load: controller {options.controller}, task {task}, {duration:.1f} s")
-    result = run_loop(cfg, task, model, k0, adapt, duration, seed=options.seed, progress=say)
+    say(f"b1_z1_load: controller {options.controller}, task {task}, {duration:.1f} s, mode {options.mode}")
+    extra = {}
+    if options.mode == "realtime" or options.record:
+        from robot_stack.scenarios.b1_z1_load.process_set import run_process_set
+
+        extra, result = run_process_set(cfg, options, task, duration, say)
+    else:
+        result = run_loop(cfg, task, model, k0, adapt, duration, seed=options.seed, progress=say)
     summary = {"scenario": "b1_z1_load", "controller": options.controller, "task": task, "seed": options.seed,
-               **summarise(cfg, result)}
+               **summarise(cfg, result), **extra}
     folder = options.plots or os.path.join(cfg.string("plots_dir"), f"{options.controller}_{task}")
     summary["plots"] = save_plots(result, folder, f"{options.controller} on {task}")
     return summary

@@ -168,6 +168,8 @@ class LoadPlanner:
 
     def __init__(self, cfg: Config, error_model: ErrorModel, q0: np.ndarray, v0: np.ndarray,
                  load_pos0: np.ndarray) -> None:
+        """The OCP's rigid body (mass, inertia) from q0; the references from (q0, v0, load_pos0)
+        until `set_origin` moves them."""
         self.cfg = cfg
         self.model = robot("b1_z1")
         self.data = self.model.createData()
@@ -177,12 +179,16 @@ class LoadPlanner:
         self.mpc = LoadMpc(cfg, body, error_model)
         self.dt = self.mpc.dt
         self.n_stages = self.mpc.ocp.N + 1
-        self.load_pos0 = np.array(load_pos0, float)
-        x0, _, _ = mpc_state(self.model, self.data, q0, v0, self.load_pos0, np.zeros(3), self.foot_ids)
+        self.horizon_t = np.arange(self.n_stages) * self.dt
+        self.set_origin(q0, v0, load_pos0)
+
+    def set_origin(self, q: np.ndarray, v: np.ndarray, load_pos: np.ndarray) -> None:
+        """Reference = the base pose of q standing still, the load's set points offset from load_pos (m)."""
+        self.load_pos0 = np.array(load_pos, float)
+        x0, _, _ = mpc_state(self.model, self.data, q, v, self.load_pos0, np.zeros(3), self.foot_ids)
         self.x_ref_base = x0.copy()
         self.x_ref_base[6:12] = 0.0
         self.x_ref_base[15:18] = 0.0
-        self.horizon_t = np.arange(self.n_stages) * self.dt
 
     def reference(self, t: float) -> np.ndarray:
         """x_ref (N+1, 18) over the horizon from t: standing base, load at its offset reference."""

@@ -1,0 +1,215 @@
+"""The b1_z1_load closed loop as runtime nodes: estimator 1 kHz, MPC 70 Hz, WBC 400 Hz.
+
+Launch config: configs/launch/b1_z1_load.toml (with the plant node
+`sim_bridge.b1_z1_plant_node:B1Z1PlantNode`). The nodes run the same pieces as the
+single-process loop (closed_loop.py: `LoadObject`, `LoadPlanner`, `whole_body_plan`,
+`make_wbc`, `make_adapter`), only split at the topics:
+
+    plant --sensors--> estimator --estimate--> mpc --plan--> wbc --tau--> plant
+                          ^------------------------plan-------'  (estimate -> wbc too)
+
+Common params: `controller` (nominal, ground_truth, offset, singletask, multitask, nn; a
+learned model must be trained already, e.g. by one lockstep `robot-stack run b1_z1_load
+--controller NAME`), `task` (the plant task, for ground_truth), `overrides` (a list of
+scenario `--set KEY=VALUE` strings).
+
+- `B1Z1EstimatorNode` (param `state_source` = ground_truth | estimator): the robot state
+  from the FloatingBaseEstimator on the noisy IMU and encoders (or the plant's true state),
+  the object's acceleration from the ConstantAccelerationFilter on its measured position and
+  velocity, and the error sample y = a_hat - f_n(x_o, u_o) with u_o the object input the
+  newest plan applies now (the rest input without a plan). Fallback: no fresh sensors (or
+  no newer reading) -> nothing published.
+- `LoadMpcNode`: the Kalman adapter takes the estimate's error sample (after settle_s),
+  K goes to the OCP, one RTI step from the estimate; the plan (knots from the estimate's
+  stamp, and K) is published. The reference is anchored at the first estimate. Fallback:
+  no fresh estimate -> no plan this tick (the WBC's plan goes stale -> its fallback).
+- `LoadWbcNode`: the plan interpolated at the tick time as a WholeBodyPlan, the proxsuite
+  QP's torques. Fallbacks: no fresh plan -> the WBC's posture hold (counted by the
+  WBC); no fresh estimate -> nothing published (the plant zeroes the torques once the
+  command is older than its max_age).
+
+Object-specific parts go through the class attribute `OBJECT` (closed_loop.LoadObject:
+filter config, measurement, the plan's object input) and `PLANNER` / `WBC_PLAN`; a door
+scenario subclasses the nodes with its own.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from robot_stack.config import Config, repo_configs_dir
+from robot_stack.runtime.messages import ANY, Message, Schema
+from robot_stack.scenarios.b1_z1_load import closed_loop as cl
+from robot_stack.scenarios.b1_z1_load import mpc_model as mm
+from robot_stack.scenarios.b1_z1_load.controllers import INPUT_NAMES, controller_model
+from sim_bridge.b1_z1_plant_node import B1Z1_SENSORS, B1Z1_TAU
+
+B1Z1_ESTIMATE = Schema("b1_z1/estimate", 1, {
+    "q": (26,), "v": (25,), "object_q": (ANY,), "object_v": (ANY,), "object_acc": (ANY,),
+    "error_z": (ANY,), "error_y": (ANY,)})
+# knots x (N+1, nx) and u (N, nu) every dt seconds from t0 (the stamp of the state it started
+# from), and the error model's coefficients K the plan was made with
+OBJECT_PLAN = Schema("b1_z1/plan", 1, {"t0": (1,), "dt": (1,), "x": (ANY, ANY), "u": (ANY, ANY), "k": (ANY,)})
+_SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
+
+
+def standing_configuration() -> np.ndarray:
+    """q (26,) Pinocchio convention of the scene's home posture (configs/scenes/b1_z1.toml
+    [robot.home]): the state the plant starts in and the OCP's rigid body is built at."""
+    from robot_stack.models import robot
+
+    model = robot("b1_z1")
+    home = Config.load(repo_configs_dir() / "scenes" / "b1_z1.toml").table("robot").table("home")
+    w, x, y, z = home.vector("base_quat_wxyz", length=4)
+    joints = home.table("joint_q")
+    return np.concatenate([home.vector("base_pos", length=3), [x, y, z, w],
+                           [joints.number(n) for n in model.names[2:]]])
+
+
+def _no_training(names: list[str]) -> list[str]:
+    raise RuntimeError(f"no task data / trained model for {names}: train it first (a lockstep "
+                       "`robot-stack run b1_z1_load --controller NAME` collects and trains)")
+
+
+def node_controller(params: Config, scenario_config=cl.scenario_config):
+    """(scenario cfg, error model, K0, adapt) from a node's params (never trains)."""
+    cfg = scenario_config(params.get("overrides", [], type=list))
+    task = params.string("task", cfg.string("default_task"))
+    model, k0, adapt = controller_model(params.string("controller", "nominal"), cfg, task, Path.cwd(),
+                                        _no_training, lambda s: None)
+    return cfg, model, np.asarray(k0, float), adapt
+
+
+class B1Z1EstimatorNode:
+    INPUTS = {"sensors": B1Z1_SENSORS, "plan": OBJECT_PLAN}
+    OUTPUTS = {"estimate": B1Z1_ESTIMATE}
+    STAMP_FROM = "sensors"
+    OBJECT = cl.LoadObject
+    SCENARIO_CONFIG = staticmethod(cl.scenario_config)
+    Z_NAMES = INPUT_NAMES
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        from robot_stack.estimation import FloatingBaseEstimator
+
+        cfg = self.SCENARIO_CONFIG(params.get("overrides", [], type=list))
+        self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "estimator"))
+        self.obj = self.OBJECT(cfg)
+        self.filter = self.obj.acceleration_filter()
+        self.meas = self.obj.measurement(list(self.Z_NAMES))
+        self.rest = self.obj.rest_input()
+        self.estimator = None
+        if self.source == "estimator":
+            self.estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
+        self._last_stamp = -np.inf
+        self._y = np.nan
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        msg = inputs.get("sensors")
+        if msg is None or msg.stamp_s <= self._last_stamp:
+            return {}
+        ts = float(msg.stamp_s)
+        self._last_stamp = ts
+        obj_q, obj_v = np.array(msg["object_q"]), np.array(msg["object_v"])
+        acc = self.filter.update(ts, obj_q, obj_v).acceleration
+        if self.estimator is not None:
+            est = self.estimator.step(ts, {k: np.array(msg[k]) for k in _SENSOR_KEYS})
+            q, v = est["q"], est["v"]
+        else:
+            q, v = np.array(msg["q_pin"]), np.array(msg["v_pin"])
+        plan = inputs.get("plan")
+        u_obj = self.obj.applied_input(None if plan is None else np.asarray(plan["u"]),
+                                       0.0 if plan is None else float(plan["t0"][0]),
+                                       1.0 if plan is None else float(plan["dt"][0]), ts, self.rest)
+        sample = self.meas.measure(ts, self.obj.acceleration_of_interest(acc), np.concatenate([obj_q, obj_v]), u_obj)
+        self._y = float(sample.y[0])
+        return {"estimate": {"q": q, "v": v, "object_q": obj_q, "object_v": obj_v, "object_acc": acc,
+                             "error_z": sample.z, "error_y": sample.y}}
+
+    def scalars(self) -> dict[str, float]:
+        return {"error_y": self._y}
+
+
+class LoadMpcNode:
+    INPUTS = {"estimate": B1Z1_ESTIMATE}
+    OUTPUTS = {"plan": OBJECT_PLAN}
+    STAMP_FROM = "estimate"
+    PLANNER = cl.LoadPlanner
+    SCENARIO_CONFIG = staticmethod(cl.scenario_config)
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        self.cfg, self.error_model, self.k, self.adapt = node_controller(params, self.SCENARIO_CONFIG)
+        q0 = standing_configuration()
+        self.planner = self.PLANNER(self.cfg, self.error_model, q0, np.zeros(25), np.zeros(3))
+        self.adapter = cl.make_adapter(self.cfg, self.error_model)
+        self.settle_s = self.cfg.table("closed_loop").number("settle_s", min=0.0)
+        self._anchored = False
+        self._s: dict[str, float] = dict.fromkeys(self._scalar_names(), np.nan)
+
+    def _scalar_names(self) -> list[str]:
+        return (["load_x", "load_y", "load_z", "load_vx", "load_vy", "load_vz", "ref_x", "ref_y", "ref_z",
+                 "f_ee_x", "f_ee_y", "f_ee_z", "error_z", "error_y", "e_pred", "rti_ms", "plan_ok", "base_plan_z"]
+                + [f"k_{i}" for i in range(self.k.size)])
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        msg = inputs.get("estimate")
+        if msg is None:
+            return {}
+        ts = float(msg.stamp_s)  # the time the state was measured (plan x[0])
+        q, v = np.asarray(msg["q"]), np.asarray(msg["v"])
+        load_pos, load_vel = np.asarray(msg["object_q"]), np.asarray(msg["object_v"])
+        if not self._anchored:
+            self.planner.set_origin(q, v, load_pos)
+            self._anchored = True
+        z, y = np.asarray(msg["error_z"]), np.asarray(msg["error_y"])
+        if self.adapt and ts >= self.settle_s:
+            self.adapter.update(z, y)
+            self.k = self.adapter.stacked_mean()
+        plan, ref = self.planner.step(ts, q, v, load_pos, load_vel, self.k)
+        s = self._s
+        for i, a in enumerate("xyz"):
+            s[f"load_{a}"], s[f"load_v{a}"], s[f"ref_{a}"] = load_pos[i], load_vel[i], ref[0, 12 + i]
+            s[f"f_ee_{a}"] = plan.u[0, mm.IDX_EE_FORCE][i]
+        s["error_z"], s["error_y"] = float(z[0]), float(y[0])
+        s["e_pred"] = cl._mean(self.error_model, z, self.k)
+        s["rti_ms"], s["plan_ok"], s["base_plan_z"] = plan.total_ms, float(plan.status == "ok"), plan.x[1, 2]
+        for i, k in enumerate(self.k):
+            s[f"k_{i}"] = float(k)
+        return {"plan": {"t0": np.array([ts]), "dt": np.array([self.planner.dt]), "x": plan.x, "u": plan.u,
+                         "k": self.k}}
+
+    def scalars(self) -> dict[str, float]:
+        return self._s
+
+
+class LoadWbcNode:
+    INPUTS = {"estimate": B1Z1_ESTIMATE, "plan": OBJECT_PLAN}
+    OUTPUTS = {"tau": B1Z1_TAU}
+    STAMP_FROM = "estimate"
+    OBJECT = cl.LoadObject
+    WBC_PLAN = staticmethod(cl.whole_body_plan)
+    SCENARIO_CONFIG = staticmethod(cl.scenario_config)
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        cfg, self.error_model, _, _ = node_controller(params, self.SCENARIO_CONFIG)
+        self.wbc = cl.make_wbc(cfg)
+        self.arm_q0 = self.wbc.hold_plan(0.0, standing_configuration()).arm_q.copy()
+        self.obj = self.OBJECT(cfg)
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        est = inputs.get("estimate")
+        if est is None:
+            return {}
+        plan = inputs.get("plan")
+        wplan = None
+        if plan is not None:
+            wplan = self.WBC_PLAN(np.asarray(plan["x"]), np.asarray(plan["u"]), float(plan["t0"][0]),
+                                  float(plan["dt"][0]), t, self.error_model, np.asarray(plan["k"]), self.obj,
+                                  self.arm_q0)
+        return {"tau": {"tau": self.wbc.step(t, np.asarray(est["q"]), np.asarray(est["v"]), wplan)}}
+
+    def scalars(self) -> dict[str, float]:
+        st = self.wbc.status
+        return {"solve_ms": 1e3 * st.timings.solve, "wbc_ms": 1e3 * st.timings.total,
+                "qp": float(st.mode == "qp"), "fallback_ticks": float(self.wbc.fallback_ticks)}
