@@ -13,6 +13,10 @@ Schema (TOML; every key is validated before any process starts):
     [budgets]     max_deadline_miss_fraction
     [nodes.NAME]  class = "package.module:Class", rate_hz > 0, offset_s in [0, 1/rate_hz),
                   tick_grid_s (optional: floor each tick onto this grid, e.g. the plant's period),
+                  priority (optional SCHED_FIFO priority of the control thread, 1..99; default
+                  rate-monotonic above [timing] realtime_priority (Zenoh's threads). A long-running
+                  node set below that base lets Zenoh's threads of the nodes sharing its CPU
+                  preempt it, e.g. a 70 Hz MPC beside a 1 kHz estimator),
                   cpus = [core, ...] (optional), stamp_from = "port" (optional),
                   inputs.PORT = { topic = "...", max_age_s = ... }, outputs.PORT = "topic",
                   params = { ... } (the node's own table; file paths relative to configs/),
@@ -58,6 +62,7 @@ class NodeSpec:
     compute_p99_ms: float | None
     latency_p99_ms: dict[str, float]
     tick_grid_s: float = 0.0
+    priority: int | None = None
 
     @property
     def period_ns(self) -> int:
@@ -180,6 +185,11 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         tick_grid_s = nt.number("tick_grid_s", 0.0, min=0.0)
         if tick_grid_s > 1.0 / rate_hz:
             raise ConfigError(f"{cfg.source}: key 'nodes.{name}.tick_grid_s' must be <= the period {1.0 / rate_hz} s")
+        priority = nt.get("priority", None)
+        if priority is not None:
+            priority = nt.integer("priority", min=1)
+            if priority > 99:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.priority' must be a SCHED_FIFO priority 1..99")
         cpus = tuple(nt.get("cpus", [], type=list))
         for c in cpus:
             if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c < n_cpus:
@@ -216,7 +226,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                                   f"node {name!r} does not read topic {topic!r}")
         compute_p99 = budget.get("compute_p99_ms", None)
         nodes.append(NodeSpec(
-            name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, tick_grid_s=tick_grid_s, cpus=cpus,
+            name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, tick_grid_s=tick_grid_s, priority=priority, cpus=cpus,
             inputs=inputs, outputs=outputs, stamp_from=stamp_from,
             params=nt.table("params", {}).to_dict(), seed=seed * 1000 + index,
             min_rate_hz=budget.number("min_rate_hz", 0.0, min=0.0),

@@ -179,7 +179,9 @@ def telemetry_rows_per_message(runner: NodeRunner) -> int:
 
 
 def ns_priority(spec: LaunchSpec, name: str) -> int:
-    """Rate-monotonic SCHED_FIFO priority: above the base (Zenoh's threads) by 1 + the rank of the rate."""
+    """The node's `priority` if set, else rate-monotonic: above the base (Zenoh's threads) by 1 + the rank of the rate."""
+    if spec.node(name).priority is not None:
+        return spec.node(name).priority
     rates = sorted({n.rate_hz for n in spec.nodes})
     return spec.realtime_priority + 1 + rates.index(spec.node(name).rate_hz)
 

@@ -45,10 +45,8 @@ def test_error_measurement_sees_the_disturbance_sign(short_nominal_run):
 def test_bad_controller_and_mode_are_clear_errors():
     with pytest.raises(ValueError, match="unknown controller 'mpc'.*nominal, ground_truth"):
         run(RunOptions(controller="mpc"))
-    with pytest.raises(ValueError, match="lockstep"):
+    with pytest.raises(ValueError, match="lockstep, realtime"):
         run(RunOptions(controller="nominal", mode="warp"))
-    with pytest.raises(ValueError, match="--record"):
-        run(RunOptions(controller="nominal", record="x.rrd"))
 
 
 def test_registered_in_scenarios():

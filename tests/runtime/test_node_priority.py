@@ -1,0 +1,42 @@
+"""The optional per-node SCHED_FIFO `priority` of a launch config (default: rate-monotonic)."""
+
+import pytest
+
+from robot_stack.config import Config, ConfigError
+from robot_stack.runtime.launch_config import parse_launch_config
+from robot_stack.runtime.node_process import ns_priority
+
+BASE = {
+    "launch": {"name": "t", "duration_s": 1.0},
+    "health": {"heartbeat_period_s": 0.01, "heartbeat_timeout_s": 0.5, "startup_timeout_s": 10.0,
+               "stop_timeout_s": 1.0},
+    "timing": {"spin_s": 0.0, "realtime_policy": "other", "realtime_priority": 50, "telemetry_period_s": 0.1},
+    "budgets": {"max_deadline_miss_fraction": 0.01},
+}
+
+
+def _spec(priority=None):
+    nodes = {
+        "fast": {"class": "robot_stack.runtime.fault_nodes:TickSource", "rate_hz": 1000.0, "outputs": {"count": "a"}},
+        "slow": {"class": "robot_stack.runtime.fault_nodes:TickSource", "rate_hz": 70.0, "outputs": {"count": "b"}},
+    }
+    if priority is not None:
+        nodes["slow"]["priority"] = priority
+    return parse_launch_config(Config.from_dict({**BASE, "nodes": nodes}))
+
+
+def test_default_is_rate_monotonic_above_the_base():
+    spec = _spec()
+    assert spec.node("slow").priority is None
+    assert (ns_priority(spec, "slow"), ns_priority(spec, "fast")) == (51, 52)
+
+
+def test_a_set_priority_wins_and_may_sit_below_the_base():
+    spec = _spec(49)
+    assert (ns_priority(spec, "slow"), ns_priority(spec, "fast")) == (49, 52)
+
+
+@pytest.mark.parametrize("bad", [0, 100, 1.5, "high"])
+def test_bad_priority_names_the_key(bad):
+    with pytest.raises(ConfigError, match="nodes.slow.priority"):
+        _spec(bad)

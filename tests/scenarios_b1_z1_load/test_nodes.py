@@ -1,0 +1,125 @@
+"""b1_z1_load as runtime nodes (configs/launch/b1_z1_load.toml): the same closed loop as the
+single-process lockstep loop, the nodes' fallbacks, and a multi-process run."""
+
+import numpy as np
+import pytest
+
+from robot_stack.config import Config, ConfigError
+from robot_stack.runtime.launch_config import load_launch_config
+from robot_stack.runtime.messages import Message
+from robot_stack.scenarios import RunOptions
+from robot_stack.scenarios.b1_z1_load import run
+from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop, scenario_config
+from robot_stack.scenarios.b1_z1_load.controllers import nominal_model
+from robot_stack.scenarios.b1_z1_load.nodes import (B1Z1_ESTIMATE, B1Z1EstimatorNode, LoadMpcNode, LoadWbcNode,
+                                                    standing_configuration)
+from robot_stack.scenarios.b1_z1_load.process_set import LAUNCH_PATH, launch_overrides, run_process_set
+from sim_bridge.b1_z1_plant_node import B1Z1_SENSORS, B1Z1PlantNode
+
+STEP = ["closed_loop.height_reference=[[0.0, 0.0], [0.3, 0.10]]"]
+
+
+def _params(node: str) -> Config:
+    return Config.load(LAUNCH_PATH).table("nodes").table(node).table("params")
+
+
+def _msg(schema, data, stamp):
+    return Message(schema, 0, stamp, 0.0, {k: np.asarray(v, float) for k, v in data.items()})
+
+
+def test_launch_config_holds_the_issue_budgets():
+    spec = load_launch_config(LAUNCH_PATH)
+    assert [n.name for n in spec.nodes] == ["plant", "estimator", "mpc", "wbc"]
+    mpc, wbc = spec.node("mpc"), spec.node("wbc")
+    assert (mpc.rate_hz, mpc.min_rate_hz, mpc.compute_p99_ms) == (70.0, 69.0, 14.0)
+    assert (wbc.rate_hz, wbc.min_rate_hz, wbc.compute_p99_ms) == (400.0, 398.0, 2.5)
+    assert spec.max_deadline_miss_fraction == 0.005
+    assert spec.node("plant").rate_hz == spec.node("estimator").rate_hz == 1000.0
+    # the MPC's control thread sits below Zenoh's threads (realtime_priority) on its core
+    assert mpc.priority is not None and mpc.priority < spec.realtime_priority
+    assert set(mpc.cpus).isdisjoint(spec.node("plant").cpus)
+
+
+def test_run_overrides_reach_every_controller_node():
+    cfg = scenario_config(['closed_loop.state_source="estimator"'])
+    spec = load_launch_config(LAUNCH_PATH, launch_overrides(cfg, "ground_truth", "load_constant", 3, STEP))
+    assert spec.node("plant").params == {"task": "load_constant", "seed": 3}
+    assert spec.node("estimator").params["state_source"] == "estimator"
+    for name in ("estimator", "mpc", "wbc"):
+        p = spec.node(name).params
+        assert (p["controller"], p["task"], p["overrides"]) == ("ground_truth", "load_constant", STEP)
+    assert spec.seed == 3
+
+
+def test_standing_configuration_is_the_plant_start():
+    plant = B1Z1PlantNode(_params("plant"), np.random.default_rng(0), 1000.0)
+    q = plant.step(0.0, {})["sensors"]["q_pin"]
+    np.testing.assert_array_equal(standing_configuration(), q)
+
+
+def test_node_fallbacks():
+    rng = np.random.default_rng(0)
+    plant = B1Z1PlantNode(_params("plant"), rng, 1000.0)
+    sensors = plant.step(0.0, {})["sensors"]
+    est = B1Z1EstimatorNode(_params("estimator"), rng, 1000.0)
+    mpc = LoadMpcNode(_params("mpc"), rng, 70.0)
+    wbc = LoadWbcNode(_params("wbc"), rng, 400.0)
+    assert est.step(0.0, {}) == {} and mpc.step(0.0, {}) == {} and wbc.step(0.0, {}) == {}
+    out = est.step(0.0, {"sensors": _msg(B1Z1_SENSORS, sensors, 0.0)})["estimate"]
+    # no plan yet: y is measured against the load's weight held (f_ee = m g)
+    assert out["error_y"].shape == (1,) and np.isfinite(out["error_y"][0])
+    assert out["error_z"][0] == pytest.approx(sensors["object_q"][2])
+    assert est.step(0.0, {"sensors": _msg(B1Z1_SENSORS, sensors, 0.0)}) == {}   # no newer reading
+    # the WBC without a plan: its posture hold, counted
+    tau = wbc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, out, 0.0)})["tau"]["tau"]
+    assert tau.shape == (19,) and np.all(np.isfinite(tau))
+    assert wbc.wbc.fallback_counts["no_plan"] == 1
+    plan = mpc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, out, 0.0)})["plan"]
+    assert plan["x"].shape == (21, 18) and plan["u"].shape == (20, 15) and plan["k"].tolist() == [0.0]
+
+
+def test_bad_node_params_are_clear_errors():
+    with pytest.raises(ConfigError, match="state_source"):
+        B1Z1EstimatorNode(Config.from_dict({"state_source": "oracle"}), np.random.default_rng(0), 1000.0)
+    with pytest.raises(ValueError, match="unknown controller 'pid'"):
+        LoadMpcNode(Config.from_dict({"controller": "pid"}), np.random.default_rng(0), 70.0)
+    with pytest.raises(ValueError, match="physics rate"):
+        B1Z1PlantNode(Config.from_dict({"task": "load_sin_w2"}), np.random.default_rng(0), 500.0)
+
+
+def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
+    """The launch config in the runtime's in-process lockstep vs closed_loop.run_loop, 2.5 s,
+    nominal MPC, 10 cm step at 0.3 s. They differ by the node set's one plant period of
+    command delay (the WBC's torque reaches the next plant tick) and by the sensor noise
+    draws, nothing else: measured load positions agree to a few mm (the load sensor noise),
+    the end points to 2 mm, the robot stands in both."""
+    cfg = scenario_config(STEP)
+    model, k0 = nominal_model()
+    a = run_loop(cfg, "load_sin_w2", model, k0, False, 2.5)
+    opts = RunOptions(controller="nominal", mode="lockstep", record=str(tmp_path / "run.rrd"), overrides=STEP,
+                      quiet=True)
+    fields, b = run_process_set(cfg, opts, "load_sin_w2", 2.5, lambda s: None)
+    assert fields["exit_code"] == 0 and len(set(fields["pids"].values())) == 1   # one process
+    assert abs(b.t.size - a.t.size) <= 1 and b.t[0] == pytest.approx(0.0007)
+    for axis in range(3):
+        d = np.interp(a.t, b.t, b.load_pos[:, axis]) - a.load_pos[:, axis]
+        assert np.sqrt(np.mean(d ** 2)) < 0.004 and np.abs(d).max() < 0.01
+    assert b.load_pos[-1, 2] == pytest.approx(a.load_pos[-1, 2], abs=0.002)
+    np.testing.assert_allclose(b.load_ref[-1], a.load_ref[-1], atol=1e-12)    # same reference
+    assert b.load_pos[-1, 2] - b.load_pos[0, 2] > 0.07                         # the load tracks the step
+    assert np.abs(b.base_height - b.base_height0).max() < 0.005               # the robot stands
+    assert b.wbc_fallbacks == 0 and all(s == "ok" for s in b.statuses)
+    df = np.interp(a.t, b.t, b.f_ee[:, 2]) - a.f_ee[:, 2]
+    assert np.sqrt(np.mean(df ** 2)) < 1.0                                     # N, of a 7-18 N range
+
+
+@pytest.mark.slow
+def test_realtime_process_set_has_four_processes(tmp_path):
+    """Four processes on the wall clock (bounded: 2 s plus start-up), judged from the recording."""
+    s = run(RunOptions(controller="nominal", mode="realtime", duration_s=2.0, record=str(tmp_path / "rt.rrd"),
+                       plots=str(tmp_path), quiet=True))
+    assert s["exit_code"] == 0 and s["mode"] == "realtime"
+    assert sorted(s["pids"]) == ["estimator", "mpc", "plant", "wbc"]
+    assert len(set(s["pids"].values())) == 4 and 0 not in s["pids"].values()
+    assert not s["fell"]
+    assert isinstance(s["budgets_met"], bool) and s["mpc_ticks"] > 100
