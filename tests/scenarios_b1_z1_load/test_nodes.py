@@ -100,7 +100,7 @@ def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
                       quiet=True)
     fields, b = run_process_set(cfg, opts, "load_sin_w2", 2.5, lambda s: None)
     assert fields["exit_code"] == 0 and len(set(fields["pids"].values())) == 1   # one process
-    assert abs(b.t.size - a.t.size) <= 1 and b.t[0] == pytest.approx(0.0007)
+    assert abs(b.t.size - a.t.size) <= 1 and b.t[0] == 0.0
     for axis in range(3):
         d = np.interp(a.t, b.t, b.load_pos[:, axis]) - a.load_pos[:, axis]
         assert np.sqrt(np.mean(d ** 2)) < 0.004 and np.abs(d).max() < 0.01

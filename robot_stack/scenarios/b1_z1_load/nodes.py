@@ -149,7 +149,7 @@ class LoadMpcNode:
 
     def _scalar_names(self) -> list[str]:
         return (["load_x", "load_y", "load_z", "load_vx", "load_vy", "load_vz", "ref_x", "ref_y", "ref_z",
-                 "f_ee_x", "f_ee_y", "f_ee_z", "error_z", "error_y", "e_pred", "rti_ms", "plan_ok", "base_plan_z"]
+                 "f_ee_x", "f_ee_y", "f_ee_z", "error_z", "error_y", "e_pred", "rti_ms", "plan_ok", "base_plan_z", "state_t"]
                 + [f"k_{i}" for i in range(self.k.size)])
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
@@ -174,6 +174,7 @@ class LoadMpcNode:
         s["error_z"], s["error_y"] = float(z[0]), float(y[0])
         s["e_pred"] = cl._mean(self.error_model, z, self.k)
         s["rti_ms"], s["plan_ok"], s["base_plan_z"] = plan.total_ms, float(plan.status == "ok"), plan.x[1, 2]
+        s["state_t"] = ts
         for i, k in enumerate(self.k):
             s[f"k_{i}"] = float(k)
         return {"plan": {"t0": np.array([ts]), "dt": np.array([self.planner.dt]), "x": plan.x, "u": plan.u,

@@ -49,14 +49,14 @@ def _series(data, node: str, name: str, clock: str = "sim_time") -> tuple[np.nda
 
 
 def result_from_recording(data) -> LoopResult:
-    """The run's LoopResult from a recording's MPC / plant / WBC scalars (per MPC tick)."""
-    t, _ = _series(data, "mpc", "load_z")
+    """The run's LoopResult from a recording's MPC / plant / WBC scalars (per MPC tick, at the
+    stamp of the state the plan started from)."""
     col = {name.rsplit("/", 1)[1]: None for name in data.scalars if name.startswith("/nodes/mpc/scalars/")}
     for name in col:
         col[name] = _series(data, "mpc", name)[1]
     ok = np.isfinite(col["rti_ms"])       # rows before the first plan hold NaN
-    t = t[ok]
     col = {k: v[ok] for k, v in col.items()}
+    t = col["state_t"]                    # the stamp of the state each plan started from
     vec = lambda p: np.stack([col[f"{p}{a}"] for a in "xyz"], axis=1)  # noqa: E731
     n_k = sum(1 for k in col if k.startswith("k_"))
     t_plant, base_z = _series(data, "plant", "base_z")
