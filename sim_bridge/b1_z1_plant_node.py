@@ -1,7 +1,9 @@
 """The B1 + Z1 plant as a runtime node: `sim_bridge.plant.Plant` at its rate, torques held.
 
 Params: `task` (a configs/tasks name of a b1_z1* scene, default "load_sin_w2"), `seed`
-(optional: the plant's noise / disturbance seed; default drawn from the node's generator).
+(optional: the plant's noise / disturbance seed; default drawn from the node's generator),
+`task_overrides` (optional table: `load_task` overrides, e.g. `scene_overrides` for another
+arm home posture).
 Reads `tau` (19, N m, `plant.input_names` order = the Pinocchio model's joint order); with
 no fresh command the torques are zero (the plant's documented fallback: the motors stop).
 Publishes `sensors`: the noisy IMU, encoders and object readings (`object_q`, `object_v`:
@@ -33,7 +35,8 @@ class B1Z1PlantNode:
 
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
         seed = params.integer("seed", int(rng.integers(2**31)), min=0)
-        self.plant = Plant(params.string("task", "load_sin_w2"), seed=seed)
+        overrides = params.table("task_overrides", {}).to_dict()
+        self.plant = Plant(params.string("task", "load_sin_w2"), seed=seed, **overrides)
         if self.plant.scene not in ("b1_z1", "b1_z1_load", "b1_z1_door"):
             raise ValueError(f"B1Z1PlantNode: task {self.plant.task.name!r} has scene {self.plant.scene!r}, "
                              "not a b1_z1 scene")

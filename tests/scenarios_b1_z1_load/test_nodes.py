@@ -123,3 +123,14 @@ def test_realtime_process_set_has_four_processes(tmp_path):
     assert len(set(s["pids"].values())) == 4 and 0 not in s["pids"].values()
     assert not s["fell"]
     assert isinstance(s["budgets_met"], bool) and s["mpc_ticks"] > 100
+
+
+def test_start_posture_overrides_and_plant_task_overrides():
+    q = standing_configuration({"joint2": 0.5})
+    assert q[7 + 12 + 1] == 0.5 and q[7 + 12] == 0.0                # joint1, joint2 follow the 12 leg joints
+    with pytest.raises(ValueError, match="nope"):
+        standing_configuration({"nope": 1.0})
+    params = Config.from_dict({"task": "load_sin_w2", "seed": 0, "task_overrides": {
+        "scene_overrides": {"robot": {"home": {"joint_q": {"joint2": 0.5}}}}}})
+    plant = B1Z1PlantNode(params, np.random.default_rng(0), 1000.0)
+    np.testing.assert_array_equal(plant.step(0.0, {})["sensors"]["q_pin"], q)

@@ -29,8 +29,9 @@ scenario `--set KEY=VALUE` strings).
   command is older than its max_age).
 
 Object-specific parts go through the class attribute `OBJECT` (closed_loop.LoadObject:
-filter config, measurement, the plan's object input) and `PLANNER` / `WBC_PLAN`; a door
-scenario subclasses the nodes with its own.
+filter config, measurement, the plan's object input), `PLANNER` / `WBC_PLAN`,
+`SCENARIO_CONFIG` and `start_configuration`; a door scenario subclasses the nodes with its
+own (the plant node takes `task_overrides` for the door's arm posture).
 """
 
 from __future__ import annotations
@@ -55,17 +56,21 @@ OBJECT_PLAN = Schema("b1_z1/plan", 1, {"t0": (1,), "dt": (1,), "x": (ANY, ANY), 
 _SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
 
 
-def standing_configuration() -> np.ndarray:
+def standing_configuration(joint_q: dict[str, float] | None = None) -> np.ndarray:
     """q (26,) Pinocchio convention of the scene's home posture (configs/scenes/b1_z1.toml
-    [robot.home]): the state the plant starts in and the OCP's rigid body is built at."""
+    [robot.home]; `joint_q` overrides joints by name, rad): the state the plant starts in and
+    the OCP's rigid body is built at."""
     from robot_stack.models import robot
 
     model = robot("b1_z1")
     home = Config.load(repo_configs_dir() / "scenes" / "b1_z1.toml").table("robot").table("home")
     w, x, y, z = home.vector("base_quat_wxyz", length=4)
-    joints = home.table("joint_q")
-    return np.concatenate([home.vector("base_pos", length=3), [x, y, z, w],
-                           [joints.number(n) for n in model.names[2:]]])
+    joints = {n: home.table("joint_q").number(n) for n in model.names[2:]}
+    unknown = set(joint_q or {}) - set(joints)
+    if unknown:
+        raise ValueError(f"joint_q names joints {sorted(unknown)} that the b1_z1 model does not have")
+    joints.update({k: float(v) for k, v in (joint_q or {}).items()})
+    return np.concatenate([home.vector("base_pos", length=3), [x, y, z, w], [joints[n] for n in model.names[2:]]])
 
 
 def _no_training(names: list[str]) -> list[str]:
@@ -140,12 +145,17 @@ class LoadMpcNode:
 
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
         self.cfg, self.error_model, self.k, self.adapt = node_controller(params, self.SCENARIO_CONFIG)
-        q0 = standing_configuration()
+        q0 = self.start_configuration(self.cfg)
         self.planner = self.PLANNER(self.cfg, self.error_model, q0, np.zeros(25), np.zeros(3))
         self.adapter = cl.make_adapter(self.cfg, self.error_model)
         self.settle_s = self.cfg.table("closed_loop").number("settle_s", min=0.0)
         self._anchored = False
         self._s: dict[str, float] = dict.fromkeys(self._scalar_names(), np.nan)
+
+    @staticmethod
+    def start_configuration(cfg: Config) -> np.ndarray:
+        """The plant's start posture q (26,) (a door scenario holds the arm elsewhere)."""
+        return standing_configuration()
 
     def _scalar_names(self) -> list[str]:
         return (["load_x", "load_y", "load_z", "load_vx", "load_vy", "load_vz", "ref_x", "ref_y", "ref_z",
@@ -195,8 +205,10 @@ class LoadWbcNode:
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
         cfg, self.error_model, _, _ = node_controller(params, self.SCENARIO_CONFIG)
         self.wbc = cl.make_wbc(cfg)
-        self.arm_q0 = self.wbc.hold_plan(0.0, standing_configuration()).arm_q.copy()
+        self.arm_q0 = self.wbc.hold_plan(0.0, self.start_configuration(cfg)).arm_q.copy()
         self.obj = self.OBJECT(cfg)
+
+    start_configuration = staticmethod(LoadMpcNode.start_configuration)
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         est = inputs.get("estimate")
