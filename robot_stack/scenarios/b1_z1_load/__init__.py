@@ -159,6 +159,7 @@ def run(options: RunOptions) -> dict:
         result = run_loop(cfg, task, model, k0, adapt, duration, seed=options.seed, progress=say)
     summary = {"scenario": "b1_z1_load", "controller": options.controller, "task": task, "seed": options.seed,
                **summarise(cfg, result), **extra}
-    folder = options.plots or os.path.join(cfg.string("plots_dir"), f"{options.controller}_{task}")
+    suffix = "" if not extra else f"_{options.mode}_nodes"   # the node set's runs beside the loop's
+    folder = options.plots or os.path.join(cfg.string("plots_dir"), f"{options.controller}_{task}{suffix}")
     summary["plots"] = save_plots(result, folder, f"{options.controller} on {task}")
     return summary
