@@ -136,3 +136,23 @@ def test_start_posture_overrides_and_plant_task_overrides():
         "scene_overrides": {"robot": {"home": {"joint_q": {"joint2": 0.5}}}}}})
     plant = B1Z1PlantNode(params, np.random.default_rng(0), 1000.0)
     np.testing.assert_array_equal(plant.step(0.0, {})["sensors"]["q_pin"], q)
+
+
+def test_controllers_through_node_params(tmp_path, monkeypatch):
+    rng = np.random.default_rng(0)
+    gt = LoadMpcNode(Config.from_dict({"controller": "ground_truth", "task": "load_sin_w2"}), rng, 70.0)
+    assert not gt.adapt and gt.k == pytest.approx([3.0, 0.0])          # 3 sin(4 pi z) N on 1 kg
+    monkeypatch.chdir(tmp_path)                                        # models_dir is relative to the cwd
+    with pytest.raises(RuntimeError, match="train it first"):
+        LoadMpcNode(Config.from_dict({"controller": "offset"}), rng, 70.0)
+    from robot_stack.learning import ComponentModel, ConstantFeatures, ErrorModel
+
+    model = ErrorModel([ComponentModel(ConstantFeatures(1), prior_var=[1.0], noise_var=[1.0], prior_mean=[-0.5])],
+                       input_names=["load_z"], output_names=["load_acc_z"], method="offset")
+    path = tmp_path / scenario_config().string("models_dir") / "offset.json"
+    path.parent.mkdir(parents=True)
+    model.save(path)
+    node = LoadMpcNode(Config.from_dict({"controller": "offset"}), rng, 70.0)
+    assert node.adapt and node.k.tolist() == [-0.5]
+    wbc = LoadWbcNode(Config.from_dict({"controller": "offset"}), rng, 400.0)
+    assert wbc.error_model.method == "offset"
