@@ -78,6 +78,13 @@ def preflight(spec: LaunchSpec) -> None:
             close()
 
 
+def watchdog_priority(spec: LaunchSpec) -> int:
+    """SCHED_FIFO priority of the launcher's watch loop: one below Zenoh's base and below any
+    node's own `priority` (its recording flushes take tens of ms; no node may wait for them)."""
+    lowest = min([spec.realtime_priority] + [n.priority for n in spec.nodes if n.priority is not None])
+    return max(1, lowest - 1)
+
+
 def launch(spec: LaunchSpec, mode: str, duration_s: float, record_path: str | None = None,
            *, announce: Callable[[str], None] = print) -> RunResult:
     """Run the set in `mode` for `duration_s` seconds; returns the exit code and what happened."""
@@ -215,7 +222,7 @@ class ProcessSet:
             self.recorder = Recorder(self.record_path, self.run_id)  # its threads keep the normal policy
         # The watchdog runs below every node's priority but above the rest of the machine.
         fifo = self.mode == "realtime" and spec.realtime_policy == "fifo" and \
-            set_realtime_policy("fifo", max(1, spec.realtime_priority - 1)) is None
+            set_realtime_policy("fifo", watchdog_priority(spec)) is None
         session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config))
         try:
             self.hb_sub = session.declare_subscriber(self.keys.heartbeat(), zenoh.handlers.FifoChannel(100000))

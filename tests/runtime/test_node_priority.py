@@ -40,3 +40,11 @@ def test_a_set_priority_wins_and_may_sit_below_the_base():
 def test_bad_priority_names_the_key(bad):
     with pytest.raises(ConfigError, match="nodes.slow.priority"):
         _spec(bad)
+
+
+def test_the_watchdog_stays_below_every_node():
+    from robot_stack.runtime.launcher import watchdog_priority
+
+    assert watchdog_priority(_spec()) == 49         # below Zenoh's base 50
+    assert watchdog_priority(_spec(49)) == 48       # below a node set under the base
+    assert watchdog_priority(_spec(1)) == 1         # SCHED_FIFO's floor
