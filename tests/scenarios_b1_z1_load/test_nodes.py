@@ -157,3 +157,25 @@ def test_controllers_through_node_params(tmp_path, monkeypatch):
     assert node.adapt and node.k.tolist() == [-0.5]
     wbc = LoadWbcNode(Config.from_dict({"controller": "offset"}), rng, 400.0)
     assert wbc.error_model.method == "offset"
+
+
+def test_lockstep_node_set_adapts_k_like_the_single_process_loop(tmp_path, monkeypatch):
+    """An offset model (K0 = 0) on load_constant (-1.6 N on the 1 kg load), 3 s: the estimator's
+    error samples and the MPC node's Kalman adapter move K to the single-process loop's value."""
+    from robot_stack.learning import ComponentModel, ConstantFeatures, ErrorModel
+
+    monkeypatch.chdir(tmp_path)
+    cfg = scenario_config(STEP)
+    model = ErrorModel([ComponentModel(ConstantFeatures(1), prior_var=[1.0], noise_var=[1.0])],
+                       input_names=["load_z"], output_names=["load_acc_z"], method="offset")
+    path = tmp_path / cfg.string("models_dir") / "offset.json"
+    path.parent.mkdir(parents=True)
+    model.save(path)
+    a = run_loop(cfg, "load_constant", model, model.stacked_prior_mean(), True, 3.0)
+    opts = RunOptions(controller="offset", mode="lockstep", record=str(tmp_path / "run.rrd"), overrides=STEP,
+                      quiet=True)
+    _, b = run_process_set(cfg, opts, "load_constant", 3.0, lambda s: None)
+    assert b.k[0, 0] == 0.0 and -2.1 < b.k[-1, 0] < -1.2
+    assert b.k[-1, 0] == pytest.approx(a.k[-1, 0], abs=0.15)
+    late = b.t > 1.0
+    assert np.mean(b.y[late]) == pytest.approx(np.mean(a.y[a.t > 1.0]), abs=0.2)   # m/s^2
