@@ -159,6 +159,7 @@ def test_controllers_through_node_params(tmp_path, monkeypatch):
     assert wbc.error_model.method == "offset"
 
 
+@pytest.mark.slow
 def test_lockstep_node_set_adapts_k_like_the_single_process_loop(tmp_path, monkeypatch):
     """An offset model (K0 = 0) on load_constant (-1.6 N on the 1 kg load), 3 s: the estimator's
     error samples and the MPC node's Kalman adapter move K to the single-process loop's value."""
