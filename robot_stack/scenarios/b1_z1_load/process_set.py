@@ -74,7 +74,7 @@ def result_from_recording(data) -> LoopResult:
 
 def run_process_set(cfg: Config, options, task: str, duration_s: float, say) -> tuple[dict, LoopResult]:
     """Run the node set in options.mode ("realtime" | "lockstep"); (summary fields, LoopResult)."""
-    from robot_stack.runtime.inspect_recording import inspect_recording, read_recording
+    from robot_stack.runtime.inspect_recording import format_report, inspect_recording, read_recording
     from robot_stack.runtime.launch_config import load_launch_config
     from robot_stack.runtime.launcher import launch
 
@@ -84,6 +84,7 @@ def run_process_set(cfg: Config, options, task: str, duration_s: float, say) -> 
     say(f"b1_z1_load: {options.mode} process set {LAUNCH_PATH.name}, {duration_s:.1f} s, recording {record}")
     result = launch(spec, options.mode, duration_s, record, announce=say)
     report = inspect_recording(record)
+    say(format_report(report))
     data = read_recording(record)
     loop = result_from_recording(data)
     nodes = {n["name"]: n for n in report["nodes"]}
