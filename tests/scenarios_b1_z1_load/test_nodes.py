@@ -73,6 +73,10 @@ def test_node_fallbacks():
     assert out["error_y"].shape == (1,) and np.isfinite(out["error_y"][0])
     assert out["error_z"][0] == pytest.approx(sensors["object_q"][2])
     assert est.step(0.0, {"sensors": _msg(B1Z1_SENSORS, sensors, 0.0)}) == {}   # no newer reading
+    bad = dict(sensors, object_q=np.array([np.nan, 0.0, 0.0]))
+    assert est.step(0.001, {"sensors": _msg(B1Z1_SENSORS, bad, 0.001)}) == {}     # NaN: skipped, counted
+    assert est.scalars()["rejected_readings"] == 1.0
+    assert "estimate" in est.step(0.001, {"sensors": _msg(B1Z1_SENSORS, sensors, 0.001)})  # next good one
     # the WBC without a plan: its posture hold, counted
     tau = wbc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, out, 0.0)})["tau"]["tau"]
     assert tau.shape == (19,) and np.all(np.isfinite(tau))

@@ -17,8 +17,9 @@ scenario `--set KEY=VALUE` strings).
   from the FloatingBaseEstimator on the noisy IMU and encoders (or the plant's true state),
   the object's acceleration from the ConstantAccelerationFilter on its measured position and
   velocity, and the error sample y = a_hat - f_n(x_o, u_o) with u_o the object input the
-  newest plan applies now (the rest input without a plan). Fallback: no fresh sensors (or
-  no newer reading) -> nothing published.
+  newest plan applies now (the rest input without a plan). Fallbacks: no fresh sensors (or
+  no newer reading) -> nothing published; a reading with NaN / inf -> skipped and counted
+  (scalar `rejected_readings`), the filters unchanged.
 - `LoadMpcNode`: the Kalman adapter takes the estimate's error sample (after settle_s),
   K goes to the OCP, one RTI step from the estimate; the plan (knots from the estimate's
   stamp, and K) is published. The reference is anchored at the first estimate. Fallback:
@@ -54,6 +55,7 @@ B1Z1_ESTIMATE = Schema("b1_z1/estimate", 1, {
 # from), and the error model's coefficients K the plan was made with
 OBJECT_PLAN = Schema("b1_z1/plan", 1, {"t0": (1,), "dt": (1,), "x": (ANY, ANY), "u": (ANY, ANY), "k": (ANY,)})
 _SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
+_CHECKED_KEYS = _SENSOR_KEYS + ("object_q", "object_v", "q_pin", "v_pin")
 
 
 def standing_configuration(joint_q: dict[str, float] | None = None) -> np.ndarray:
@@ -109,14 +111,18 @@ class B1Z1EstimatorNode:
             self.estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
         self._last_stamp = -np.inf
         self._y = np.nan
+        self.rejected = 0
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         msg = inputs.get("sensors")
         if msg is None or msg.stamp_s <= self._last_stamp:
             return {}
         ts = float(msg.stamp_s)
-        self._last_stamp = ts
         obj_q, obj_v = np.array(msg["object_q"]), np.array(msg["object_v"])
+        if not np.isfinite(np.concatenate([msg[k] for k in _CHECKED_KEYS])).all():
+            self.rejected += 1   # a reading with NaN / inf: skipped, the filters keep their state
+            return {}
+        self._last_stamp = ts
         acc = self.filter.update(ts, obj_q, obj_v).acceleration
         if self.estimator is not None:
             est = self.estimator.step(ts, {k: np.array(msg[k]) for k in _SENSOR_KEYS})
@@ -133,7 +139,7 @@ class B1Z1EstimatorNode:
                              "error_z": sample.z, "error_y": sample.y}}
 
     def scalars(self) -> dict[str, float]:
-        return {"error_y": self._y}
+        return {"error_y": self._y, "rejected_readings": float(self.rejected)}
 
 
 class LoadMpcNode:
