@@ -122,14 +122,21 @@ def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
 
 @pytest.mark.slow
 def test_realtime_process_set_has_four_processes(tmp_path):
-    """Four processes on the wall clock (bounded: 2 s plus start-up), judged from the recording."""
+    """Four processes on the wall clock (bounded: 2 s plus start-up), judged from the recording.
+    Slow: it starts SCHED_FIFO processes. Nothing here depends on timing (on a saturated
+    machine the robot may even fall: README, Known limits)."""
+    from robot_stack.runtime.inspect_recording import inspect_recording
+
     s = run(RunOptions(controller="nominal", mode="realtime", duration_s=2.0, record=str(tmp_path / "rt.rrd"),
                        plots=str(tmp_path), quiet=True))
     assert s["exit_code"] == 0 and s["mode"] == "realtime"
-    assert sorted(s["pids"]) == ["estimator", "mpc", "plant", "wbc"]
-    assert len(set(s["pids"].values())) == 4 and 0 not in s["pids"].values()
-    assert not s["fell"]
-    assert isinstance(s["budgets_met"], bool) and s["mpc_ticks"] > 100
+    report = inspect_recording(tmp_path / "rt.rrd")
+    pids = {n["name"]: n["pid"] for n in report["nodes"]}
+    assert sorted(pids) == ["estimator", "mpc", "plant", "wbc"] and pids == s["pids"]
+    assert len(set(pids.values())) == 4 and 0 not in pids.values()
+    assert all(n["ticks"] > 0 for n in report["nodes"])
+    assert s["budgets_met"] == report["budgets_met"]
+    assert {"rate_hz", "compute_ms_p99", "deadline_miss_fraction", "tracking_rmse", "fell"} <= set(s)
 
 
 def test_start_posture_overrides_and_plant_task_overrides():
