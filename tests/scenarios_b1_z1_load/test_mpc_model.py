@@ -50,7 +50,7 @@ def test_dynamics_match_hand_computation_with_a_sinusoidal_error():
     model, k_true = ground_truth_model("load_sin_w2", 1.0)   # e = 3 sin(4 pi z)
     ocp = mm.build_ocp(cfg, body, model)
     f = _dynamics_function(ocp)
-    x, u = rng.normal(size=mm.NX), 20.0 * rng.normal(size=mm.NU)
+    x, u = rng.normal(size=mm.NX), np.concatenate([20.0 * rng.normal(size=mm.NU), np.zeros(2)])
     feet, c, k = rng.normal(size=12), 0.1 * rng.normal(size=3), rng.normal(size=2)
     p = _parameters(ocp, {"feet": feet, "com_offset": c, "K": k})
     got = np.array(f(x, u, p)).reshape(-1)
@@ -71,7 +71,7 @@ def test_nominal_model_at_rest_is_an_equilibrium():
     x = np.zeros(mm.NX)
     x[2] = 0.5
     x[12:15] = [0.5, 0.0, 0.5 + 0.3]           # load in front of the base
-    u = np.zeros(mm.NU)
+    u = np.zeros(ocp.nu)
     u[14] = m * g                               # gripper holds the load
     feet = np.array([[0.3, -0.2, 0.0], [0.3, 0.2, 0.0], [-0.3, -0.2, 0.0], [-0.3, 0.2, 0.0]])
     # the load's weight at x = 0.5 shifts the support: solve for the vertical shares

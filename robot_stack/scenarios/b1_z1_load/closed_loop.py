@@ -25,6 +25,7 @@ from robot_stack.learning.kalman_adapter import KalmanAdapter
 from robot_stack.models import robot
 from robot_stack.models.object_models import PointMassLoad
 from robot_stack.mpc import RTISolver, SolverOptions
+from robot_stack.scenarios.b1_z1_load import joint_limits as jl
 from robot_stack.scenarios.b1_z1_load import mpc_model as mm
 from robot_stack.wbc import WholeBodyController, WholeBodyPlan
 from robot_stack.wbc.plan import FOOT_NAMES
@@ -75,22 +76,28 @@ class LoopResult:
     wbc_fallbacks: int = 0
     true_disturbance: np.ndarray | None = None  # (n,) N
     base_plan_height: np.ndarray | None = None  # (n,) m, the plan's base height one stage ahead
+    tau_plan: np.ndarray | None = None          # (n, 18) N m, joint_limits.joint_torques of the applied plan input
+    tau_max: np.ndarray | None = None           # (18,) N m, the MPC's torque bounds (None: no limit rows)
 
 
 class LoadMpc:
     """The RTI solver of the load OCP with the per-tick parameters (feet, CoM, references)."""
 
-    def __init__(self, cfg: Config, body: mm.RigidBody, error_model: ErrorModel) -> None:
+    def __init__(self, cfg: Config, body: mm.RigidBody, error_model: ErrorModel,
+                 limits: jl.JointLimits | None = None) -> None:
         self.cfg = cfg
-        self.ocp = mm.build_ocp(cfg, body, error_model)
+        self.ocp = mm.build_ocp(cfg, body, error_model, limits)
         self.solver = RTISolver(self.ocp, SolverOptions.from_config(cfg.table("solver")))
         self.error_model = error_model
         self.dt = self.ocp.T / self.ocp.N
 
     def step(self, x0: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
-             x_ref_stages: np.ndarray, k: np.ndarray):
-        """One RTI step from x0 with feet (12,), com_offset (3,), x_ref (N+1, 18), K; the Plan."""
+             x_ref_stages: np.ndarray, k: np.ndarray, extra: dict[str, np.ndarray] | None = None):
+        """One RTI step from x0 with feet (12,), com_offset (3,), x_ref (N+1, 18), K and any
+        further parameter blocks in `extra` (the torque map); the Plan."""
         s = self.solver
+        for name, value in (extra or {}).items():
+            s.set_parameter(name, value)
         s.set_parameter("feet", feet)
         s.set_parameter("com_offset", com_offset)
         s.set_parameter("x_ref", x_ref_stages)
@@ -137,7 +144,10 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                 else model.getFrameId(n) for n in FOOT_NAMES]
     wbc = WholeBodyController.from_config_file(overrides=list(cfg.table("wbc").get("overrides", type=list)))
     arm_q0 = wbc.hold_plan(0.0, q).arm_q.copy()
-    mpc = LoadMpc(cfg, body, error_model)
+    limits = jl.limits_from_config(cfg.table("bounds"), model, q) if cfg.table("bounds").get(
+        "joint_limits", True, type=bool) else None
+    torque_map = jl.TorqueMap(model) if limits is not None else None
+    mpc = LoadMpc(cfg, body, error_model, limits)
     n_stages = mpc.ocp.N + 1
     m_cfg = cfg.table("model")
     m_load, g = m_cfg.positive("load_mass_kg"), m_cfg.positive("gravity_m_s2")
@@ -169,7 +179,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     next_mpc, next_wbc = 0.0, 0.0
     plan, plan_t = None, 0.0
     tau = np.zeros(len(plant.input_names))
-    log: dict[str, list] = {k_: [] for k_ in ("t", "p", "v", "ref", "f", "zb", "k", "y", "z", "e", "ms", "d", "bz")}
+    log: dict[str, list] = {k_: [] for k_ in ("t", "p", "v", "ref", "f", "zb", "k", "y", "z", "e", "ms", "d", "bz", "tau")}
     statuses: list[str] = []
     a_hat = 0.0
     wall0 = time.perf_counter()
@@ -198,7 +208,11 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             ref = np.tile(x_ref_base, (n_stages, 1))
             ref[:, 13] = load_pos0[1] + height_reference(cfg, t + horizon_t, "lateral_reference")
             ref[:, 14] = load_pos0[2] + height_reference(cfg, t + horizon_t)
-            plan = mpc.step(x0, feet, com_off, ref, k)
+            extra = None
+            if torque_map is not None:
+                extra = torque_map.parameters(q)
+                extra["base_pose0"] = x_ref_base[0:6]
+            plan = mpc.step(x0, feet, com_off, ref, k, extra)
             plan_t = t
             statuses.append(plan.status)
             log["t"].append(t)
@@ -213,6 +227,8 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             log["e"].append(_mean(error_model, sample.z, k))
             log["ms"].append(plan.total_ms)
             log["bz"].append(float(plan.x[1, 2]))
+            if extra is not None:
+                log["tau"].append(jl.joint_torques_numpy(plan.u[0], extra))
             log["d"].append(float(gt["disturbance"][0]) if gt["disturbance"].size else 0.0)
             if abs(gt["q_pin"][2] - base_z0) > 4 * cl.positive("fall_height_tolerance_m"):
                 say(f"t={t:.2f}s: the robot fell (base height {gt['q_pin'][2]:.3f} m); stopping")
@@ -242,7 +258,9 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                       base_height0=float(base_z0), k=np.array(log["k"]), y=np.array(log["y"]),
                       z=np.array(log["z"]), e_pred=np.array(log["e"]), rti_ms=np.array(log["ms"]),
                       statuses=statuses, wbc_fallbacks=int(wbc.fallback_ticks),
-                      true_disturbance=np.array(log["d"]), base_plan_height=np.array(log["bz"]))
+                      true_disturbance=np.array(log["d"]), base_plan_height=np.array(log["bz"]),
+                      tau_plan=np.array(log["tau"]) if log["tau"] else None,
+                      tau_max=None if limits is None else limits.tau_max.copy())
 
 
 def _mean(model: ErrorModel, z: np.ndarray, k: np.ndarray) -> float:

@@ -41,6 +41,7 @@ import numpy as np
 from robot_stack.config import Config
 from robot_stack.learning.error_model import ErrorModel
 from robot_stack.mpc.ocp import Ocp
+from robot_stack.scenarios.b1_z1_load import joint_limits as jl
 
 FEET = ("FR", "FL", "RR", "RL")
 BASE_STATES = ["px", "py", "pz", "thx", "thy", "thz", "vx", "vy", "vz", "wx", "wy", "wz"]
@@ -48,6 +49,7 @@ LOAD_STATES = ["pox", "poy", "poz", "vox", "voy", "voz"]
 STATES = BASE_STATES + LOAD_STATES
 INPUTS = [f"f{foot}_{a}" for foot in FEET for a in "xyz"] + ["fee_x", "fee_y", "fee_z"]
 NX, NU = len(STATES), len(INPUTS)
+SLACK_INPUTS = ["s_friction", "s_limits"]   # the soft rows' shared slacks (N; fraction of range)
 IDX_LOAD_POS = slice(12, 15)
 IDX_LOAD_VEL = slice(15, 18)
 IDX_EE_FORCE = slice(12, 15)
@@ -103,15 +105,20 @@ def input_weights(cfg: Config) -> np.ndarray:
     return np.concatenate([np.full(12, c.positive("r_foot_force")), c.vector("r_ee", length=3)])
 
 
-def build_ocp(cfg: Config, body: RigidBody, error_model: ErrorModel) -> Ocp:
+def build_ocp(cfg: Config, body: RigidBody, error_model: ErrorModel, limits: jl.JointLimits | None = None) -> Ocp:
     """The load-carrying OCP from the scenario config's [model], [ocp], [cost], [bounds] tables.
 
+    Inputs: INPUTS (15 forces) then SLACK_INPUTS (s_friction N, s_limits fraction).
     Parameters per stage: feet (12, m, world), com_offset (3, m), x_ref (18), u_ref (15),
-    q (18), r (15), q_N (18), K (the error model's coefficients).
+    q (18), r (15), q_N (18), K (the error model's coefficients); with `limits` also
+    J_legs (36), J_arm (18), tau_gravity (18) (joint_limits.TorqueMap) and base_pose0 (6,
+    the standing (p_b, theta) the base-pose box is centred on). Without `limits` the OCP
+    has no torque or leg-joint rows (the reach box and friction rows stay).
     """
     m_cfg, o_cfg, b_cfg = cfg.table("model"), cfg.table("ocp"), cfg.table("bounds")
     m_load, g = m_cfg.positive("load_mass_kg"), m_cfg.positive("gravity_m_s2")
-    ocp = Ocp(o_cfg.string("name"), STATES, INPUTS)
+    ocp = Ocp(o_cfg.string("name"), STATES, INPUTS + SLACK_INPUTS)
+    ocp.set_horizon(o_cfg)
     x, u = ocp.x, ocp.u
     feet = ocp.parameter("feet", 12, np.zeros(12))
     com_offset = ocp.parameter("com_offset", 3, np.zeros(3))
@@ -125,21 +132,69 @@ def build_ocp(cfg: Config, body: RigidBody, error_model: ErrorModel) -> Ocp:
     q_N = ocp.parameter("q_N", NX, cfg.table("cost").positive("terminal_scale") * state_weights(cfg))
     ocp.set_dynamics(nominal_dynamics(x, u, feet, com_offset, body, m_load, g))
     ocp.add_error_model(error_model, target_states=["voz"], z_names=["poz", "voz"][:error_model.input_dim], parameter="K")
-    # Foot forces are priced against the static share; f_ee against zero (paper Eq. 11).
-    u_res = ca.vertcat(u[0:12] - u_ref[0:12], u[12:15])
-    ocp.set_stage_cost(ca.vertcat(x - x_ref, u_res), ca.vertcat(q, r))
-    ocp.set_terminal_cost(x - x_ref, q_N)
-    mu, l1, l2 = b_cfg.positive("mu"), b_cfg.number("soft_l1", min=0.0), b_cfg.number("soft_l2", min=0.0)
-    cone = []
+
+    # Soft rows, grouped so that each group shares one slack input s >= 0 (an
+    # infinity-norm exact penalty): per-row slacks (one QP input each) made the HPIPM
+    # step 1.7-3x slower once the 24 joint-limit rows came in.
+    s_fric, s_lim = ocp.input("s_friction"), ocp.input("s_limits")
+    ocp.bound_inputs(SLACK_INPUTS, [0.0, 0.0], [np.inf, np.inf])
+    # friction pyramids and the minimum normal force (N): one slack for the four feet
+    mu, fz_min = b_cfg.positive("mu"), b_cfg.positive("fz_min_n")
+    fric = []
     for i in range(4):
         fx, fy, fz = u[3 * i], u[3 * i + 1], u[3 * i + 2]
-        cone += [mu * fz - fx, mu * fz + fx, mu * fz - fy, mu * fz + fy]
-    ocp.add_constraint(ca.vertcat(*cone), 0.0, np.inf, soft=True, l1=l1, l2=l2, name="friction_pyramids")
-    ocp.bound_inputs([f"f{f}_z" for f in FEET], [b_cfg.positive("fz_min_n")] * 4, [np.inf] * 4,
-                     soft=True, l1=l1, l2=l2)
+        fric += [mu * fz - fx, mu * fz + fx, mu * fz - fy, mu * fz + fy, fz - fz_min]
+    add_shared_slack_rows(ocp, ca.vertcat(*fric), 0.0, np.inf, s_fric, "friction")
     f_max = b_cfg.positive("ee_force_max_n")
     ocp.bound_inputs(["fee_x", "fee_y", "fee_z"], [-f_max] * 3, [f_max] * 3)
-    ocp.add_constraint(x[12:15] - x[0:3], b_cfg.vector("reach_min_m", length=3), b_cfg.vector("reach_max_m", length=3),
-                       soft=True, l1=l1, l2=l2, name="arm_reach")
-    ocp.set_horizon(o_cfg)
+    # limits as fractions of their range in [-1, 1]: arm reach box on p_o - p_b (the
+    # arm's joint-limit proxy), and with `limits` the joint torques and the base-pose box
+    reach_lo, reach_hi = b_cfg.vector("reach_min_m", length=3), b_cfg.vector("reach_max_m", length=3)
+    frac = [box_fraction(x[12:15] - x[0:3], np.zeros(3), reach_lo, reach_hi)]
+    if limits is not None:
+        frac += joint_limit_fractions(ocp, limits)
+    add_shared_slack_rows(ocp, ca.vertcat(*frac), -1.0, 1.0, s_lim, "limits")
+
+    # Cost. Foot forces are priced against the static share; f_ee against zero (paper
+    # Eq. 11). Each slack s is priced l1 s + l2 s^2 / 2 per stage as a least-squares
+    # term: dt/2 w (s + c)^2 = dt w c s + dt w s^2 / 2 + const with w = l2 / dt, c = l1 / l2.
+    dt = ocp.T / ocp.N
+    u_res = ca.vertcat(u[0:12] - u_ref[0:12], u[12:15])
+    l1f, l2f = b_cfg.number("soft_l1", min=0.0), b_cfg.positive("soft_l2")
+    l1l, l2l = b_cfg.number("limits_l1", min=0.0), b_cfg.positive("limits_l2")
+    residual = ca.vertcat(x - x_ref, u_res, s_fric + l1f / l2f, s_lim + l1l / l2l)
+    ocp.set_stage_cost(residual, ca.vertcat(q, r, l2f / dt, l2l / dt))
+    ocp.set_terminal_cost(x - x_ref, q_N)
     return ocp
+
+
+def box_fraction(v: ca.SX, center: ca.SX | np.ndarray, lo: np.ndarray, hi: np.ndarray) -> ca.SX:
+    """Where v - center sits in the box [lo, hi]: -1 at lo, +1 at hi (lo < hi elementwise)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    if np.any(hi - lo <= 0):
+        raise ValueError(f"box bounds need lo < hi, got lo={lo}, hi={hi}")
+    return (2.0 * (v - center) - ca.DM(hi + lo)) / ca.DM(hi - lo)
+
+
+def add_shared_slack_rows(ocp: Ocp, rows: ca.SX, lb: float, ub: float, s: ca.SX, name: str) -> None:
+    """Hard QP rows lb - s <= rows <= ub + s (finite sides only) with one slack input s >= 0."""
+    if np.isfinite(ub):
+        ocp.add_constraint(rows - s, -np.inf, ub, name=f"{name}_upper")
+    if np.isfinite(lb):
+        ocp.add_constraint(rows + s, lb, np.inf, name=f"{name}_lower")
+
+
+def joint_limit_fractions(ocp: Ocp, limits: jl.JointLimits) -> list[ca.SX]:
+    """[tau / tau_max (18), base-pose box fraction (6)] with their parameter blocks added:
+    joint torques from joint_limits.joint_torques; base pose (p_b, theta) - base_pose0 in
+    [base_box_lo, base_box_hi]."""
+    tau_max = np.asarray(limits.tau_max, float)
+    if tau_max.shape != (jl.N_TAU,) or np.any(tau_max <= 0):
+        raise ValueError(f"limits.tau_max must be ({jl.N_TAU},) positive, got {tau_max}")
+    lo, hi = np.asarray(limits.base_box_lo, float), np.asarray(limits.base_box_hi, float)
+    if lo.shape != (6,) or hi.shape != (6,):
+        raise ValueError("limits.base_box_lo / base_box_hi must be (6,)")
+    P = {name: ocp.parameter(name, size, np.zeros(size)) for name, size in jl.TORQUE_PARAMETERS.items()}
+    tau = jl.joint_torques(ocp.u, P["J_legs"], P["J_arm"], P["tau_gravity"])
+    pose0 = ocp.parameter("base_pose0", 6, np.zeros(6))
+    return [tau / ca.DM(tau_max), box_fraction(ocp.x[0:6], pose0, lo, hi)]
