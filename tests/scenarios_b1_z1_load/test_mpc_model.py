@@ -93,6 +93,26 @@ def test_ground_truth_model_reproduces_the_task_disturbance():
     np.testing.assert_allclose(k, [-0.8])
 
 
+def test_ground_truth_model_of_the_sin_exp_task_equals_the_plant_force():
+    """Against sim_bridge's own LoadForceSineExp.force, with a height offset, numpy and CasADi."""
+    from sim_bridge.disturbances import LoadForceSineExp
+
+    over = {"disturbances": [{"type": "load_force_sine_exp", "amplitude": 4.0, "exp_gain": -5.0,
+                              "frequency": -3.0, "exponent": [1.0, 0.5], "height_offset": 0.2}]}
+    mass = 1.5
+    model, k = ground_truth_model("load_sin_exp", mass, over)
+    assert model.input_names == ["load_z", "load_vz"]
+    force = LoadForceSineExp.force
+    plant_like = type("P", (), {"amplitude": 4.0, "exp_gain": -5.0, "frequency": -3.0, "exponent": [1.0, 0.5]})()
+    rng = np.random.default_rng(0)
+    z = np.column_stack([rng.uniform(0.5, 1.0, 9), rng.uniform(-0.3, 0.3, 9)])
+    want = np.array([force(plant_like, zi - 0.2, vi) for zi, vi in z]) / mass
+    np.testing.assert_allclose(model.components[0].features.numpy(z) @ k, want, rtol=1e-12, atol=1e-12)
+    zs = ca.SX.sym("z", 2, 1)
+    f = ca.Function("e", [zs], [model.casadi_mean(zs, ca.DM(k))])
+    np.testing.assert_allclose([float(f(zi)) for zi in z], want, rtol=1e-12, atol=1e-12)
+
+
 def test_ground_truth_refuses_an_unrepresentable_task():
-    with pytest.raises(ValueError, match="load_force_sine_exp"):
-        ground_truth_model("load_sin_exp", 1.0)
+    with pytest.raises(ValueError, match="door_human_pulses"):
+        ground_truth_model("door_human", 1.0)

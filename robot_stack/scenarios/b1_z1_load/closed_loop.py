@@ -126,14 +126,15 @@ def mpc_state(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, lo
 
 
 def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, adapt: bool,
-             duration_s: float, seed: int = 0, progress=None) -> LoopResult:
-    """One closed-loop run of `task` with the MPC's error model (K = k0, adapted if `adapt`)."""
+             duration_s: float, seed: int = 0, progress=None, task_overrides: dict | None = None) -> LoopResult:
+    """One closed-loop run of `task` with the MPC's error model (K = k0, adapted if `adapt`);
+    `task_overrides` are deep-merged over the task file (sim_bridge.tasks.load_task)."""
     from sim_bridge.plant import Plant  # heavy (MuJoCo)
     from robot_stack.estimation import FloatingBaseEstimator
 
     say = progress or (lambda s: None)
     cl = cfg.table("closed_loop")
-    plant = Plant(task, seed=seed)
+    plant = Plant(task, seed=seed, **(task_overrides or {}))
     dt = plant.dt
     out = plant.step(0.0, {})
     q, v = out["ground_truth"]["q_pin"].copy(), out["ground_truth"]["v_pin"].copy()

@@ -7,7 +7,9 @@ Kalman adapter updates K online.
 - nominal: e = 0 (a constant feature with K = 0), no adaptation.
 - ground_truth: the task's true disturbance force divided by the load mass, exactly
   representable (constant: ConstantFeatures; a sin(2 pi w (z - h)): TrigFeatures(w) with
-  K = [a cos(2 pi w h), -a sin(2 pi w h)] / m), no adaptation.
+  K = [a cos(2 pi w h), -a sin(2 pi w h)] / m; the sin + exp task a sin(-2 pi wbar z0) +
+  b exp(k . [z0, z0_dot]), z0 = z - h: SinExpFeatures with w = [-wbar, 0] on z = [load z,
+  load vz] and K = [a cos(2 pi w h), -a sin(2 pi w h), b exp(-k_0 h)] / m), no adaptation.
 - offset, singletask, multitask, nn: trained with robot_stack.learning on task data
   collected under the nominal controller; adapted online from the prior.
 """
@@ -28,6 +30,7 @@ from robot_stack.learning import (ComponentModel, ConstantFeatures, ErrorModel, 
 CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask", "nn")
 LEARNED = ("offset", "singletask", "multitask", "nn")
 INPUT_NAMES = ["load_z"]
+INPUT_NAMES_2D = ["load_z", "load_vz"]   # the sin + exp task's error depends on the load's vertical velocity too
 OUTPUT_NAMES = ["load_acc_z"]
 
 
@@ -37,16 +40,20 @@ def check_controller(name: str) -> str:
     return name
 
 
-def nominal_model() -> tuple[ErrorModel, np.ndarray]:
-    comp = ComponentModel(ConstantFeatures(1), prior_var=[1.0], noise_var=[1.0])
-    return ErrorModel([comp], input_names=INPUT_NAMES, output_names=OUTPUT_NAMES, method="nominal"), np.zeros(1)
+def nominal_model(input_names: list[str] = INPUT_NAMES) -> tuple[ErrorModel, np.ndarray]:
+    """e = 0 on inputs `input_names` (the collected z has that many columns)."""
+    comp = ComponentModel(ConstantFeatures(len(input_names)), prior_var=[1.0], noise_var=[1.0])
+    return ErrorModel([comp], input_names=list(input_names), output_names=OUTPUT_NAMES, method="nominal"), np.zeros(1)
 
 
-def ground_truth_model(task_name: str, load_mass: float) -> tuple[ErrorModel, np.ndarray]:
-    """The task's disturbance as an error model with its exact K (ValueError if not representable)."""
+def ground_truth_model(task_name: str, load_mass: float, task_overrides: dict | None = None) -> tuple[ErrorModel, np.ndarray]:
+    """The task's disturbance (with `task_overrides` as the Plant gets them) as an error model
+    with its exact K (ValueError if not representable)."""
     from sim_bridge.tasks import load_task
 
-    tables = load_task(task_name).disturbance_tables()
+    from robot_stack.scenarios.b1_z1_load.sin_exp_features import SinExpFeatures
+
+    tables = load_task(task_name, **(task_overrides or {})).disturbance_tables()
     if len(tables) != 1:
         raise ValueError(f"ground_truth: task {task_name!r} has {len(tables)} disturbances; one is supported")
     d = tables[0]
@@ -58,9 +65,18 @@ def ground_truth_model(task_name: str, load_mass: float) -> tuple[ErrorModel, np
         w, a, h = d.number("frequency"), d.number("amplitude"), d.number("height_offset", 0.0)
         comp = ComponentModel(TrigFeatures(np.array([[w]])), prior_var=[1.0, 1.0], noise_var=[1.0])
         k = np.array([a * math.cos(2 * math.pi * w * h), -a * math.sin(2 * math.pi * w * h)]) / load_mass
+    elif kind == "load_force_sine_exp":
+        a, b, h = d.number("amplitude"), d.number("exp_gain"), d.number("height_offset", 0.0)
+        w, k_exp = -d.number("frequency"), d.vector("exponent", length=2)
+        comp = ComponentModel(SinExpFeatures([w, 0.0], k_exp), prior_var=[1.0, 1.0, 1.0], noise_var=[1.0])
+        k = np.array([a * math.cos(2 * math.pi * w * h), -a * math.sin(2 * math.pi * w * h),
+                      b * math.exp(-k_exp[0] * h)]) / load_mass
+        model = ErrorModel([comp], input_names=INPUT_NAMES_2D, output_names=OUTPUT_NAMES, method="ground_truth")
+        return model, k
     else:
         raise ValueError(f"ground_truth: disturbance type {kind!r} of task {task_name!r} is not representable "
-                         "by this scenario's error models (supported: load_force_constant, load_force_sine)")
+                         "by this scenario's error models (supported: load_force_constant, load_force_sine, "
+                         "load_force_sine_exp)")
     model = ErrorModel([comp], input_names=INPUT_NAMES, output_names=OUTPUT_NAMES, method="ground_truth")
     return model, k
 
