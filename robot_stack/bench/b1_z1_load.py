@@ -38,6 +38,8 @@ def run(args: argparse.Namespace) -> int:
     ms = r.rti_ms[1:]
     o = cfg.table("ocp")
     out = {"benchmark": "b1_z1_load", "nx": mm.NX, "nu": mm.NU, "N": o.integer("N"), "T_s": o.positive("T_s"),
+           "slack_inputs": len(mm.SLACK_INPUTS),
+           "joint_limits": bool(cfg.table("bounds").get("joint_limits", True, type=bool)),
            "controller": args.controller, "task": args.task, "steps": int(ms.size),
            "rti_median_ms": float(np.median(ms)), "rti_p99_ms": float(np.percentile(ms, 99)),
            "rti_max_ms": float(ms.max()), "budget_ms": 1000.0 / cfg.table("closed_loop").positive("mpc_rate_hz"),
@@ -45,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, indent=1))
     else:
-        print(f"b1_z1_load RTI (nx {out['nx']}, nu {out['nu']}, N {out['N']}, T {out['T_s']} s, "
+        print(f"b1_z1_load RTI (nx {out['nx']}, nu {out['nu']} + {len(mm.SLACK_INPUTS)} slacks, N {out['N']}, T {out['T_s']} s, "
               f"{args.controller}, {args.task}, {out['steps']} steps in the closed loop)")
         print(f"  step median {out['rti_median_ms']:.2f} ms, p99 {out['rti_p99_ms']:.2f} ms, "
               f"max {out['rti_max_ms']:.2f} ms (budget {out['budget_ms']:.1f} ms)")

@@ -29,6 +29,27 @@ tracks the plan's base pose, foot forces, end-effector position and force:
 Cost l = l_r + l_o with l_r on base pose and velocity and the foot forces (to the static
 share M g / 4 + m g / 4) and l_o = 1/2 (x_o - x_o_des)' Q_o (x_o - x_o_des) + 1/2 f_ee' R_ee f_ee
 (paper Eq. 11). Soft friction pyramids on the stance feet, a hard box on f_ee.
+
+Joint limits without joint states (joint_limits.py). The reduction has no joint angles,
+but with the stance feet fixed and the motion quasi-static both limits map onto its
+variables:
+
+- torques are linear in the inputs, tau_leg_i = g_leg_i(q) - J_foot_i(q)^T f_i and
+  tau_arm = g_arm(q) + J_ee(q)^T f_ee; the Jacobian blocks and g come from Pinocchio at the
+  estimated q every MPC tick (parameters J_legs, J_arm, tau_gravity) and soft rows keep
+  |tau| <= torque_limit_scale * the URDF effort on all 18 leg and arm joints. Dropped: the
+  joint inertial terms and the change of J over the horizon (the base moves millimetres).
+- leg joint angles are a function of the base pose alone: a soft box on (p_b, theta)
+  around the standing pose, sized by the legs' inverse kinematics so that every leg
+  joint stays `leg_joint_margin_rad` inside its range on the whole box (corners checked).
+- the arm's six joints reach a 3D target redundantly; their proxy is the soft reach box on
+  p_o - p_b (the WBC resolves the redundancy inside the joint limits).
+
+The soft rows are grouped and each group shares one slack input (s_friction in N for the
+20 friction / minimum-normal-force rows; s_limits for the reach, torque and base-pose rows,
+all as fractions of their range): the slack is the group's largest violation (an
+infinity-norm exact penalty). With one slack per row, as before, the 24 new rows tripled
+the HPIPM step; shared, the step with the limits costs about what it did without them.
 """
 
 from __future__ import annotations

@@ -1,0 +1,42 @@
+"""The sin + exp tasks of Table III: (a, b) overrides reach the plant, ground truth matches it."""
+
+import numpy as np
+import pytest
+
+from robot_stack.scenarios.b1_z1_load import sin_exp as se
+from robot_stack.scenarios.b1_z1_load.closed_loop import scenario_config
+
+
+def test_task_overrides_set_the_plant_force_and_the_ground_truth_matches_it():
+    from sim_bridge.plant import Plant
+
+    cfg = scenario_config()
+    ab = (-2.5, 3.0)
+    over = se.task_overrides(cfg, ab)
+    plant = Plant(cfg.table("sin_exp").string("task"), seed=0, **over)
+    out = plant.step(0.0, {})
+    out = plant.step(plant.dt, {})
+    z0, vz = float(out["sensors"]["object_q"][2]), float(out["sensors"]["object_v"][2])
+    force = float(out["ground_truth"]["disturbance"][0])
+    # the plant's force at the (noisy-measured) load state, up to the sensor noise's effect
+    want = -2.5 * np.sin(-2 * np.pi * -3.0 * z0) + 3.0 * np.exp(z0 + vz)
+    assert force == pytest.approx(want, abs=0.3)
+    model, k, adapt = se.controller_model("ground_truth", cfg, ab, None, print)
+    assert not adapt
+    e = model.components[0].features.numpy(np.array([[z0, vz]])) @ k
+    assert float(e[0]) * cfg.table("model").positive("load_mass_kg") == pytest.approx(want, rel=1e-12)
+
+
+def test_names_pairs_and_bad_input():
+    cfg = scenario_config()
+    assert se.task_name((6.0, -8.0)) == "sin_exp_a6.00_b-8.00"
+    assert len(se.pairs(cfg, "training_ab")) == 15 and se.pairs(cfg, "test_ab") == [(6.0, -8.0)]
+    bad = scenario_config(["sin_exp.test_ab=[[1.0]]"])
+    with pytest.raises(ValueError, match="sin_exp.test_ab"):
+        se.pairs(bad, "test_ab")
+    with pytest.raises(ValueError, match="unknown sin_exp controller 'mpc'"):
+        se.controller_model("mpc", cfg, (1.0, 1.0), None, print)
+    with pytest.raises(ValueError, match="load_force_sine_exp"):
+        se.task_overrides(scenario_config(['sin_exp.task="load_sin_w2"']), (1.0, 1.0))
+    nominal, k0, adapt = se.controller_model("nominal", cfg, (1.0, 1.0), None, print)
+    assert nominal.input_names == ["load_z", "load_vz"] and not adapt and np.all(k0 == 0)
