@@ -11,6 +11,9 @@ Eq. 11 summed over the run), and write all runs as JSON. Training data (nominal 
 models are made on demand and cached (out/tasks|models/b1_z1_load_sin_exp).
 
     /work/venv/bin/python tools/b1_z1_load_table3.py --seeds 10 --duration 6
+
+Seeds can be split over processes (`--first-seed 5 --seeds 5 --out b.json`) and merged:
+`--merge a.json b.json (or progress logs) --out all.json`.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -40,7 +44,21 @@ def main() -> int:
     ap.add_argument("--controllers", nargs="+", default=list(COMPARED), choices=COMPARED)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--out", default="out/b1_z1_load_table3.json")
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
+    ap.add_argument("--merge", nargs="+", metavar="JSON_OR_LOG", help="print (and write to --out) the table of these runs")
     args = ap.parse_args()
+    if args.merge:
+        runs, duration = [], args.duration
+        for path in args.merge:
+            if path.endswith(".log"):
+                runs += runs_from_log(path)
+                continue
+            with open(path, encoding="utf-8") as f:
+                d = json.load(f)
+            runs += d["runs"]
+            duration = d["duration_s"]
+        controllers = [c for c in COMPARED if any(r["controller"] == c for r in runs)]
+        return report(runs, sorted({r["task"] for r in runs}), controllers, duration, args.out)
     if args.seeds < 1:
         ap.error("--seeds must be >= 1")
     cfg = scenario_config(args.set)
@@ -55,33 +73,55 @@ def main() -> int:
         name = se.task_name(ab)
         over = se.task_overrides(cfg, ab)
         models = {c: se.controller_model(c, cfg, ab, root, say) for c in ("ground_truth", *args.controllers)}
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             for c, (model, k0, adapt) in models.items():
                 s = summarise(cfg, run_loop(cfg, base_task, model, k0, adapt, duration, seed=seed, task_overrides=over))
                 runs.append({"task": name, "a": ab[0], "b": ab[1], "seed": seed, "controller": c, **s})
                 say(f"[{time.perf_counter() - t0:6.0f} s] {name} seed {seed} {c:12s} "
                     f"J = {s['closed_loop_cost']:.4f} fell = {s['fell']}")
+    return report(runs, [se.task_name(ab) for ab in tests], args.controllers, duration, args.out)
+
+
+LOG_LINE = re.compile(r"\] (\S+) seed (\d+) (\S+)\s+J = (\S+) fell = (True|False)")
+
+
+def runs_from_log(path: str) -> list[dict]:
+    """Run records from a progress log; only seeds for which every controller finished."""
+    runs = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            m = LOG_LINE.search(line)
+            if m:
+                runs.append({"task": m[1], "seed": int(m[2]), "controller": m[3],
+                             "closed_loop_cost": float(m[4]), "fell": m[5] == "True"})
+    names = {r["controller"] for r in runs}
+    done = {(r["task"], r["seed"]) for r in runs
+            if {q["controller"] for q in runs if q["task"] == r["task"] and q["seed"] == r["seed"]} == names}
+    return [r for r in runs if (r["task"], r["seed"]) in done]
+
+
+def report(runs: list[dict], tasks: list[str], controllers: list[str], duration: float, out: str) -> int:
+    """Print median / quartile regret per test task and write the runs with it to `out` (JSON)."""
     table = {}
-    for ab in tests:
-        name = se.task_name(ab)
+    for name in tasks:
         gt = {r["seed"]: r["closed_loop_cost"] for r in runs if r["task"] == name and r["controller"] == "ground_truth"}
-        for c in args.controllers:
+        for c in controllers:
             reg = [r["closed_loop_cost"] - gt[r["seed"]] for r in runs if r["task"] == name and r["controller"] == c]
             table.setdefault(c, {})[name] = {"median": float(np.median(reg)), "q25": float(np.percentile(reg, 25)),
                                              "q75": float(np.percentile(reg, 75))}
     fell = sum(r["fell"] for r in runs)
-    print(f"\nClosed-loop cost regret vs ground truth ({args.seeds} seeds, {duration:.1f} s runs; "
+    n_seeds = len({r["seed"] for r in runs})
+    print(f"\nClosed-loop cost regret vs ground truth ({n_seeds} seeds, {duration:.1f} s runs; "
           f"runs that fell: {fell} of {len(runs)})")
-    for ab in tests:
-        name = se.task_name(ab)
+    for name in tasks:
         print(f"\n{name}\n| controller | median | 75 % quantile | 25 % quantile |\n|---|---|---|---|")
-        for c in args.controllers:
+        for c in controllers:
             v = table[c][name]
             print(f"| {c} | {v['median']:.4f} | {v['q75']:.4f} | {v['q25']:.4f} |")
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w", encoding="utf-8") as f:
-        json.dump({"seeds": args.seeds, "duration_s": duration, "regret": table, "runs": runs}, f, indent=1)
-    print(f"wrote {args.out}")
+    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    with open(out, "w", encoding="utf-8") as f:
+        json.dump({"seeds": n_seeds, "duration_s": duration, "regret": table, "runs": runs}, f, indent=1)
+    print(f"wrote {out}")
     return 0
 
 
