@@ -84,7 +84,7 @@ LOG_LINE = re.compile(r"task (\S+) seed (\d+) (\S+)\s+J = (\S+) fell = (True|Fal
 
 def runs_from_log(path: str) -> list[dict]:
     """Run records (task, seed, controller, closed_loop_cost, fell) from a progress log; only
-    seeds for which every controller of the task finished are kept."""
+    (task, seed) pairs for which every controller in the log finished are kept."""
     runs = []
     with open(path, encoding="utf-8") as f:
         for line in f:
@@ -92,11 +92,9 @@ def runs_from_log(path: str) -> list[dict]:
             if m:
                 runs.append({"task": m[1], "seed": int(m[2]), "controller": m[3],
                              "closed_loop_cost": float(m[4]), "fell": m[5] == "True"})
-    per_task = {}
-    for r in runs:
-        per_task.setdefault(r["task"], set()).add(r["controller"])
+    names = {r["controller"] for r in runs}
     done = {(r["task"], r["seed"]) for r in runs
-            if {q["controller"] for q in runs if q["task"] == r["task"] and q["seed"] == r["seed"]} == per_task[r["task"]]}
+            if {q["controller"] for q in runs if q["task"] == r["task"] and q["seed"] == r["seed"]} == names}
     return [r for r in runs if (r["task"], r["seed"]) in done]
 
 
