@@ -50,7 +50,7 @@ def test_dynamics_match_hand_computation_with_a_sinusoidal_error():
     model, k_true = ground_truth_model("load_sin_w2", 1.0)   # e = 3 sin(4 pi z)
     ocp = mm.build_ocp(cfg, body, model)
     f = _dynamics_function(ocp)
-    x, u = rng.normal(size=mm.NX), 20.0 * rng.normal(size=mm.NU)
+    x, u = rng.normal(size=mm.NX), np.concatenate([20.0 * rng.normal(size=mm.NU), np.zeros(2)])
     feet, c, k = rng.normal(size=12), 0.1 * rng.normal(size=3), rng.normal(size=2)
     p = _parameters(ocp, {"feet": feet, "com_offset": c, "K": k})
     got = np.array(f(x, u, p)).reshape(-1)
@@ -71,7 +71,7 @@ def test_nominal_model_at_rest_is_an_equilibrium():
     x = np.zeros(mm.NX)
     x[2] = 0.5
     x[12:15] = [0.5, 0.0, 0.5 + 0.3]           # load in front of the base
-    u = np.zeros(mm.NU)
+    u = np.zeros(ocp.nu)
     u[14] = m * g                               # gripper holds the load
     feet = np.array([[0.3, -0.2, 0.0], [0.3, 0.2, 0.0], [-0.3, -0.2, 0.0], [-0.3, 0.2, 0.0]])
     # the load's weight at x = 0.5 shifts the support: solve for the vertical shares
@@ -93,6 +93,26 @@ def test_ground_truth_model_reproduces_the_task_disturbance():
     np.testing.assert_allclose(k, [-0.8])
 
 
+def test_ground_truth_model_of_the_sin_exp_task_equals_the_plant_force():
+    """Against sim_bridge's own LoadForceSineExp.force, with a height offset, numpy and CasADi."""
+    from sim_bridge.disturbances import LoadForceSineExp
+
+    over = {"disturbances": [{"type": "load_force_sine_exp", "amplitude": 4.0, "exp_gain": -5.0,
+                              "frequency": -3.0, "exponent": [1.0, 0.5], "height_offset": 0.2}]}
+    mass = 1.5
+    model, k = ground_truth_model("load_sin_exp", mass, over)
+    assert model.input_names == ["load_z", "load_vz"]
+    force = LoadForceSineExp.force
+    plant_like = type("P", (), {"amplitude": 4.0, "exp_gain": -5.0, "frequency": -3.0, "exponent": [1.0, 0.5]})()
+    rng = np.random.default_rng(0)
+    z = np.column_stack([rng.uniform(0.5, 1.0, 9), rng.uniform(-0.3, 0.3, 9)])
+    want = np.array([force(plant_like, zi - 0.2, vi) for zi, vi in z]) / mass
+    np.testing.assert_allclose(model.components[0].features.numpy(z) @ k, want, rtol=1e-12, atol=1e-12)
+    zs = ca.SX.sym("z", 2, 1)
+    f = ca.Function("e", [zs], [model.casadi_mean(zs, ca.DM(k))])
+    np.testing.assert_allclose([float(f(zi)) for zi in z], want, rtol=1e-12, atol=1e-12)
+
+
 def test_ground_truth_refuses_an_unrepresentable_task():
-    with pytest.raises(ValueError, match="load_force_sine_exp"):
-        ground_truth_model("load_sin_exp", 1.0)
+    with pytest.raises(ValueError, match="door_human_pulses"):
+        ground_truth_model("door_human", 1.0)

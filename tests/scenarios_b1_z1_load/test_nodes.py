@@ -10,6 +10,7 @@ from robot_stack.runtime.messages import Message
 from robot_stack.scenarios import RunOptions
 from robot_stack.scenarios.b1_z1_load import run
 from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop, scenario_config
+from robot_stack.scenarios.b1_z1_load import mpc_model as mm
 from robot_stack.scenarios.b1_z1_load.controllers import nominal_model
 from robot_stack.scenarios.b1_z1_load.nodes import (B1Z1_ESTIMATE, B1Z1EstimatorNode, LoadMpcNode, LoadWbcNode,
                                                     standing_configuration)
@@ -82,7 +83,8 @@ def test_node_fallbacks():
     assert tau.shape == (19,) and np.all(np.isfinite(tau))
     assert wbc.wbc.fallback_counts["no_plan"] == 1
     plan = mpc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, out, 0.0)})["plan"]
-    assert plan["x"].shape == (21, 18) and plan["u"].shape == (20, 15) and plan["k"].tolist() == [0.0]
+    n_u = len(mm.INPUTS) + len(mm.SLACK_INPUTS)  # 15 forces + the soft rows' shared slacks
+    assert plan["x"].shape == (21, 18) and plan["u"].shape == (20, n_u) and plan["k"].tolist() == [0.0]
 
 
 def test_bad_node_params_are_clear_errors():

@@ -25,6 +25,7 @@ from robot_stack.learning.kalman_adapter import KalmanAdapter
 from robot_stack.models import robot
 from robot_stack.models.object_models import PointMassLoad
 from robot_stack.mpc import RTISolver, SolverOptions
+from robot_stack.scenarios.b1_z1_load import joint_limits as jl
 from robot_stack.scenarios.b1_z1_load import mpc_model as mm
 from robot_stack.wbc import WholeBodyController, WholeBodyPlan
 from robot_stack.wbc.plan import FOOT_NAMES
@@ -75,22 +76,28 @@ class LoopResult:
     wbc_fallbacks: int = 0
     true_disturbance: np.ndarray | None = None  # (n,) N
     base_plan_height: np.ndarray | None = None  # (n,) m, the plan's base height one stage ahead
+    tau_plan: np.ndarray | None = None          # (n, 18) N m, joint_limits.joint_torques of the applied plan input
+    tau_max: np.ndarray | None = None           # (18,) N m, the MPC's torque bounds (None: no limit rows)
 
 
 class LoadMpc:
     """The RTI solver of the load OCP with the per-tick parameters (feet, CoM, references)."""
 
-    def __init__(self, cfg: Config, body: mm.RigidBody, error_model: ErrorModel) -> None:
+    def __init__(self, cfg: Config, body: mm.RigidBody, error_model: ErrorModel,
+                 limits: jl.JointLimits | None = None) -> None:
         self.cfg = cfg
-        self.ocp = mm.build_ocp(cfg, body, error_model)
+        self.ocp = mm.build_ocp(cfg, body, error_model, limits)
         self.solver = RTISolver(self.ocp, SolverOptions.from_config(cfg.table("solver")))
         self.error_model = error_model
         self.dt = self.ocp.T / self.ocp.N
 
     def step(self, x0: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
-             x_ref_stages: np.ndarray, k: np.ndarray):
-        """One RTI step from x0 with feet (12,), com_offset (3,), x_ref (N+1, 18), K; the Plan."""
+             x_ref_stages: np.ndarray, k: np.ndarray, extra: dict[str, np.ndarray] | None = None):
+        """One RTI step from x0 with feet (12,), com_offset (3,), x_ref (N+1, 18), K and any
+        further parameter blocks in `extra` (the torque map); the Plan."""
         s = self.solver
+        for name, value in (extra or {}).items():
+            s.set_parameter(name, value)
         s.set_parameter("feet", feet)
         s.set_parameter("com_offset", com_offset)
         s.set_parameter("x_ref", x_ref_stages)
@@ -176,7 +183,12 @@ class LoadPlanner:
         body, _ = rigid_body(self.model, q0)
         self.foot_ids = [self.model.getFrameId(n, pin.FrameType.BODY) if self.model.existFrame(n, pin.FrameType.BODY)
                          else self.model.getFrameId(n) for n in FOOT_NAMES]
-        self.mpc = LoadMpc(cfg, body, error_model)
+        b_cfg = cfg.table("bounds")
+        self.limits = (jl.limits_from_config(b_cfg, self.model, q0) if b_cfg.get("joint_limits", True, type=bool)
+                       else None)
+        self.torque_map = jl.TorqueMap(self.model) if self.limits is not None else None
+        self.torque_parameters: dict[str, np.ndarray] | None = None  # of the last step (torque rows' maps)
+        self.mpc = LoadMpc(cfg, body, error_model, self.limits)
         self.dt = self.mpc.dt
         self.n_stages = self.mpc.ocp.N + 1
         self.horizon_t = np.arange(self.n_stages) * self.dt
@@ -202,7 +214,10 @@ class LoadPlanner:
         """(Plan, x_ref) of one RTI step at t from the state (Pinocchio q, v; load p_o, v_o) with K = k."""
         x0, feet, com_off = mpc_state(self.model, self.data, q, v, load_pos, load_vel, self.foot_ids)
         ref = self.reference(t)
-        return self.mpc.step(x0, feet, com_off, ref, k), ref
+        if self.torque_map is not None:  # the joint-torque rows' maps at this q (joint_limits.TorqueMap)
+            self.torque_parameters = self.torque_map.parameters(q)
+            self.torque_parameters["base_pose0"] = self.x_ref_base[0:6]
+        return self.mpc.step(x0, feet, com_off, ref, k, self.torque_parameters), ref
 
 
 def whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, dt: float, t: float,
@@ -238,14 +253,15 @@ def make_adapter(cfg: Config, error_model: ErrorModel) -> KalmanAdapter:
 
 
 def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, adapt: bool,
-             duration_s: float, seed: int = 0, progress=None) -> LoopResult:
-    """One closed-loop run of `task` with the MPC's error model (K = k0, adapted if `adapt`)."""
+             duration_s: float, seed: int = 0, progress=None, task_overrides: dict | None = None) -> LoopResult:
+    """One closed-loop run of `task` with the MPC's error model (K = k0, adapted if `adapt`);
+    `task_overrides` are deep-merged over the task file (sim_bridge.tasks.load_task)."""
     from sim_bridge.plant import Plant  # heavy (MuJoCo)
     from robot_stack.estimation import FloatingBaseEstimator
 
     say = progress or (lambda s: None)
     cl = cfg.table("closed_loop")
-    plant = Plant(task, seed=seed)
+    plant = Plant(task, seed=seed, **(task_overrides or {}))
     dt = plant.dt
     out = plant.step(0.0, {})
     q, v = out["ground_truth"]["q_pin"].copy(), out["ground_truth"]["v_pin"].copy()
@@ -268,7 +284,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     n_steps = int(round(duration_s / dt))
     next_mpc, next_wbc = 0.0, 0.0
     plan, plan_t = None, 0.0
-    log: dict[str, list] = {k_: [] for k_ in ("t", "p", "v", "ref", "f", "zb", "k", "y", "z", "e", "ms", "d", "bz")}
+    log: dict[str, list] = {k_: [] for k_ in ("t", "p", "v", "ref", "f", "zb", "k", "y", "z", "e", "ms", "d", "bz", "tau")}
     statuses: list[str] = []
     a_hat = [0.0]
     wall0 = time.perf_counter()
@@ -306,6 +322,8 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             log["e"].append(_mean(error_model, sample.z, k))
             log["ms"].append(plan.total_ms)
             log["bz"].append(float(plan.x[1, 2]))
+            if planner.torque_parameters is not None:
+                log["tau"].append(jl.joint_torques_numpy(plan.u[0], planner.torque_parameters))
             log["d"].append(float(gt["disturbance"][0]) if gt["disturbance"].size else 0.0)
             if abs(gt["q_pin"][2] - base_z0) > 4 * cl.positive("fall_height_tolerance_m"):
                 say(f"t={t:.2f}s: the robot fell (base height {gt['q_pin'][2]:.3f} m); stopping")
@@ -323,7 +341,9 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                       base_height0=float(base_z0), k=np.array(log["k"]), y=np.array(log["y"]),
                       z=np.array(log["z"]), e_pred=np.array(log["e"]), rti_ms=np.array(log["ms"]),
                       statuses=statuses, wbc_fallbacks=int(wbc.fallback_ticks),
-                      true_disturbance=np.array(log["d"]), base_plan_height=np.array(log["bz"]))
+                      true_disturbance=np.array(log["d"]), base_plan_height=np.array(log["bz"]),
+                      tau_plan=np.array(log["tau"]) if log["tau"] else None,
+                      tau_max=None if planner.limits is None else planner.limits.tau_max.copy())
 
 
 def _mean(model: ErrorModel, z: np.ndarray, k: np.ndarray) -> float:
