@@ -40,3 +40,27 @@ def test_names_pairs_and_bad_input():
         se.task_overrides(scenario_config(['sin_exp.task="load_sin_w2"']), (1.0, 1.0))
     nominal, k0, adapt = se.controller_model("nominal", cfg, (1.0, 1.0), None, print)
     assert nominal.input_names == ["load_z", "load_vz"] and not adapt and np.all(k0 == 0)
+
+
+@pytest.mark.slow
+def test_ground_truth_closed_loop_on_the_sin_exp_test_task_beats_nominal():
+    """The exact model in the MPC: through the 15 cm step at 1 s under the ~-18 N disturbance
+    its cost is a fraction of the nominal MPC's (which does not model the disturbance), and
+    its error prediction is the plant's force / m."""
+    from robot_stack.scenarios.b1_z1_load import summarise
+    from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop
+
+    cfg = scenario_config()
+    ab = (6.0, -8.0)
+    over = se.task_overrides(cfg, ab)
+    out = {}
+    for name in ("ground_truth", "nominal"):
+        model, k0, adapt = se.controller_model(name, cfg, ab, None, print)
+        r = run_loop(cfg, cfg.table("sin_exp").string("task"), model, k0, adapt, 2.0, task_overrides=over)
+        out[name] = (r, summarise(cfg, r))
+    gt, nom = out["ground_truth"][1], out["nominal"][1]
+    assert not gt["fell"] and gt["mpc_failures"] == 0
+    assert nom["closed_loop_cost"] > 3 * gt["closed_loop_cost"]
+    assert nom["tracking_rmse_z"] > 2 * gt["tracking_rmse_z"]
+    r = out["ground_truth"][0]
+    np.testing.assert_allclose(r.e_pred[r.t > 0.2], r.true_disturbance[r.t > 0.2], atol=1.0)
