@@ -27,6 +27,14 @@ def test_task_overrides_set_the_plant_force_and_the_ground_truth_matches_it():
     assert float(e[0]) * cfg.table("model").positive("load_mass_kg") == pytest.approx(want, rel=1e-12)
 
 
+def test_collection_ends_at_a_runaway():
+    z = np.column_stack([np.linspace(0.7, 1.0, 6), [0.1, -0.2, 0.5, 1.6, 5.9, 0.0]])
+    assert se.until_runaway(z, 1.0) == 3
+    assert se.until_runaway(z, 10.0) == 6
+    with pytest.raises(ValueError, match="max_speed_m_s"):
+        se.until_runaway(z, 0.0)
+
+
 def test_names_pairs_and_bad_input():
     cfg = scenario_config()
     assert se.task_name((6.0, -8.0)) == "sin_exp_a6.00_b-8.00"

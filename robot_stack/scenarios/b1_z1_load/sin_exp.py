@@ -60,6 +60,20 @@ def task_overrides(cfg: Config, ab: tuple[float, float]) -> dict:
     return {"disturbances": [d]}
 
 
+def until_runaway(z: np.ndarray, max_speed_m_s: float) -> int:
+    """Number of leading samples before the load's speed |z[:, 1]| first exceeds max_speed_m_s.
+
+    With b > 0 the exp([z0, z0dot] . k) force grows with the upward velocity (positive
+    feedback): under the nominal MPC the load can run away (5.9 m/s on (a, b) = (-2.76,
+    5.81) at 3.5 s, then MuJoCo reset the unstable simulation); samples from there on are
+    not the task's error.
+    """
+    if not max_speed_m_s > 0:
+        raise ValueError(f"max_speed_m_s must be > 0, got {max_speed_m_s}")
+    fast = np.flatnonzero(np.abs(np.asarray(z, float)[:, 1]) > max_speed_m_s)
+    return int(fast[0]) if fast.size else int(np.asarray(z).shape[0])
+
+
 def collect(cfg: Config, abs_: list[tuple[float, float]], root: Path, say: Callable[[str], None],
             seed: int = 0) -> list[TaskData]:
     """TaskData of each (a, b) under the nominal MPC on the [collect] sweep (cached files)."""
@@ -77,7 +91,10 @@ def collect(cfg: Config, abs_: list[tuple[float, float]], root: Path, say: Calla
             model, k0 = nominal_model(INPUT_NAMES_2D)
             r = run_loop(sweep_cfg, cfg.table("sin_exp").string("task"), model, k0, False, c.positive("duration_s"),
                          seed=seed, progress=say, task_overrides=task_overrides(cfg, ab))
-            keep = r.t >= settle
+            n = until_runaway(r.z, cfg.table("sin_exp").positive("max_collect_speed_m_s"))
+            if n < r.t.size:
+                say(f"sin_exp: {task_name(ab)}: the load ran away at t = {r.t[n]:.2f} s; keeping the samples before")
+            keep = (r.t >= settle) & (np.arange(r.t.size) < n)
             os.makedirs(out_dir, exist_ok=True)
             TaskData(z=r.z[keep], y=r.y[keep], name=task_name(ab), t=r.t[keep], input_names=INPUT_NAMES_2D,
                      output_names=OUTPUT_NAMES, meta={"scenario": "b1_z1_load", "controller": "nominal",
