@@ -21,7 +21,7 @@ RADIUS = BallbotParameters.from_config().ball_radius
 
 
 def test_nominal_mpc_balances_and_reaches_a_target(tmp_path):
-    cfg = scenario_config(['solver.codegen.flags=["-O1"]'])  # same OCP; -O1 compiles in ~50 s, not ~4.5 min
+    cfg = scenario_config()
     controller, nominal = make_controller(cfg, "nominal", "ballbot_nominal", tmp_path)
     ee = _ee_function(nominal)
     start = ee(np.array(cfg.table("closed_loop").vector("q0")))
