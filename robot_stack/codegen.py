@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -168,15 +169,21 @@ def _compile(source: Path, target: Path, compiler: str, flags: Sequence[str], ti
     extra = [f for f in ALWAYS_FLAGS if f not in flags]
     cmd = [shutil.which(compiler) or compiler, *flags, *extra, str(source), "-o", partial, "-lm"]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=False)
+        # its own process group: on a timeout the compiler's children (cc1, as) die with it
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
     except FileNotFoundError as exc:
         os.unlink(partial)
         raise CompilerNotFoundError(f"C compiler {compiler!r} could not be run: {exc}") from exc
+    try:
+        _, stderr = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired as exc:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
         os.unlink(partial)
         raise RuntimeError(f"compiling {source.name} took longer than {timeout_s} s "
                            f"([codegen] timeout_s); command: {' '.join(cmd)}") from exc
     if proc.returncode != 0:
         os.unlink(partial)
-        raise RuntimeError(f"compiling {source} failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+        raise RuntimeError(f"compiling {source} failed ({' '.join(cmd)}):\n{stderr[-4000:]}")
     os.replace(partial, target)

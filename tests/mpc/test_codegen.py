@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -117,3 +118,33 @@ def test_compiled_closed_loop_equals_vm_closed_loop(load_cfg, tmp_path):
         runs.append(lo.run_closed_loop(load_cfg, RTISolver(lo.load_object_ocp(load_cfg), opts), k))
     np.testing.assert_allclose(runs[0]["x"], runs[1]["x"], atol=1e-9)
     assert runs[0]["cost"] == pytest.approx(runs[1]["cost"], rel=1e-9)
+
+
+def test_a_compiler_past_its_timeout_is_killed_with_its_children(tmp_path):
+    """On a timeout the whole compiler process group dies (gcc's cc1 used to live on)."""
+    import casadi as ca
+
+    from robot_stack.codegen import compile_functions
+
+    child_pid = tmp_path / "child.pid"
+    fake = tmp_path / "slow-cc"
+    fake.write_text(f'#!/bin/sh\n[ "$1" = "--version" ] && {{ echo slow-cc 1.0; exit 0; }}\n'
+                    f"sleep 60 &\necho $! > {child_pid}\nwait\n")
+    fake.chmod(0o755)
+    x = ca.SX.sym("x")
+    f = ca.Function("slow_f", [x], [x * x])
+    with pytest.raises(RuntimeError, match="took longer than 0.5 s"):
+        compile_functions([f], CodegenOptions(compiler=str(fake), cache_dir=str(tmp_path / "cache"), timeout_s=0.5))
+    pid = int(child_pid.read_text())
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        with open(f"/proc/{pid}/stat") as stat:  # a zombie waiting for its (dead) parent counts as gone
+            if stat.read().split()[2] == "Z":
+                break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"the compiler's child {pid} outlived the timeout")
