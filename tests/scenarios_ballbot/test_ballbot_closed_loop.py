@@ -21,7 +21,7 @@ RADIUS = BallbotParameters.from_config().ball_radius
 
 
 def test_nominal_mpc_balances_and_reaches_a_target(tmp_path):
-    cfg = scenario_config(['solver.codegen.flags=["-O1"]'])  # same OCP; -O1 compiles in ~50 s, not ~4.5 min
+    cfg = scenario_config()
     controller, nominal = make_controller(cfg, "nominal", "ballbot_nominal", tmp_path)
     ee = _ee_function(nominal)
     start = ee(np.array(cfg.table("closed_loop").vector("q0")))
@@ -41,7 +41,7 @@ def test_nominal_mpc_balances_and_reaches_a_target(tmp_path):
 
 def test_error_samples_are_small_on_the_nominal_plant_and_large_on_the_perturbed(tmp_path):
     """y = measured - nominal acceleration: ~0 when the plant is the model, clearly not when perturbed."""
-    cfg = scenario_config(["trajectories.duration_s=1.0", 'solver.codegen.flags=["-O1"]'])  # -O1: quick compile
+    cfg = scenario_config(["trajectories.duration_s=1.0"])
     clean = collect_task(cfg, "move_x", "ballbot_nominal")
     pert = collect_task(cfg, "move_x", "ballbot_perturbed")
     assert clean.z.shape[1] == 13 and clean.y.shape[1] == 8
@@ -55,7 +55,7 @@ def test_error_samples_are_small_on_the_nominal_plant_and_large_on_the_perturbed
 def test_collect_writes_loadable_task_files(tmp_path):
     mod = scenario_module("ballbot")
     files = mod.collect(CollectOptions(out_dir=str(tmp_path), tasks=["move_y"], quiet=True,
-                                       overrides=["trajectories.duration_s=0.5", 'solver.codegen.flags=["-O1"]']))
+                                       overrides=["trajectories.duration_s=0.5"]))
     assert [p.endswith("move_y.npz") for p in files] == [True]
     data = TaskData.load(files[0])
     assert data.name == "move_y"

@@ -20,9 +20,7 @@ def _params(name: str) -> Config:
 def test_nodes_balance_the_plant_in_hand_stepped_lockstep():
     rng = np.random.default_rng(0)
     plant = BallbotPlantNode(_params("plant"), rng, 1000.0)
-    mpc_params = Config.from_dict(dict(_params("mpc").to_dict(), overrides=['solver.codegen.flags=["-O1"]']),
-                                  source="test")  # same OCP; -O1 compiles in ~50 s, not ~4.5 min
-    mpc = BallbotMpcNode(mpc_params, rng, 70.0)
+    mpc = BallbotMpcNode(_params("mpc"), rng, 70.0)
     ctrl = BallbotFeedbackNode(_params("controller"), rng, 400.0)
     tau, plan, tilts = None, None, []
     for i in range(2000):
