@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from robot_stack.scenarios import CollectOptions, RunOptions
+from robot_stack.scenarios.b1_z1_load import loop_statistics
 from robot_stack.scenarios.b1_z1_door.controllers import CONTROLLERS, check_controller
 
 DEFAULT_TASK = "door_friction_2p5kg"
@@ -42,7 +43,6 @@ def summarise(cfg, result) -> dict:
     cost = tracking_cost + float(dt * 0.5 * np.sum(result.f_ee ** 2 * r_ee))
     dz_base = np.abs(result.base_height - result.base_height0)
     tol = cfg.table("closed_loop").positive("fall_height_tolerance_m")
-    ms = result.rti_ms[1:] if result.rti_ms.size > 1 else result.rti_ms
     return {
         "tracking_rmse": float(np.sqrt(np.mean(e ** 2))),       # rad, alpha_des - alpha (true)
         "tracking_rmse_deg": float(np.degrees(np.sqrt(np.mean(e ** 2)))),
@@ -57,13 +57,7 @@ def summarise(cfg, result) -> dict:
         "base_height_error_max": float(dz_base.max()),
         "grasp_error_max": float(result.grasp_error.max()),
         "ee_force_max": float(np.linalg.norm(result.f_ee, axis=1).max()),
-        "duration_s": float(result.t[-1]) if result.t.size else 0.0,
-        "mpc_ticks": int(result.t.size),
-        "mpc_failures": int(sum(s != "ok" for s in result.statuses)),
-        "wbc_fallback_ticks": int(result.wbc_fallbacks),
-        "rti_ms_median": float(np.median(ms)),
-        "rti_ms_p99": float(np.percentile(ms, 99)),
-        "k_final": result.k[-1].tolist(),
+        **loop_statistics(result),
     }
 
 

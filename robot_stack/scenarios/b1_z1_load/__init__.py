@@ -42,7 +42,6 @@ def summarise(cfg, result) -> dict:
     cost = tracking_cost + float(dt * 0.5 * np.sum(result.f_ee ** 2 * r_ee))
     dz_base = np.abs(result.base_height - result.base_height0)
     tol = cfg.table("closed_loop").positive("fall_height_tolerance_m")
-    ms = result.rti_ms[1:] if result.rti_ms.size > 1 else result.rti_ms
     return {
         "tracking_rmse": float(np.sqrt(np.mean(np.sum(e_pos ** 2, axis=1)))),
         "tracking_rmse_z": float(np.sqrt(np.mean(e_pos[:, 2] ** 2))),
@@ -51,6 +50,15 @@ def summarise(cfg, result) -> dict:
         "tracking_cost": tracking_cost,    # its load-state part only
         "fell": bool(dz_base.max() > tol),
         "base_height_error_max": float(dz_base.max()),
+        **loop_statistics(result),
+    }
+
+
+def loop_statistics(result) -> dict:
+    """Run length [s], MPC ticks and failures, WBC fallback ticks, RTI step median / p99 [ms]
+    (first tick excluded) and the final K of a closed loop's result (load or door)."""
+    ms = result.rti_ms[1:] if result.rti_ms.size > 1 else result.rti_ms
+    return {
         "duration_s": float(result.t[-1]) if result.t.size else 0.0,
         "mpc_ticks": int(result.t.size),
         "mpc_failures": int(sum(s != "ok" for s in result.statuses)),
