@@ -17,6 +17,9 @@ Schema (TOML; every key is validated before any process starts):
                   rate-monotonic above [timing] realtime_priority (Zenoh's threads). A long-running
                   node set below that base lets Zenoh's threads of the nodes sharing its CPU
                   preempt it, e.g. a 70 Hz MPC beside a 1 kHz estimator),
+                  transport_priority (optional SCHED_FIFO priority of this node's Zenoh threads,
+                  1..99; default [timing] realtime_priority: e.g. a 400 Hz node beside a long
+                  MPC step gets its messages through while the MPC runs above the base),
                   cpus = [core, ...] (optional), stamp_from = "port" (optional),
                   inputs.PORT = { topic = "...", max_age_s = ..., record_arrival = false },
                   outputs.PORT = "topic",
@@ -74,6 +77,7 @@ class NodeSpec:
     tick_grid_s: float = 0.0
     arrival_latency_p99_ms: dict[str, float] = field(default_factory=dict)
     priority: int | None = None
+    transport_priority: int | None = None
 
     @property
     def period_ns(self) -> int:
@@ -144,6 +148,16 @@ class LaunchSpec:
         return cls(nodes=nodes, **d)
 
 
+def _fifo_priority(cfg: Config, nt, name: str, key: str) -> int | None:
+    """The optional SCHED_FIFO priority nodes.NAME.KEY (1..99) or None."""
+    if nt.get(key, None) is None:
+        return None
+    value = nt.integer(key, min=1)
+    if value > 99:
+        raise ConfigError(f"{cfg.source}: key 'nodes.{name}.{key}' must be a SCHED_FIFO priority 1..99")
+    return value
+
+
 def load_launch_config(path: str | os.PathLike, overrides: Iterable[str] = ()) -> LaunchSpec:
     """Read and validate a launch TOML; ConfigError naming the key on any problem."""
     cfg = Config.load(path)
@@ -196,11 +210,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         tick_grid_s = nt.number("tick_grid_s", 0.0, min=0.0)
         if tick_grid_s > 1.0 / rate_hz:
             raise ConfigError(f"{cfg.source}: key 'nodes.{name}.tick_grid_s' must be <= the period {1.0 / rate_hz} s")
-        priority = nt.get("priority", None)
-        if priority is not None:
-            priority = nt.integer("priority", min=1)
-            if priority > 99:
-                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.priority' must be a SCHED_FIFO priority 1..99")
+        priority, transport_priority = (_fifo_priority(cfg, nt, name, key) for key in ("priority", "transport_priority"))
         cpus = tuple(nt.get("cpus", [], type=list))
         for c in cpus:
             if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c < n_cpus:
@@ -244,7 +254,8 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                                   f"node {name!r} has no input on topic {topic!r} with record_arrival = true")
         compute_p99 = budget.get("compute_p99_ms", None)
         nodes.append(NodeSpec(
-            name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, tick_grid_s=tick_grid_s, priority=priority, cpus=cpus,
+            name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, tick_grid_s=tick_grid_s, priority=priority,
+            transport_priority=transport_priority, cpus=cpus,
             inputs=inputs, outputs=outputs, stamp_from=stamp_from,
             params=nt.table("params", {}).to_dict(), seed=seed * 1000 + index,
             min_rate_hz=budget.number("min_rate_hz", 0.0, min=0.0),

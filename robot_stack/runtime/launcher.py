@@ -80,8 +80,10 @@ def preflight(spec: LaunchSpec) -> None:
 
 def watchdog_priority(spec: LaunchSpec) -> int:
     """SCHED_FIFO priority of the launcher's watch loop: one below Zenoh's base and below any
-    node's own `priority` (its recording flushes take tens of ms; no node may wait for them)."""
-    lowest = min([spec.realtime_priority] + [n.priority for n in spec.nodes if n.priority is not None])
+    node's own `priority` or `transport_priority` (its recording flushes take tens of ms; no
+    node may wait for them)."""
+    lowest = min([spec.realtime_priority] + [p for n in spec.nodes for p in (n.priority, n.transport_priority)
+                                             if p is not None])
     return max(1, lowest - 1)
 
 

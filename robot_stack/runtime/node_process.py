@@ -77,9 +77,10 @@ def main(argv: list[str]) -> int:
     keys = Keys(spec.prefix, run["run_id"])
     affinity_warning = set_affinity(ns.cpus)  # before the session opens: Zenoh's threads inherit it
     realtime = run["mode"] == "realtime"
-    # Zenoh's threads inherit SCHED_FIFO at the base priority (so a busy machine cannot delay
-    # delivery); the control thread is raised above them once the loop starts.
-    warning = set_realtime_policy(spec.realtime_policy, spec.realtime_priority) if realtime else None
+    # Zenoh's threads inherit SCHED_FIFO at the base priority, or the node's transport_priority
+    # (so a busy machine cannot delay delivery); the control thread is set to its own once the
+    # loop starts.
+    warning = set_realtime_policy(spec.realtime_policy, transport_priority(spec, name)) if realtime else None
     endpoints = run["endpoints"]
     session = zenoh.open(session_config([endpoints[name]], endpoints["_connect"][name], spec.zenoh_config))
     block = zenoh.CongestionControl.BLOCK
@@ -217,6 +218,12 @@ def telemetry_rows_per_message(runner: NodeRunner) -> int:
     header = len(runner.take_batch_template().to_bytes()) + TELEMETRY_HEADER_SLACK_BYTES
     row = 8 * len(runner.telemetry.columns)
     return max(1, (TELEMETRY_MESSAGE_BYTES - header) // row)
+
+
+def transport_priority(spec: LaunchSpec, name: str) -> int:
+    """The SCHED_FIFO priority of the node's Zenoh threads: its `transport_priority`, else the base."""
+    tp = spec.node(name).transport_priority
+    return spec.realtime_priority if tp is None else tp
 
 
 def ns_priority(spec: LaunchSpec, name: str) -> int:

@@ -1,10 +1,11 @@
-"""The optional per-node SCHED_FIFO `priority` of a launch config (default: rate-monotonic)."""
+"""The optional per-node SCHED_FIFO `priority` of a launch config (default: rate-monotonic) and
+`transport_priority` of the node's Zenoh threads (default: the base)."""
 
 import pytest
 
 from robot_stack.config import Config, ConfigError
 from robot_stack.runtime.launch_config import parse_launch_config
-from robot_stack.runtime.node_process import ns_priority
+from robot_stack.runtime.node_process import ns_priority, transport_priority
 
 BASE = {
     "launch": {"name": "t", "duration_s": 1.0},
@@ -15,13 +16,15 @@ BASE = {
 }
 
 
-def _spec(priority=None):
+def _spec(priority=None, transport=None):
     nodes = {
         "fast": {"class": "robot_stack.runtime.fault_nodes:TickSource", "rate_hz": 1000.0, "outputs": {"count": "a"}},
         "slow": {"class": "robot_stack.runtime.fault_nodes:TickSource", "rate_hz": 70.0, "outputs": {"count": "b"}},
     }
     if priority is not None:
         nodes["slow"]["priority"] = priority
+    if transport is not None:
+        nodes["fast"]["transport_priority"] = transport
     return parse_launch_config(Config.from_dict({**BASE, "nodes": nodes}))
 
 
@@ -48,3 +51,24 @@ def test_the_watchdog_stays_below_every_node():
     assert watchdog_priority(_spec()) == 49         # below Zenoh's base 50
     assert watchdog_priority(_spec(49)) == 48       # below a node set under the base
     assert watchdog_priority(_spec(1)) == 1         # SCHED_FIFO's floor
+
+
+def test_transport_priority_defaults_to_the_base_and_may_be_set():
+    assert (transport_priority(_spec(), "fast"), transport_priority(_spec(), "slow")) == (50, 50)
+    spec = _spec(transport=52)
+    assert spec.node("fast").transport_priority == 52
+    assert (transport_priority(spec, "fast"), transport_priority(spec, "slow")) == (52, 50)
+    assert ns_priority(spec, "fast") == 52  # the control thread's own priority is unchanged
+
+
+@pytest.mark.parametrize("bad", [0, 100, 2.5, "high"])
+def test_bad_transport_priority_names_the_key(bad):
+    with pytest.raises(ConfigError, match="nodes.fast.transport_priority"):
+        _spec(transport=bad)
+
+
+def test_the_watchdog_stays_below_every_transport_priority():
+    from robot_stack.runtime.launcher import watchdog_priority
+
+    assert watchdog_priority(_spec(transport=52)) == 49  # above the base: the base still rules
+    assert watchdog_priority(_spec(transport=30)) == 29

@@ -127,3 +127,29 @@ def test_feedback_node_interpolates_plan_and_clips():
     assert node.step(5.0, np.full(16, -100.0))[0] == 10.0  # past the horizon: last interval, clipped
     with pytest.raises(ValueError):
         FeedbackNode(gain, dt_plan=0.0, u_max=np.ones(6))
+
+
+def test_matrix_mode_gives_the_expanded_qp_with_error_model():
+    """The config's ocp.expand = false (compact generated code) linearises exactly like the scalar mode:
+    the QP data (H, g, A, finite bounds) of one preparation agree to rounding, error term included."""
+    from robot_stack.mpc import RTISolver, SolverOptions
+
+    rng = np.random.default_rng(4)
+    comps = [ComponentModel(TrigFeatures(rng.uniform(0, 1, (2, 13))), prior_var=np.ones(4), noise_var=[0.1])
+             for _ in range(8)]
+    em = ErrorModel(comps, input_names=ERROR_INPUTS, output_names=ERROR_OUTPUTS)
+    K = rng.normal(size=em.n_parameters)
+    data = []
+    for expand in ("true", "false"):
+        cfg = scenario_config([f"ocp.expand={expand}", "ocp.N=3", "ocp.T_s=0.15", "solver.codegen.codegen=false"])
+        solver = RTISolver(ballbot_ocp(cfg, robot("ballbot"), RADIUS, error_model=em),
+                           SolverOptions.from_config(cfg.table("solver")))
+        assert solver.ocp.expand is (expand == "true")
+        solver.set_parameter("K", K)
+        solver.w[:] = np.random.default_rng(5).normal(scale=0.3, size=solver.layout.nv)
+        solver.prepare()
+        qp = solver.qp.inputs
+        data.append({k: qp[k][np.isfinite(qp[k])].copy() for k in ("h", "g", "a", "lba", "uba")})
+    for key, value in data[0].items():
+        assert value.size > 0 and np.any(value != 0)
+        np.testing.assert_allclose(data[1][key], value, rtol=1e-10, atol=1e-10, err_msg=key)
