@@ -36,9 +36,10 @@ def test_launch_config_holds_the_issue_budgets():
     assert (wbc.rate_hz, wbc.min_rate_hz, wbc.compute_p99_ms) == (400.0, 398.0, 2.5)
     assert spec.max_deadline_miss_fraction == 0.005
     assert spec.node("plant").rate_hz == spec.node("estimator").rate_hz == 1000.0
-    # the long RTI step sits below Zenoh's threads (realtime_priority), the others rate-monotonic above
-    assert mpc.priority is not None and mpc.priority < spec.realtime_priority
-    assert all(spec.node(n).priority is None for n in ("plant", "estimator", "wbc"))
+    # rate-monotonic above Zenoh's threads; the WBC's own Zenoh threads at its priority, above the MPC's
+    from robot_stack.runtime.node_process import ns_priority, transport_priority
+    assert all(spec.node(n).priority is None for n in ("plant", "estimator", "mpc", "wbc"))
+    assert ns_priority(spec, "mpc") < transport_priority(spec, "wbc") == ns_priority(spec, "wbc")
     # plant + estimator on one core, WBC + MPC on the other
     assert spec.node("plant").cpus == spec.node("estimator").cpus and mpc.cpus == wbc.cpus
     assert set(mpc.cpus).isdisjoint(spec.node("plant").cpus)
