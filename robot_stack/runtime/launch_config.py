@@ -21,7 +21,8 @@ Schema (TOML; every key is validated before any process starts):
                   1..99; default [timing] realtime_priority: e.g. a 400 Hz node beside a long
                   MPC step gets its messages through while the MPC runs above the base),
                   cpus = [core, ...] (optional), stamp_from = "port" (optional),
-                  inputs.PORT = { topic = "...", max_age_s = ..., record_arrival = false },
+                  inputs.PORT = { topic = "...", max_age_s = ..., record_arrival = false,
+                                  wait_s = 0.0, wait_age_s = ... },
                   outputs.PORT = "topic",
                   params = { ... } (the node's own table; file paths relative to configs/),
                   budget = { min_rate_hz, compute_p99_ms, latency_p99_ms = { TOPIC = ms },
@@ -33,6 +34,13 @@ for this node's next tick; `arrival latency` (inputs with record_arrival = true,
 only) is its arrival time minus the wall stamp of that source data, taken on Zenoh's
 receiving thread: for a plant's command input, the time a measurement takes to come back
 as a command, without the plant's own sampling.
+
+Waiting for a fresh input (real time only): with wait_s > 0 a tick, once due, waits up to
+wait_s for a sample of PORT whose source measurement is at most wait_age_s old (now minus its
+wall stamp) before it steps, yielding the CPU to its own Zenoh threads meanwhile. So a 400 Hz
+controller ticking just after the estimator's phase uses this period's estimate when the
+estimate is a little late, instead of the one from the period before. Its compute time is
+counted from the end of the wait.
 
 Nodes are listed in file order; that order breaks ties between nodes due at the same
 instant in lockstep (so a plant at t publishes before its estimator at t reads).
@@ -57,6 +65,8 @@ class InputSpec:
     topic: str
     max_age_s: float
     record_arrival: bool = False
+    wait_s: float = 0.0
+    wait_age_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -224,7 +234,13 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                                   f"port {port!r} (it has {sorted(cls.INPUTS)})")
             it = inputs_t.table(port)
             record_arrival = it.get("record_arrival", False, type=bool)
-            inputs[port] = InputSpec(port, it.string("topic"), it.positive("max_age_s"), record_arrival)
+            wait_s = it.number("wait_s", 0.0, min=0.0)
+            if wait_s >= 1.0 / rate_hz:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}.wait_s' must be < the period "
+                                  f"{1.0 / rate_hz} s")
+            wait_age_s = it.positive("wait_age_s") if wait_s > 0 else it.number("wait_age_s", 0.0, min=0.0)
+            inputs[port] = InputSpec(port, it.string("topic"), it.positive("max_age_s"), record_arrival,
+                                     wait_s, wait_age_s)
         for port in cls.INPUTS:
             if port not in inputs:
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}' is missing "

@@ -244,6 +244,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         return ns.tick_ns(k) * 1e-9
 
     spin = spec.spin_s
+    waits = [(port, inp.wait_s, inp.wait_age_s) for port, inp in ns.inputs.items() if inp.wait_s > 0]
     hb_period = spec.heartbeat_period_s
     tel_period = spec.telemetry_period_s
     k = 0
@@ -266,10 +267,10 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
             k = k_now
             scheduled = t0 + tick_time(k)
             late_start = True
-        for port, sub in subs:
-            item = sub.take()
-            if item is not None:
-                runner.offer(port, *item)
+        take_inputs(subs, runner)
+        if waits:
+            wait_for_fresh_inputs(waits, subs, runner, wake)
+        start = time.monotonic()
         if not ctl.empty():
             kind, _ = ctl.get_nowait()
             if kind == "stop":
@@ -284,7 +285,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
             pubs[topic].put(payload)
         end = time.monotonic()
         miss = late_start or end > t0 + tick_time(k + 1)
-        batch = runner.record(t, wake - t0, end - wake, period if prev_wake is None else wake - prev_wake,
+        batch = runner.record(t, wake - t0, end - start, period if prev_wake is None else wake - prev_wake,
                               wake - scheduled, miss)
         if batch is not None or end >= next_ship or runner.events:
             ship(batch if batch is not None else runner.take_batch())
@@ -295,6 +296,27 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         prev_wake = wake
         k += 1
     return EXIT_OK
+
+
+def take_inputs(subs: list, runner: NodeRunner) -> None:
+    """Hand the newest unread sample of every subscription to the runner."""
+    for port, sub in subs:
+        item = sub.take()
+        if item is not None:
+            runner.offer(port, *item)
+
+
+def wait_for_fresh_inputs(waits: list[tuple[str, float, float]], subs: list, runner: NodeRunner,
+                          wake: float) -> None:
+    """Until every (port, wait_s, wait_age_s) has a sample at most wait_age_s old, or its wait_s
+    after `wake` (time.monotonic) has passed: yield the CPU (to this process's Zenoh threads at
+    the same SCHED_FIFO priority) and take what arrived."""
+    while True:
+        now = time.monotonic()
+        if all(now >= wake + wait_s or runner.wall_age(port, now) <= age_s for port, wait_s, age_s in waits):
+            return
+        os.sched_yield()
+        take_inputs(subs, runner)
 
 
 def lockstep_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list, pubs: dict, hb_pub, done_pub,

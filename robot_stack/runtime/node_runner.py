@@ -87,6 +87,11 @@ class NodeRunner:
         self._latest_arrival[port] = arrival_wall_s
         return True
 
+    def wall_age(self, port: str, wall_now: float) -> float:
+        """wall_now minus the wall stamp of the source data of the newest message on `port` [s]; inf if none."""
+        msg = self._latest[port]
+        return math.inf if msg is None else wall_now - msg.wall_stamp_s
+
     def latest_seq(self, port: str) -> int:
         msg = self._latest[port]
         return -1 if msg is None else msg.seq
