@@ -14,6 +14,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "learning": ("robot_stack.bench.learning", "error-model training and Kalman adaptation on the paper's regression problems"),
     "scenes": ("robot_stack.bench.scenes", "cost of one mj_step and one plant step for each MuJoCo scene"),
     "dynamics": ("robot_stack.bench.dynamics", "code-generated CasADi forward dynamics / crba / rnea vs Pinocchio's, per call"),
+    "jitter": ("robot_stack.bench.jitter", "wake-up lateness of a periodic SCHED_FIFO loop on each CPU: the machine's own share of deadline misses"),
     "latency": ("robot_stack.bench.latency", "Zenoh one-way latency (small/large messages) and the plant->controller->plant loop"),
     "estimation": ("robot_stack.bench.estimation", "one tick of the base estimator, the acceleration filter and the error measurement"),
     "mpc": ("robot_stack.bench.mpc", "RTI MPC (HPIPM, proxsuite) vs Ipopt and sqpmethod on three OCPs at N = 10..80"),
