@@ -5,17 +5,9 @@ import time
 
 import pytest
 
-from robot_stack.config import Config, ConfigError
-from robot_stack.runtime.launch_config import parse_launch_config
+from robot_stack.config import ConfigError
 from robot_stack.runtime.node_process import wait_for_fresh_inputs
-
-BASE = {
-    "launch": {"name": "t", "duration_s": 1.0},
-    "health": {"heartbeat_period_s": 0.01, "heartbeat_timeout_s": 0.5, "startup_timeout_s": 10.0,
-               "stop_timeout_s": 1.0},
-    "timing": {"spin_s": 0.0, "realtime_policy": "other", "realtime_priority": 50, "telemetry_period_s": 0.1},
-    "budgets": {"max_deadline_miss_fraction": 0.01},
-}
+from .launch_tables import spec_with_nodes
 
 
 class _Runner:
@@ -70,7 +62,7 @@ def _spec(**inp):
         "dst": {"class": "robot_stack.runtime.fault_nodes:RaiseAfter", "rate_hz": 100.0,
                 "inputs": {"count": {"topic": "a", "max_age_s": 0.1, **inp}}},
     }
-    return parse_launch_config(Config.from_dict({**BASE, "nodes": nodes}))
+    return spec_with_nodes(nodes)
 
 
 def test_wait_keys_parse_and_default_to_no_wait():

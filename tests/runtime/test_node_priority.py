@@ -3,17 +3,9 @@
 
 import pytest
 
-from robot_stack.config import Config, ConfigError
-from robot_stack.runtime.launch_config import parse_launch_config
+from robot_stack.config import ConfigError
 from robot_stack.runtime.node_process import ns_priority, transport_priority
-
-BASE = {
-    "launch": {"name": "t", "duration_s": 1.0},
-    "health": {"heartbeat_period_s": 0.01, "heartbeat_timeout_s": 0.5, "startup_timeout_s": 10.0,
-               "stop_timeout_s": 1.0},
-    "timing": {"spin_s": 0.0, "realtime_policy": "other", "realtime_priority": 50, "telemetry_period_s": 0.1},
-    "budgets": {"max_deadline_miss_fraction": 0.01},
-}
+from .launch_tables import spec_with_nodes
 
 
 def _spec(priority=None, transport=None):
@@ -25,7 +17,7 @@ def _spec(priority=None, transport=None):
         nodes["slow"]["priority"] = priority
     if transport is not None:
         nodes["fast"]["transport_priority"] = transport
-    return parse_launch_config(Config.from_dict({**BASE, "nodes": nodes}))
+    return spec_with_nodes(nodes)
 
 
 def test_default_is_rate_monotonic_above_the_base():
