@@ -108,6 +108,7 @@ def inspect_recording(path: str | Path) -> dict:
         misses = late_ticks + skipped  # a skipped tick is a deadline that passed without a tick
         lateness = data.scalars.get(f"{base}/timing/lateness_ms", {}).get("value", np.zeros(0))
         period = data.scalars.get(f"{base}/timing/period_ms", {}).get("value", np.zeros(0))
+        cpu = data.scalars.get(f"{base}/timing/cpu_ms", {}).get("value", np.zeros(0))
         inputs = []
         for port, topic in info.get("inputs", {p: i["topic"] for p, i in ns["inputs"].items()}).items():
             lat = data.scalars.get(f"{base}/inputs/{topic}/latency_ms", {}).get("value", np.zeros(0))
@@ -166,6 +167,8 @@ def inspect_recording(path: str | Path) -> dict:
             "compute_ms": {"p50": _pct(c_ms, 50), "p99": _pct(c_ms, 99),
                            "max": float(c_ms.max()) if c_ms.size else math.nan},
             "period_ms": {"p50": _pct(period, 50), "p99": _pct(period, 99)},
+            # the node thread's own CPU time per tick (compute_ms minus preemption); absent in old recordings
+            "cpu_ms": ({"p50": _pct(cpu, 50), "p99": _pct(cpu, 99), "max": float(cpu.max())} if cpu.size else None),
             "lateness_ms": {"p50": _pct(lateness, 50), "p99": _pct(lateness, 99),
                             "max": float(lateness.max()) if lateness.size else math.nan},
             "deadline_misses": misses, "deadline_miss_fraction": miss_fraction,
@@ -192,6 +195,10 @@ def format_report(report: dict) -> str:
                      f"{c['p50']:>8.3f}/{c['p99']:.3f}/{c['max']:.3f} "
                      f"{n['late_ticks']:>5}+{n['skipped_ticks']:<5} ({100 * n['deadline_miss_fraction']:5.2f}%) "
                      f"{n['lateness_ms']['p99']:>7.3f}  {'ok' if n['budgets_met'] else 'MISSED'}")
+        cpu = n.get("cpu_ms")
+        if cpu:
+            lines.append(f"    own CPU time per tick p50 {cpu['p50']:.3f} ms  p99 {cpu['p99']:.3f} ms  "
+                         f"max {cpu['max']:.3f} ms  (compute minus preemption)")
         for i in n["inputs"]:
             lat = i["latency_ms"]
             lines.append(f"    input {i['port']:<12} {i['topic']:<24} latency p50 {lat['p50']:.3f} ms  "

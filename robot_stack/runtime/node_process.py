@@ -270,7 +270,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         take_inputs(subs, runner)
         if waits:
             wait_for_fresh_inputs(waits, subs, runner, wake)
-        start = time.monotonic()
+        start, cpu_start = time.monotonic(), time.thread_time()
         if not ctl.empty():
             kind, _ = ctl.get_nowait()
             if kind == "stop":
@@ -283,10 +283,10 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
             return EXIT_RAISED
         for topic, payload in published:
             pubs[topic].put(payload)
-        end = time.monotonic()
+        end, cpu_end = time.monotonic(), time.thread_time()
         miss = late_start or end > t0 + tick_time(k + 1)
         batch = runner.record(t, wake - t0, end - start, period if prev_wake is None else wake - prev_wake,
-                              wake - scheduled, miss)
+                              wake - scheduled, miss, cpu_end - cpu_start)
         if batch is not None or end >= next_ship or runner.events:
             ship(batch if batch is not None else runner.take_batch())
             next_ship = end + tel_period

@@ -4,7 +4,7 @@ The runner owns no clock and no transport. The caller hands it payloads as they
 arrive (`offer`), calls `tick(t, now_s)` at the tick time, publishes what it returns,
 then `record(...)` the tick's timing. Columns it records per tick:
 
-    t_s, wall_s, compute_ms, period_ms, lateness_ms, deadline_miss,
+    t_s, wall_s, compute_ms, period_ms, lateness_ms, deadline_miss, cpu_ms,
     in/<topic>/age_ms, in/<topic>/fresh, in/<topic>/stale,  scalar/<name>
     in/<topic>/arrival_ms   (inputs with record_arrival: arrival - source wall stamp of a
                              message at the tick that first uses it, NaN otherwise)
@@ -23,7 +23,9 @@ from robot_stack.runtime.messages import (Message, MessageError, UnknownVersion,
                                           encode)
 from robot_stack.runtime.telemetry import TelemetryBatch, TelemetryBuffer
 
-TIMING_COLUMNS = ["t_s", "wall_s", "compute_ms", "period_ms", "lateness_ms", "deadline_miss"]
+# cpu_ms: the CPU time the node's thread itself spent in the tick (compute_ms minus the time
+# it was preempted or stalled off the CPU); NaN where not measured.
+TIMING_COLUMNS = ["t_s", "wall_s", "compute_ms", "period_ms", "lateness_ms", "deadline_miss", "cpu_ms"]
 
 
 class NodeRunner:
@@ -157,8 +159,9 @@ class NodeRunner:
         return published
 
     def record(self, t: float, wall_s: float, compute_s: float, period_s: float, lateness_s: float,
-               miss: bool) -> TelemetryBatch | None:
-        """Append this tick's row; returns a batch when the buffer is full (ship it)."""
+               miss: bool, cpu_s: float = math.nan) -> TelemetryBatch | None:
+        """Append this tick's row (times in s; cpu_s the thread's own CPU time in the tick);
+        returns a batch when the buffer is full (ship it)."""
         self.counters["ticks"] += 1
         if miss:
             self.counters["deadline_misses"] += 1
@@ -169,6 +172,7 @@ class NodeRunner:
         row[3] = period_s * 1e3
         row[4] = lateness_s * 1e3
         row[5] = 1.0 if miss else 0.0
+        row[6] = cpu_s * 1e3
         for port, i_age, i_fresh, i_stale in self._in_cols:
             row[i_age] = self._ages[port]
             row[i_fresh] = self._fresh[port]

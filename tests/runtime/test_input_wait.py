@@ -46,7 +46,8 @@ def test_an_old_sample_does_not_end_the_wait_and_the_wait_is_bounded():
     runner.stamp = time.monotonic() - 1.0   # a sample 1 s old: older than wait_age_s
     wake = time.monotonic()
     wait_for_fresh_inputs([("x", 0.002, 0.5)], [("x", sub)], runner, wake)
-    assert time.monotonic() >= wake + 0.002 and sub.takes > 1
+    # it waited the whole bound (an old sample does not end it), polling at least once (more on an idle machine)
+    assert time.monotonic() >= wake + 0.002 and sub.takes >= 1
 
 
 def test_no_wait_configured_means_fresh_enough_returns_at_once():

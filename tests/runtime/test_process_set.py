@@ -63,6 +63,16 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
         assert n["ticks"] >= 0.9 * 3.0 * n["target_hz"], n
         assert 0 < n["compute_ms"]["p50"] <= n["compute_ms"]["p99"] <= n["compute_ms"]["max"]
         assert n["exit_code"] == 0
+    # the thread's own CPU time per tick: recorded tick for tick, never more than the tick's wall time
+    data0 = __import__("robot_stack.runtime.inspect_recording", fromlist=["read_recording"]).read_recording(rrd)
+    for name in nodes:
+        wall = data0.scalars[f"/nodes/{name}/timing/compute_ms"]["value"]
+        cpu = data0.scalars[f"/nodes/{name}/timing/cpu_ms"]["value"]
+        assert cpu.shape == wall.shape and np.all(cpu > 0)
+        # (the thread CPU clock and the monotonic clock are read separately; in this VM they
+        # disagree by up to ~0.05 ms in a tick)
+        assert np.all(cpu <= wall + 0.1), name
+        assert nodes[name]["cpu_ms"]["p50"] <= nodes[name]["compute_ms"]["p50"] + 0.02
     plan_input = next(i for i in nodes["controller"]["inputs"] if i["topic"] == "cartpole/plan")
     assert 1 <= plan_input["rejected_by_reason"]["rejected_malformed"] <= 4
     assert 1 <= plan_input["rejected_by_reason"]["rejected_version"] <= 4

@@ -9,6 +9,7 @@ from robot_stack.runtime.launch_config import load_launch_config
 from robot_stack.runtime.messages import Message
 from robot_stack.scenarios import RunOptions
 from robot_stack.scenarios.b1_z1_load import run
+from robot_stack.scenarios.b1_z1_load import closed_loop as cl
 from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop, scenario_config
 from robot_stack.scenarios.b1_z1_load import mpc_model as mm
 from robot_stack.scenarios.b1_z1_load.controllers import nominal_model
@@ -85,7 +86,26 @@ def test_node_fallbacks():
     assert wbc.wbc.fallback_counts["no_plan"] == 1
     plan = mpc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, out, 0.0)})["plan"]
     n_u = len(mm.INPUTS) + len(mm.SLACK_INPUTS)  # 15 forces + the soft rows' shared slacks
-    assert plan["x"].shape == (21, 18) and plan["u"].shape == (20, n_u) and plan["k"].tolist() == [0.0]
+    N = scenario_config([]).table("ocp").integer("N")
+    assert plan["x"].shape == (N + 1, 18) and plan["u"].shape == (N, n_u) and plan["k"].tolist() == [0.0]
+
+
+def test_mpc_node_is_warm_before_its_first_tick():
+    """The node converges its OCP at the start posture when built: the first real tick is a
+    warm RTI step, with about as few QP iterations as a steady one and far fewer than a cold one."""
+    rng = np.random.default_rng(0)
+    sensors = B1Z1PlantNode(_params("plant"), rng, 1000.0).step(0.0, {})["sensors"]
+    est = B1Z1EstimatorNode(_params("estimator"), rng, 1000.0)
+    out = est.step(0.0, {"sensors": _msg(B1Z1_SENSORS, sensors, 0.0)})["estimate"]
+    mpc = LoadMpcNode(_params("mpc"), rng, 70.0)
+    assert mpc.warm_up_plan.status == "ok" and mpc.warm_up_plan.sqp_iterations > 1
+    # the guessed start (load at the tool point) is where the plant puts the load
+    np.testing.assert_allclose(mpc.planner.start_object_state(standing_configuration())[0], sensors["object_q"], atol=0.01)
+    mpc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, out, 0.0)})
+    warm = mpc.scalars()["qp_iterations"]
+    cold = cl.LoadPlanner(mpc.cfg, mpc.error_model, standing_configuration(), np.zeros(25), sensors["object_q"])
+    plan, _ = cold.step(0.0, standing_configuration(), np.zeros(25), sensors["object_q"], np.zeros(3), mpc.k)
+    assert 0 < warm <= 8 and plan.qp_iterations >= 2 * warm
 
 
 def test_bad_node_params_are_clear_errors():

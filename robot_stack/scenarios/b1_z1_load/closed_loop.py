@@ -95,6 +95,19 @@ class LoadMpc:
              x_ref_stages: np.ndarray, k: np.ndarray, extra: dict[str, np.ndarray] | None = None):
         """One RTI step from x0 with feet (12,), com_offset (3,), x_ref (N+1, 18), K and any
         further parameter blocks in `extra` (the torque map); the Plan."""
+        self.set_parameters(feet, com_offset, x_ref_stages, k, extra)
+        return self.solver.step(x0)
+
+    def converge(self, x0: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
+                 x_ref_stages: np.ndarray, k: np.ndarray, extra: dict[str, np.ndarray] | None = None):
+        """The same parameters as `step`, then full SQP to convergence from x0 (no shift): a
+        warm iterate for the first RTI step. The Plan."""
+        self.set_parameters(feet, com_offset, x_ref_stages, k, extra)
+        return self.solver.solve_to_convergence(x0)
+
+    def set_parameters(self, feet: np.ndarray, com_offset: np.ndarray, x_ref_stages: np.ndarray,
+                       k: np.ndarray, extra: dict[str, np.ndarray] | None = None) -> None:
+        """The per-tick parameter blocks of the OCP (see `step`)."""
         s = self.solver
         for name, value in (extra or {}).items():
             s.set_parameter(name, value)
@@ -102,7 +115,6 @@ class LoadMpc:
         s.set_parameter("com_offset", com_offset)
         s.set_parameter("x_ref", x_ref_stages)
         s.set_parameter("K", k)
-        return s.step(x0)
 
 
 def _interp(traj: np.ndarray, s: float) -> np.ndarray:
@@ -212,12 +224,31 @@ class LoadPlanner:
     def step(self, t: float, q: np.ndarray, v: np.ndarray, load_pos: np.ndarray, load_vel: np.ndarray,
              k: np.ndarray):
         """(Plan, x_ref) of one RTI step at t from the state (Pinocchio q, v; load p_o, v_o) with K = k."""
+        return self._solve(self.mpc.step, t, q, v, load_pos, load_vel, k)
+
+    def start_object_state(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The object's MPC state (position m, velocity m/s) at the start posture q0: the load
+        at the tool point (configs/scenes/b1_z1_load.toml), at rest."""
+        pin.framesForwardKinematics(self.model, self.data, q0)
+        return self.data.oMf[self.model.getFrameId(jl.EE_FRAME)].translation.copy(), np.zeros(3)
+
+    def warm_up_at_start(self, q0: np.ndarray, k: np.ndarray):
+        """Re-anchor at the start posture q0 (at rest, the object at `start_object_state`) and
+        solve the OCP there to convergence (no shift): the Plan. Run before the first tick
+        (a cold first RTI step takes ~35 QP iterations, a warm one ~4); the caller re-anchors
+        at the first measured state (`set_origin`)."""
+        v0 = np.zeros(self.model.nv)
+        obj_q, obj_v = self.start_object_state(q0)
+        self.set_origin(q0, v0, obj_q)
+        return self._solve(self.mpc.converge, 0.0, q0, v0, obj_q, obj_v, k)[0]
+
+    def _solve(self, solve, t, q, v, load_pos, load_vel, k):
         x0, feet, com_off = mpc_state(self.model, self.data, q, v, load_pos, load_vel, self.foot_ids)
         ref = self.reference(t)
         if self.torque_map is not None:  # the joint-torque rows' maps at this q (joint_limits.TorqueMap)
             self.torque_parameters = self.torque_map.parameters(q)
             self.torque_parameters["base_pose0"] = self.x_ref_base[0:6]
-        return self.mpc.step(x0, feet, com_off, ref, k, self.torque_parameters), ref
+        return solve(x0, feet, com_off, ref, k, self.torque_parameters), ref
 
 
 def whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, dt: float, t: float,
@@ -270,6 +301,8 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     load = LoadObject(cfg)
     load_pos0 = out["sensors"]["object_q"].copy()
     planner = LoadPlanner(cfg, error_model, q, v, load_pos0)
+    planner.warm_up_at_start(q, np.asarray(k0, float))   # as the MPC node does before its first tick
+    planner.set_origin(q, v, load_pos0)
     acc_filter = load.acceleration_filter()
     meas = load.measurement(list(error_model.input_names))
     adapter = make_adapter(cfg, error_model)

@@ -22,7 +22,8 @@ scenario `--set KEY=VALUE` strings).
   (scalar `rejected_readings`), the filters unchanged.
 - `LoadMpcNode`: the Kalman adapter takes the estimate's error sample (after settle_s),
   K goes to the OCP, one RTI step from the estimate; the plan (knots from the estimate's
-  stamp, and K) is published. The reference is anchored at the first estimate. Fallback:
+  stamp, and K) is published. The reference is anchored at the first estimate; before the
+  node is ready, the OCP is solved to convergence at the start posture (a warm first tick). Fallback:
   no fresh estimate -> no plan this tick (the WBC's plan goes stale -> its fallback).
 - `LoadWbcNode`: the plan interpolated at the tick time as a WholeBodyPlan, the proxsuite
   QP's torques. Fallbacks: no fresh plan -> the WBC's posture hold (counted by the
@@ -157,6 +158,9 @@ class LoadMpcNode:
         self.settle_s = self.cfg.table("closed_loop").number("settle_s", min=0.0)
         self._anchored = False
         self._s: dict[str, float] = dict.fromkeys(self._scalar_names(), np.nan)
+        # Before the node reports ready: the OCP converged at the start posture, so that the
+        # first real-time tick is a warm RTI step (~4 QP iterations) and not a cold one (~35).
+        self.warm_up_plan = self.planner.warm_up_at_start(q0, self.k)
 
     @staticmethod
     def start_configuration(cfg: Config) -> np.ndarray:
@@ -165,7 +169,7 @@ class LoadMpcNode:
 
     def _scalar_names(self) -> list[str]:
         return (["load_x", "load_y", "load_z", "load_vx", "load_vy", "load_vz", "ref_x", "ref_y", "ref_z",
-                 "f_ee_x", "f_ee_y", "f_ee_z", "error_z", "error_y", "e_pred", "rti_ms", "plan_ok", "base_plan_z", "state_t"]
+                 "f_ee_x", "f_ee_y", "f_ee_z", "error_z", "error_y", "e_pred", "rti_ms", "qp_iterations", "plan_ok", "base_plan_z", "state_t"]
                 + [f"k_{i}" for i in range(self.k.size)])
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
@@ -190,6 +194,7 @@ class LoadMpcNode:
         s["error_z"], s["error_y"] = float(z[0]), float(y[0])
         s["e_pred"] = cl._mean(self.error_model, z, self.k)
         s["rti_ms"], s["plan_ok"], s["base_plan_z"] = plan.total_ms, float(plan.status == "ok"), plan.x[1, 2]
+        s["qp_iterations"] = float(plan.qp_iterations)
         s["state_t"] = ts
         for i, k in enumerate(self.k):
             s[f"k_{i}"] = float(k)
