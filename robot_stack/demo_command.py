@@ -1,26 +1,36 @@
-"""`robot-stack demo [--duration S] [--record PATH]`: the default process set, live.
+"""`robot-stack demo [--duration S] [--record PATH] [--process-set door|cartpole]`: a process set, live.
 
-Launches the four-process set of configs/launch/demo.toml (MuJoCo plant at
-1 kHz, estimator, 70 Hz planner, 400 Hz QP controller) in real time on the
-wall clock, records every node into one Rerun file and prints the inspect
-report against the budgets in the config. The exit code is 0 when every
-budget is met. (The learning pipeline on the paper's regression problems is
-`robot-stack bench learning`.)
+door (default, issue 6): B1 + Z1 pulling a door with the multi-task MPC, four processes in
+real time (configs/launch/b1_z1_door.toml): MuJoCo plant 1 kHz, estimator 1 kHz, RTI MPC
+70 Hz, whole-body QP 400 Hz; trains the multi-task model first on a fresh checkout; prints
+the budget report and the door-angle tracking summary.
+cartpole: the runtime's own four-process set (configs/launch/demo.toml: MuJoCo cart-pole
+plant, estimator, 70 Hz planner, 400 Hz QP controller) and its inspect report.
+
+Every node is recorded into one Rerun file; the exit code is 0 when every budget is met.
 """
 
 from __future__ import annotations
 
 import argparse
 
+PROCESS_SETS = ("door", "cartpole")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="seconds of real time (default: the launch config's)")
+                        help="seconds of real time (default: the scenario's / launch config's)")
     parser.add_argument("--record", default=None, metavar="PATH",
                         help="where to write the .rrd recording (default: a temporary file)")
+    parser.add_argument("--process-set", default="door", choices=PROCESS_SETS,
+                        help="door (default): the door scenario, multi-task MPC; cartpole: the runtime's demo set")
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_stack.runtime.demo import run_demo
+    if args.process_set == "cartpole":
+        from robot_stack.runtime.demo import run_demo
 
-    return run_demo(args.duration, args.record)
+        return run_demo(args.duration, args.record)
+    from robot_stack.scenarios.b1_z1_door.demo import run_door_demo
+
+    return run_door_demo(args.duration, args.record)

@@ -55,7 +55,8 @@ class ParameterBlock:
 
 @dataclass
 class ConstraintRows:
-    """lb <= expr <= ub on every stage 0..N-1 (hard) or with slacks priced l1, l2 (soft)."""
+    """lb <= expr <= ub on every stage 0..N-1 (hard) or with slacks priced l1, l2 (soft):
+    one slack per row, or (shared_slack) one slack for the whole block, its largest violation."""
 
     name: str
     expr: ca.SX
@@ -64,6 +65,7 @@ class ConstraintRows:
     soft: bool
     l1: np.ndarray
     l2: np.ndarray
+    shared_slack: bool = False
 
     @property
     def size(self) -> int:
@@ -259,17 +261,17 @@ class Ocp:
     # -- constraints -----------------------------------------------------------------
     def bound_inputs(self, names: Sequence[str], lb: Sequence[float], ub: Sequence[float],
                      soft: bool = False, l1: float | Sequence[float] = 0.0,
-                     l2: float | Sequence[float] = 0.0) -> None:
-        """lb <= u[names] <= ub (hard: QP box bounds; soft: slack rows)."""
-        self._bound(names, lb, ub, soft, l1, l2, self.input_names, self.lbu, self.ubu, "input")
+                     l2: float | Sequence[float] = 0.0, shared_slack: bool = False) -> None:
+        """lb <= u[names] <= ub (hard: QP box bounds; soft: slack rows, see add_constraint)."""
+        self._bound(names, lb, ub, soft, l1, l2, self.input_names, self.lbu, self.ubu, "input", shared_slack)
 
     def bound_states(self, names: Sequence[str], lb: Sequence[float], ub: Sequence[float],
                      soft: bool = False, l1: float | Sequence[float] = 0.0,
-                     l2: float | Sequence[float] = 0.0) -> None:
+                     l2: float | Sequence[float] = 0.0, shared_slack: bool = False) -> None:
         """lb <= x[names] <= ub (hard: QP box bounds on stages 1..N; soft: slack rows on 0..N-1)."""
-        self._bound(names, lb, ub, soft, l1, l2, self.state_names, self.lbx, self.ubx, "state")
+        self._bound(names, lb, ub, soft, l1, l2, self.state_names, self.lbx, self.ubx, "state", shared_slack)
 
-    def _bound(self, names, lb, ub, soft, l1, l2, all_names, lo, hi, what) -> None:
+    def _bound(self, names, lb, ub, soft, l1, l2, all_names, lo, hi, what, shared_slack=False) -> None:
         names = list(names)
         lb = np.broadcast_to(np.asarray(lb, float), (len(names),))
         ub = np.broadcast_to(np.asarray(ub, float), (len(names),))
@@ -277,7 +279,7 @@ class Ocp:
         if soft:
             sym = self.x if what == "state" else self.u
             self.add_constraint(ca.vertcat(*[sym[i] for i in idx]), lb, ub, soft=True, l1=l1, l2=l2,
-                                name=f"{what}_bounds_{'_'.join(names)}")
+                                name=f"{what}_bounds_{'_'.join(names)}", shared_slack=shared_slack)
             return
         if np.any(lb > ub):
             raise ValueError(f"{what} bounds: lb > ub for {names}")
@@ -286,9 +288,18 @@ class Ocp:
 
     def add_constraint(self, expr: ca.SX, lb: Sequence[float] | float, ub: Sequence[float] | float,
                        soft: bool = False, l1: float | Sequence[float] = 0.0,
-                       l2: float | Sequence[float] = 0.0, name: str = "") -> None:
-        """Path constraint lb <= h(x, u, p) <= ub on stages 0..N-1; soft rows priced l1 s + 0.5 l2 s^2."""
-        self.constraints.append(self._rows(expr, lb, ub, soft, l1, l2, name or f"h{len(self.constraints)}"))
+                       l2: float | Sequence[float] = 0.0, name: str = "", shared_slack: bool = False) -> None:
+        """Path constraint lb <= h(x, u, p) <= ub on stages 0..N-1; soft rows priced l1 s + 0.5 l2 s^2
+        with one slack s >= 0 per row, or with `shared_slack` one for the block (then s is the
+        block's largest violation, l1 and l2 scalars: one QP variable instead of one per row)."""
+        rows = self._rows(expr, lb, ub, soft, l1, l2, name or f"h{len(self.constraints)}")
+        if shared_slack:
+            if not soft:
+                raise ValueError(f"constraint {rows.name!r}: shared_slack needs soft=True")
+            if np.ptp(rows.l1) > 0 or np.ptp(rows.l2) > 0:
+                raise ValueError(f"constraint {rows.name!r}: a shared slack needs one l1 and one l2 for the block")
+            rows.shared_slack = True
+        self.constraints.append(rows)
 
     def add_terminal_constraint(self, expr: ca.SX, lb: Sequence[float] | float,
                                 ub: Sequence[float] | float, name: str = "") -> None:

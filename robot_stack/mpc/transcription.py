@@ -146,15 +146,25 @@ def transcribe(ocp: Ocp) -> Transcription:
     x, u, p = ocp.x, ocp.u, ocp.p
     nx, nu, N, dt = ocp.nx, ocp.nu, int(ocp.N), ocp.dt
 
-    # Rows: hard first, then soft sides; one slack per soft row.
+    # Rows: hard first, then soft sides; one slack per soft row, or one per shared-slack block
+    # (slack_of[i]: the slack of soft row i).
     hard = [c for c in ocp.constraints if not c.soft]
     soft = [c for c in ocp.constraints if c.soft]
     h_soft = ca.vertcat(*[c.expr for c in soft]) if soft else ca.SX(0, 1)
     lb_soft = np.concatenate([c.lb for c in soft]) if soft else np.zeros(0)
     ub_soft = np.concatenate([c.ub for c in soft]) if soft else np.zeros(0)
-    l1 = np.concatenate([c.l1 for c in soft]) if soft else np.zeros(0)
-    l2 = np.concatenate([c.l2 for c in soft]) if soft else np.zeros(0)
-    ns = int(h_soft.shape[0])
+    slack_of, l1, l2 = [], [], []
+    for c in soft:
+        if c.shared_slack:
+            slack_of += [len(l1)] * c.size
+            l1.append(c.l1[0])
+            l2.append(c.l2[0])
+        else:
+            slack_of += list(range(len(l1), len(l1) + c.size))
+            l1 += c.l1.tolist()
+            l2 += c.l2.tolist()
+    l1, l2, slack_of = np.array(l1, float), np.array(l2, float), np.array(slack_of, int)
+    ns = int(l1.size)
     s = ca.SX.sym("s", ns)
     rows, lbg, ubg = [], [], []
     for c in hard:
@@ -164,11 +174,11 @@ def transcribe(ocp: Ocp) -> Transcription:
     lo = np.flatnonzero(np.isfinite(lb_soft))
     hi = np.flatnonzero(np.isfinite(ub_soft))
     if lo.size:
-        rows.append(h_soft[lo.tolist()] + s[lo.tolist()])
+        rows.append(h_soft[lo.tolist()] + ca.vertcat(*[s[int(i)] for i in slack_of[lo]]))
         lbg.append(lb_soft[lo])
         ubg.append(np.full(lo.size, np.inf))
     if hi.size:
-        rows.append(h_soft[hi.tolist()] - s[hi.tolist()])
+        rows.append(h_soft[hi.tolist()] - ca.vertcat(*[s[int(i)] for i in slack_of[hi]]))
         lbg.append(np.full(hi.size, -np.inf))
         ubg.append(ub_soft[hi])
     g_expr = ca.vertcat(*rows) if rows else ca.SX(0, 1)

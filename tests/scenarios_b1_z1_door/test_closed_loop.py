@@ -66,8 +66,8 @@ def test_kalman_adaptation_learns_the_friction_sign(nominal_heavy_box_run):
 def test_bad_controller_and_mode_are_clear_errors():
     with pytest.raises(ValueError, match="unknown controller"):
         run(RunOptions(controller="pid"))
-    with pytest.raises(ValueError, match="lockstep"):
-        run(RunOptions(controller="nominal", mode="realtime"))
+    with pytest.raises(ValueError, match="lockstep, realtime"):
+        run(RunOptions(controller="nominal", mode="distributed-lockstep"))
 
 
 def test_registered_in_scenarios():

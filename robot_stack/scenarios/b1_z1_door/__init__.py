@@ -22,7 +22,7 @@ from robot_stack.scenarios.b1_z1_load import loop_statistics
 from robot_stack.scenarios.b1_z1_door.controllers import CONTROLLERS, check_controller
 
 DEFAULT_TASK = "door_friction_2p5kg"
-MODES = ("lockstep",)
+MODES = ("lockstep", "realtime")
 
 __all__ = ["CONTROLLERS", "DEFAULT_TASK", "collect", "collect_tasks", "run", "summarise"]
 
@@ -55,7 +55,8 @@ def summarise(cfg, result) -> dict:
         "tracking_cost": tracking_cost,
         "fell": bool(result.fell or dz_base.max() > tol),
         "base_height_error_max": float(dz_base.max()),
-        "grasp_error_max": float(result.grasp_error.max()),
+        # (NaN from a recording: the node set does not log the true grasp error)
+        "grasp_error_max": float(np.max(result.grasp_error)) if np.isfinite(result.grasp_error).any() else None,
         "ee_force_max": float(np.linalg.norm(result.f_ee, axis=1).max()),
         **loop_statistics(result),
     }
@@ -130,8 +131,6 @@ def run_with_result(options: RunOptions):
     check_controller(options.controller)
     if options.mode not in MODES:
         raise ValueError(f"b1_z1_door runs in mode {', '.join(MODES)} only (got {options.mode!r})")
-    if options.record:
-        raise ValueError("b1_z1_door: --record is not supported (the lockstep loop writes PNG plots)")
     from robot_stack.scenarios.b1_z1_door.closed_loop import run_loop, scenario_config
     from robot_stack.scenarios.b1_z1_door.controllers import controller_model
 
@@ -143,10 +142,17 @@ def run_with_result(options: RunOptions):
     tasks_dir = root / cfg.string("tasks_dir")
     model, k0, adapt = controller_model(
         options.controller, cfg, task, root, lambda names: collect_tasks(cfg, names, tasks_dir, 0, say), say)
-    say(f"b1_z1_door: controller {options.controller}, task {task}, {duration:.1f} s")
-    result = run_loop(cfg, task, model, k0, adapt, duration, seed=options.seed, progress=say)
+    say(f"b1_z1_door: controller {options.controller}, task {task}, {duration:.1f} s, mode {options.mode}")
+    extra = {}
+    if options.mode == "realtime" or options.record:
+        # the node set of configs/launch/b1_z1_door.toml (process_set.py), judged from its recording
+        from robot_stack.scenarios.b1_z1_door.process_set import run_process_set
+
+        extra, result = run_process_set(cfg, options, task, duration, say)
+    else:
+        result = run_loop(cfg, task, model, k0, adapt, duration, seed=options.seed, progress=say)
     summary = {"scenario": "b1_z1_door", "controller": options.controller, "task": task, "seed": options.seed,
-               **summarise(cfg, result)}
+               "mode": options.mode, **summarise(cfg, result), **extra}
     return summary, result
 
 
@@ -156,6 +162,7 @@ def run(options: RunOptions) -> dict:
     from robot_stack.scenarios.b1_z1_door.closed_loop import scenario_config
 
     cfg = scenario_config(options.overrides)
-    folder = options.plots or os.path.join(cfg.string("plots_dir"), f"{options.controller}_{summary['task']}")
+    suffix = "" if "budgets_met" not in summary else f"_{options.mode}_nodes"   # the node set's runs beside the loop's
+    folder = options.plots or os.path.join(cfg.string("plots_dir"), f"{options.controller}_{summary['task']}{suffix}")
     summary["plots"] = save_plots(result, folder, f"{options.controller} on {summary['task']}")
     return summary

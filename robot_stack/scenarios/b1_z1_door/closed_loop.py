@@ -28,9 +28,8 @@ from robot_stack.models import robot
 from robot_stack.models.object_models import DoorHinge
 from robot_stack.mpc import RTISolver, SolverOptions
 from robot_stack.scenarios.b1_z1_door import mpc_model as dm
-from robot_stack.scenarios.b1_z1_load.closed_loop import mpc_state, rigid_body
+from robot_stack.scenarios.b1_z1_load.closed_loop import error_mean, foot_frame_ids, interpolate, mpc_state, rigid_body
 from robot_stack.wbc import WholeBodyController, WholeBodyPlan
-from robot_stack.wbc.plan import FOOT_NAMES
 
 ARM_Q = slice(19, 25)    # joint1..6 in the Pinocchio q (free-flyer 7 + 12 leg joints)
 ARM_V = slice(18, 24)
@@ -107,20 +106,157 @@ class DoorMpc:
 
     def step(self, x0: np.ndarray, feet: np.ndarray, com_offset: np.ndarray, x_ref_stages: np.ndarray,
              k: np.ndarray):
+        """One RTI step from x0 (14,) with feet (12,), com_offset (3,), x_ref (N+1, 14) and K; the Plan."""
+        self._set_parameters(feet, com_offset, x_ref_stages, k)
+        return self.solver.step(x0)
+
+    def converge(self, x0: np.ndarray, feet: np.ndarray, com_offset: np.ndarray, x_ref_stages: np.ndarray,
+                 k: np.ndarray):
+        """The same parameters, then full SQP to convergence from x0 (no shift); the Plan."""
+        self._set_parameters(feet, com_offset, x_ref_stages, k)
+        return self.solver.solve_to_convergence(x0)
+
+    def _set_parameters(self, feet, com_offset, x_ref_stages, k) -> None:
         s = self.solver
         s.set_parameter("feet", feet)
         s.set_parameter("com_offset", com_offset)
         s.set_parameter("x_ref", x_ref_stages)
         s.set_parameter("K", k)
-        return s.step(x0)
 
 
-def _interp(traj: np.ndarray, s: float) -> np.ndarray:
-    """Linear interpolation of the rows of traj at fractional index s (clamped)."""
-    s = min(max(s, 0.0), traj.shape[0] - 1.0)
-    i = min(int(s), traj.shape[0] - 2)
-    a = s - i
-    return (1.0 - a) * traj[i] + a * traj[i + 1]
+def start_configuration(cfg: Config) -> np.ndarray:
+    """The plant's start posture q (26,): the scene's home with the arm stretched to the handle
+    ([plant].arm_home); the door is placed at its tool point."""
+    from robot_stack.scenarios.b1_z1_load.nodes import standing_configuration
+
+    return standing_configuration(plant_overrides(cfg)["scene_overrides"]["robot"]["home"]["joint_q"])
+
+
+class DoorObject:
+    """The door as the loop and the runtime nodes see it (b1_z1_load's LoadObject interface).
+
+    MPC object state (alpha, alpha_dot) (rad, rad/s); the plan's input on it is the gripper
+    force f_ee on the handle (N, world, `dm.IDX_EE_FORCE`); alpha_ddot is estimated by a
+    ConstantAccelerationFilter on the measured alpha, alpha_dot
+    (configs/estimation/door_acceleration.toml); the error sample is
+    y = alpha_ddot_hat - f_n(x_o, f_ee) at z = (alpha, alpha_dot). The door's geometry comes
+    from the tool point at the start posture q0 (where the scene puts the handle).
+    """
+
+    FILTER_CONFIG = "door_acceleration.toml"
+
+    def __init__(self, cfg: Config, q0: np.ndarray | None = None) -> None:
+        q0 = start_configuration(cfg) if q0 is None else np.asarray(q0, float)
+        model = robot("b1_z1")
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q0)
+        self.door = dm.door_model(cfg, data.oMf[model.getFrameId("tool_point")].translation.copy())
+        self.handle_kinematics = handle_kinematics_function(self.door)
+        self.dynamics = self.door.function("dynamics")
+        self.est_cfg = Config.load(repo_configs_dir() / "estimation" / self.FILTER_CONFIG)
+
+    def acceleration_filter(self) -> ConstantAccelerationFilter:
+        return ConstantAccelerationFilter.from_config(self.est_cfg.table("filter"))
+
+    def measurement(self, input_names: list[str] | None = None) -> ErrorMeasurement:
+        """y = alpha_ddot_hat - f_n(x_o, f_ee) (row 1 of the nominal DoorHinge), z = (alpha, alpha_dot)."""
+        return door_error_measurement(self.door, self.est_cfg)
+
+    @staticmethod
+    def acceleration_of_interest(a_hat: np.ndarray) -> list[float]:
+        return [float(a_hat[0])]
+
+    @staticmethod
+    def rest_input() -> np.ndarray:
+        """f_ee (3,) N before any plan: none."""
+        return np.zeros(3)
+
+    @staticmethod
+    def applied_input(plan_u: np.ndarray | None, plan_t: float, dt: float, t: float, rest: np.ndarray) -> np.ndarray:
+        """The gripper force (N) the plan applies at t (linear between its knots), `rest` without a plan."""
+        return rest if plan_u is None else interpolate(plan_u, (t - plan_t) / dt)[dm.IDX_EE_FORCE]
+
+
+class DoorPlanner:
+    """One RTI step per MPC tick from the robot's and the door's state (b1_z1_load's
+    LoadPlanner interface): the MPC state, feet and CoM parameters, the door-angle reference
+    (`reference` points, default [reference].points) and K."""
+
+    def __init__(self, cfg: Config, error_model: ErrorModel, q0: np.ndarray, v0: np.ndarray,
+                 door_q0: np.ndarray, reference: np.ndarray | None = None, door: DoorObject | None = None) -> None:
+        self.cfg = cfg
+        self.model = robot("b1_z1")
+        self.data = self.model.createData()
+        body, _ = rigid_body(self.model, q0)
+        self.foot_ids = foot_frame_ids(self.model)
+        self.points = reference_points(cfg) if reference is None else np.asarray(reference, float)
+        self.object = door or DoorObject(cfg, q0)
+        self.mpc = DoorMpc(cfg, body, self.object.door, error_model)
+        self.dt = self.mpc.dt
+        self.n_stages = self.mpc.ocp.N + 1
+        self.horizon_t = np.arange(self.n_stages) * self.dt
+        self.set_origin(q0, v0, door_q0)
+
+    def set_origin(self, q: np.ndarray, v: np.ndarray, door_q: np.ndarray) -> None:
+        """Reference base = the base pose of q standing still (the door's reference is absolute)."""
+        x18, _, _ = mpc_state(self.model, self.data, q, v, np.zeros(3), np.zeros(3), self.foot_ids)
+        self.x_ref_base = np.concatenate([x18[0:12], [0.0, 0.0]])
+        self.x_ref_base[6:12] = 0.0
+
+    def reference(self, t: float) -> np.ndarray:
+        """x_ref (N+1, 14) over the horizon from t: standing base, door at alpha_des(t), alpha_dot_des(t)."""
+        a_des, ad_des = door_reference(self.points, t + self.horizon_t)
+        ref = np.tile(self.x_ref_base, (self.n_stages, 1))
+        ref[:, 12], ref[:, 13] = a_des, ad_des
+        return ref
+
+    def mpc_state(self, q: np.ndarray, v: np.ndarray, door_q: np.ndarray, door_v: np.ndarray):
+        """(x0 (14,), feet (12,), com_offset (3,)) from the Pinocchio state and the door's (alpha, alpha_dot)."""
+        x18, feet, com_off = mpc_state(self.model, self.data, q, v, np.zeros(3), np.zeros(3), self.foot_ids)
+        return np.concatenate([x18[0:12], [float(door_q[0]), float(door_v[0])]]), feet, com_off
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, door_q: np.ndarray, door_v: np.ndarray, k: np.ndarray):
+        """(Plan, x_ref) of one RTI step at t from the state (Pinocchio q, v; alpha, alpha_dot) with K = k."""
+        x0, feet, com_off = self.mpc_state(q, v, door_q, door_v)
+        ref = self.reference(t)
+        return self.mpc.step(x0, feet, com_off, ref, k), ref
+
+    @staticmethod
+    def start_object_state(q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The door at the start: closed, at rest (rad, rad/s)."""
+        return np.zeros(1), np.zeros(1)
+
+    def warm_up_at_start(self, q0: np.ndarray, k: np.ndarray):
+        """Re-anchor at q0 (at rest, the door closed) and solve the OCP there to convergence (no
+        shift): the Plan. Run before the first tick; the caller re-anchors at the first measured state."""
+        v0 = np.zeros(self.model.nv)
+        door_q, door_v = self.start_object_state(q0)
+        self.set_origin(q0, v0, door_q)
+        x0, feet, com_off = self.mpc_state(q0, v0, door_q, door_v)
+        return self.mpc.converge(x0, feet, com_off, self.reference(0.0), k)
+
+
+def door_whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, dt: float, t: float,
+                         error_model: ErrorModel, k: np.ndarray, door: DoorObject, arm_q: np.ndarray,
+                         arm_v: np.ndarray | None = None) -> WholeBodyPlan:
+    """The MPC plan (knots every dt s from plan_t) at t as the WBC's WholeBodyPlan: base pose /
+    velocity, finite-difference base acceleration, foot forces, the handle's planned position,
+    velocity and acceleration (alpha_ddot = f_n + e(z; K)) as the end-effector task, -f_ee on
+    the robot; the arm joints' references are the given (measured) ones."""
+    s = (t - plan_t) / dt
+    xs, us = interpolate(plan_x, s), interpolate(plan_u, s)
+    x_next = interpolate(plan_x, s + 1.0)
+    acc_base = (x_next[6:12] - xs[6:12]) / dt
+    quat_xyzw = pin.Quaternion(pin.exp3(xs[3:6])).coeffs()
+    f_ee = us[dm.IDX_EE_FORCE]
+    a_s, ad_s = float(xs[12]), float(xs[13])
+    add_s = float(door.dynamics([a_s, ad_s], f_ee, 0.0)[1]) + error_mean(error_model, [a_s, ad_s], k)
+    p_h, v_h, acc_h = (np.array(o).reshape(-1) for o in door.handle_kinematics(a_s, ad_s, add_s))
+    return WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
+                         base_vel_world=xs[6:12], base_acc_world=acc_base,
+                         arm_q=np.array(arm_q, float), arm_v=np.zeros(6) if arm_v is None else np.array(arm_v, float),
+                         contact_forces_world=us[0:12].reshape(4, 3), ee_force_on_robot_world=-f_ee,
+                         ee_pos_world=p_h, ee_vel_world=v_h, ee_acc_world=acc_h)
 
 
 def handle_kinematics_function(door: DoorHinge) -> ca.Function:
@@ -128,12 +264,6 @@ def handle_kinematics_function(door: DoorHinge) -> ca.Function:
     a, ad, add = ca.SX.sym("a"), ca.SX.sym("ad"), ca.SX.sym("add")
     return ca.Function("handle_kinematics", [a, ad, add],
                        [door.handle_position(a), door.handle_velocity(a, ad), door.handle_acceleration(a, ad, add)])
-
-
-def error_mean(model: ErrorModel, z: np.ndarray, k: np.ndarray) -> float:
-    """e(z; K) of the single-output model: phi(z) . K."""
-    phi = model.components[0].features.numpy(np.asarray(z, float).reshape(1, -1)).reshape(-1)
-    return float(phi @ np.asarray(k, float)[: phi.size])
 
 
 def door_error_measurement(door: DoorHinge, est_cfg: Config) -> ErrorMeasurement:
@@ -155,23 +285,16 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     dt = plant.dt
     out = plant.step(0.0, {})
     q, v = out["ground_truth"]["q_pin"].copy(), out["ground_truth"]["v_pin"].copy()
-    model = robot("b1_z1")
-    data = model.createData()
-    body, _ = rigid_body(model, q)
-    foot_ids = [model.getFrameId(n, pin.FrameType.BODY) if model.existFrame(n, pin.FrameType.BODY)
-                else model.getFrameId(n) for n in FOOT_NAMES]
+    door = DoorObject(cfg, q)
+    planner = DoorPlanner(cfg, error_model, q, v, np.zeros(1), reference=points, door=door)
+    planner.warm_up_at_start(q, np.asarray(k0, float))   # as the MPC node does before its first tick
+    planner.set_origin(q, v, np.zeros(1))
+    model, data = planner.model, planner.data
     tool_id = model.getFrameId("tool_point")
-    pin.framesForwardKinematics(model, data, q)
-    door = dm.door_model(cfg, data.oMf[tool_id].translation.copy())
-    handle_kin = handle_kinematics_function(door)
-    door_f = door.function("dynamics")
     wbc = WholeBodyController.from_config_file(overrides=list(cfg.table("wbc").get("overrides", type=list)))
-    mpc = DoorMpc(cfg, body, door, error_model)
-    n_stages = mpc.ocp.N + 1
 
-    est_cfg = Config.load(repo_configs_dir() / "estimation" / "door_acceleration.toml")
-    acc_filter = ConstantAccelerationFilter.from_config(est_cfg.table("filter"))
-    meas = door_error_measurement(door, est_cfg)
+    acc_filter = door.acceleration_filter()
+    meas = door.measurement()
     a_cfg = cfg.table("adaptation")
     adapter = KalmanAdapter(error_model, sigma_q=a_cfg.positive("sigma_q"), sigma_r=a_cfg.positive("sigma_r"))
     k = np.asarray(k0, float).copy()
@@ -179,11 +302,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     if cl.string("state_source", choices=["ground_truth", "estimator"]) == "estimator":
         estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
 
-    x18, feet, com_off = mpc_state(model, data, q, v, np.zeros(3), np.zeros(3), foot_ids)
-    x_ref_base = np.concatenate([x18[0:12], [0.0, 0.0]])
-    x_ref_base[6:12] = 0.0
     base_z0 = q[2]
-    horizon_t = np.arange(n_stages) * mpc.dt
     settle_s = cl.number("settle_s", min=0.0)
     fall_tol = cl.positive("fall_height_tolerance_m")
 
@@ -202,7 +321,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             out = plant.step(t, {})
         sens, gt = out["sensors"], out["ground_truth"]
         alpha, alpha_dot = float(sens["object_q"][0]), float(sens["object_v"][0])
-        a_hat = float(acc_filter.update(t, sens["object_q"], sens["object_v"]).acceleration[0])
+        a_hat = door.acceleration_of_interest(acc_filter.update(t, sens["object_q"], sens["object_v"]).acceleration)
         if estimator is not None:
             est = estimator.step(t, sens)
             q, v = est["q"], est["v"]
@@ -210,27 +329,22 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             q, v = gt["q_pin"], gt["v_pin"]
         if t + 1e-9 >= next_mpc:
             next_mpc += mpc_period
-            x18, feet, com_off = mpc_state(model, data, q, v, np.zeros(3), np.zeros(3), foot_ids)
-            x0 = np.concatenate([x18[0:12], [alpha, alpha_dot]])
-            f_now = _interp(plan.u, (t - plan_t) / mpc.dt)[dm.IDX_EE_FORCE] if plan is not None else np.zeros(3)
-            sample = meas.measure(t, [a_hat], x0[dm.IDX_DOOR], f_now)
+            f_now = door.applied_input(None if plan is None else plan.u, plan_t, planner.dt, t, door.rest_input())
+            sample = meas.measure(t, a_hat, np.array([alpha, alpha_dot]), f_now)
             if adapt and t >= settle_s:
                 adapter.update(sample.z, sample.y)
                 k = adapter.stacked_mean()
-            a_des, ad_des = door_reference(points, t + horizon_t)
-            ref = np.tile(x_ref_base, (n_stages, 1))
-            ref[:, 12], ref[:, 13] = a_des, ad_des
-            plan = mpc.step(x0, feet, com_off, ref, k)
+            plan, ref = planner.step(t, q, v, sens["object_q"], sens["object_v"], k)
             plan_t = t
             statuses.append(plan.status)
             pin.framesForwardKinematics(model, data, gt["q_pin"])
-            p_h_true = np.array(handle_kin(float(gt["object_q"][0]), 0.0, 0.0)[0]).reshape(-1)
+            p_h_true = np.array(door.handle_kinematics(float(gt["object_q"][0]), 0.0, 0.0)[0]).reshape(-1)
             log["t"].append(t)
             log["a"].append(alpha)
             log["ad"].append(alpha_dot)
             log["at"].append(float(gt["object_q"][0]))
-            log["ades"].append(float(a_des[0]))
-            log["addes"].append(float(ad_des[0]))
+            log["ades"].append(float(ref[0, 12]))
+            log["addes"].append(float(ref[0, 13]))
             log["f"].append(f_now.copy())
             log["zb"].append(float(gt["q_pin"][2]))
             log["k"].append(k.copy())
@@ -246,22 +360,10 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                 break
         if t + 1e-9 >= next_wbc:
             next_wbc += wbc_period
-            s = (t - plan_t) / mpc.dt
-            xs, us = _interp(plan.x, s), _interp(plan.u, s)
-            x_next = _interp(plan.x, s + 1.0)
-            acc_base = (x_next[6:12] - xs[6:12]) / mpc.dt
-            quat_xyzw = pin.Quaternion(pin.exp3(xs[3:6])).coeffs()
-            f_ee = us[dm.IDX_EE_FORCE]
-            a_s, ad_s = float(xs[12]), float(xs[13])
-            add_s = float(door_f([a_s, ad_s], f_ee, 0.0)[1]) + error_mean(error_model, [a_s, ad_s], k)
-            p_h, v_h, acc_h = (np.array(o).reshape(-1) for o in handle_kin(a_s, ad_s, add_s))
             q_w = gt["q_pin"] if estimator is None else q
             v_w = gt["v_pin"] if estimator is None else v
-            wplan = WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
-                                  base_vel_world=xs[6:12], base_acc_world=acc_base,
-                                  arm_q=q_w[ARM_Q].copy(), arm_v=v_w[ARM_V].copy(),
-                                  contact_forces_world=us[0:12].reshape(4, 3), ee_force_on_robot_world=-f_ee,
-                                  ee_pos_world=p_h, ee_vel_world=v_h, ee_acc_world=acc_h)
+            wplan = door_whole_body_plan(plan.x, plan.u, plan_t, planner.dt, t, error_model, k, door,
+                                         q_w[ARM_Q].copy(), v_w[ARM_V].copy())
             tau = wbc.step(t, q_w, v_w, wplan)
             out = plant.step(t, {"tau": tau})
         if step % 1000 == 0 and step > 0:

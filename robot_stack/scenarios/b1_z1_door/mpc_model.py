@@ -112,17 +112,27 @@ def build_ocp(cfg: Config, body: RigidBody, door: DoorHinge, error_model: ErrorM
     ocp.set_stage_cost(ca.vertcat(x - x_ref, u_res), ca.vertcat(q, r))
     ocp.set_terminal_cost(x - x_ref, q_N)
     mu, l1, l2 = b_cfg.positive("mu"), b_cfg.number("soft_l1", min=0.0), b_cfg.number("soft_l2", min=0.0)
-    cone = []
+    # shared_slacks: one slack per foot's pyramid, one for the feet's normal-force floors, one
+    # for the reach box (its largest violation) instead of one per row: 7 slack variables per
+    # stage instead of 24 (the QP's stage size 36 instead of 53)
+    shared = b_cfg.get("shared_slacks", True, type=bool)
+    cones = []
     for i in range(4):
         fx, fy, fz = u[3 * i], u[3 * i + 1], u[3 * i + 2]
-        cone += [mu * fz - fx, mu * fz + fx, mu * fz - fy, mu * fz + fy]
-    ocp.add_constraint(ca.vertcat(*cone), 0.0, np.inf, soft=True, l1=l1, l2=l2, name="friction_pyramids")
+        cones.append([mu * fz - fx, mu * fz + fx, mu * fz - fy, mu * fz + fy])
+    if shared:
+        for i, cone in enumerate(cones):
+            ocp.add_constraint(ca.vertcat(*cone), 0.0, np.inf, soft=True, l1=l1, l2=l2,
+                               name=f"friction_pyramid_{FEET[i]}", shared_slack=True)
+    else:
+        ocp.add_constraint(ca.vertcat(*sum(cones, [])), 0.0, np.inf, soft=True, l1=l1, l2=l2, name="friction_pyramids")
     ocp.bound_inputs([f"f{f}_z" for f in FEET], [b_cfg.positive("fz_min_n")] * 4, [np.inf] * 4,
-                     soft=True, l1=l1, l2=l2)
+                     soft=True, l1=l1, l2=l2, shared_slack=shared)
     f_max = b_cfg.positive("ee_force_max_n")
     ocp.bound_inputs(["fee_x", "fee_y", "fee_z"], [-f_max] * 3, [f_max] * 3)
     ocp.add_constraint(door.handle_position(x[12]) - x[0:3], b_cfg.vector("reach_min_m", length=3),
-                       b_cfg.vector("reach_max_m", length=3), soft=True, l1=l1, l2=l2, name="arm_reach")
+                       b_cfg.vector("reach_max_m", length=3), soft=True, l1=l1, l2=l2, name="arm_reach",
+                       shared_slack=shared)
     ocp.bound_states(["alpha"], [b_cfg.number("alpha_min_rad")], [b_cfg.number("alpha_max_rad")],
                      soft=True, l1=l1, l2=l2)
     ocp.set_horizon(o_cfg)

@@ -117,12 +117,18 @@ class LoadMpc:
         s.set_parameter("K", k)
 
 
-def _interp(traj: np.ndarray, s: float) -> np.ndarray:
+def interpolate(traj: np.ndarray, s: float) -> np.ndarray:
     """Linear interpolation of rows of traj at fractional index s (clamped)."""
     s = min(max(s, 0.0), traj.shape[0] - 1.0)
     i = min(int(s), traj.shape[0] - 2)
     a = s - i
     return (1.0 - a) * traj[i] + a * traj[i + 1]
+
+
+def foot_frame_ids(model: pin.Model) -> list[int]:
+    """The Pinocchio frame ids of the four feet (FOOT_NAMES order; the body frame where one exists)."""
+    return [model.getFrameId(n, pin.FrameType.BODY) if model.existFrame(n, pin.FrameType.BODY)
+            else model.getFrameId(n) for n in FOOT_NAMES]
 
 
 def mpc_state(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, load_pos: np.ndarray,
@@ -178,7 +184,7 @@ class LoadObject:
     @staticmethod
     def applied_input(plan_u: np.ndarray | None, plan_t: float, dt: float, t: float, rest: np.ndarray) -> np.ndarray:
         """The object input (f_ee, N) the plan applies at t (linear between its knots), `rest` without a plan."""
-        return rest if plan_u is None else _interp(plan_u, (t - plan_t) / dt)[mm.IDX_EE_FORCE]
+        return rest if plan_u is None else interpolate(plan_u, (t - plan_t) / dt)[mm.IDX_EE_FORCE]
 
 
 class LoadPlanner:
@@ -193,8 +199,7 @@ class LoadPlanner:
         self.model = robot("b1_z1")
         self.data = self.model.createData()
         body, _ = rigid_body(self.model, q0)
-        self.foot_ids = [self.model.getFrameId(n, pin.FrameType.BODY) if self.model.existFrame(n, pin.FrameType.BODY)
-                         else self.model.getFrameId(n) for n in FOOT_NAMES]
+        self.foot_ids = foot_frame_ids(self.model)
         b_cfg = cfg.table("bounds")
         self.limits = (jl.limits_from_config(b_cfg, self.model, q0) if b_cfg.get("joint_limits", True, type=bool)
                        else None)
@@ -252,21 +257,23 @@ class LoadPlanner:
 
 
 def whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, dt: float, t: float,
-                    error_model: ErrorModel, k: np.ndarray, load: LoadObject, arm_q: np.ndarray) -> WholeBodyPlan:
+                    error_model: ErrorModel, k: np.ndarray, load: LoadObject, arm_q: np.ndarray,
+                    arm_v: np.ndarray | None = None) -> WholeBodyPlan:
     """The MPC plan (knots every dt s from plan_t) interpolated at t as the WBC's WholeBodyPlan:
     base pose / velocity, finite-difference base acceleration, foot forces, the load's
     position / velocity as the end effector's, its acceleration f_ee / m + g + e(z; K), and
-    -f_ee on the robot."""
+    -f_ee on the robot; the arm joints' reference arm_q (rad, at rest unless arm_v)."""
     s = (t - plan_t) / dt
-    xs, us = _interp(plan_x, s), _interp(plan_u, s)
-    x_next = _interp(plan_x, s + 1.0)
+    xs, us = interpolate(plan_x, s), interpolate(plan_u, s)
+    x_next = interpolate(plan_x, s + 1.0)
     acc_base = (x_next[6:12] - xs[6:12]) / dt
     R = pin.exp3(xs[3:6])
     quat_xyzw = pin.Quaternion(R).coeffs()
     a_load = us[mm.IDX_EE_FORCE] / load.mass + np.array([0.0, 0.0, -load.g])
-    a_load[2] += _mean(error_model, xs[[14, 17]][:error_model.input_dim], k)
+    a_load[2] += error_mean(error_model, xs[[14, 17]][:error_model.input_dim], k)
     return WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
                          base_vel_world=xs[6:12], base_acc_world=acc_base, arm_q=arm_q,
+                         **({} if arm_v is None else {"arm_v": np.asarray(arm_v, float)}),
                          contact_forces_world=us[0:12].reshape(4, 3),
                          ee_force_on_robot_world=-us[mm.IDX_EE_FORCE],
                          ee_pos_world=xs[12:15], ee_vel_world=xs[15:18], ee_acc_world=a_load)
@@ -352,7 +359,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
             log["k"].append(k.copy())
             log["y"].append(float(sample.y[0]))
             log["z"].append(sample.z.copy())
-            log["e"].append(_mean(error_model, sample.z, k))
+            log["e"].append(error_mean(error_model, sample.z, k))
             log["ms"].append(plan.total_ms)
             log["bz"].append(float(plan.x[1, 2]))
             if planner.torque_parameters is not None:
@@ -379,7 +386,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
                       tau_max=None if planner.limits is None else planner.limits.tau_max.copy())
 
 
-def _mean(model: ErrorModel, z: np.ndarray, k: np.ndarray) -> float:
+def error_mean(model: ErrorModel, z: np.ndarray, k: np.ndarray) -> float:
     """e(z; K) of the (single-output) model with coefficients k: phi(z) . K."""
     phi = model.components[0].features.numpy(np.asarray(z, float).reshape(1, -1)).reshape(-1)
     return float(phi @ np.asarray(k, float)[: phi.size])

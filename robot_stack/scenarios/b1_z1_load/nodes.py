@@ -81,12 +81,13 @@ def _no_training(names: list[str]) -> list[str]:
                        "`robot-stack run b1_z1_load --controller NAME` collects and trains)")
 
 
-def node_controller(params: Config, scenario_config=cl.scenario_config):
-    """(scenario cfg, error model, K0, adapt) from a node's params (never trains)."""
+def node_controller(params: Config, scenario_config=cl.scenario_config, model_of=controller_model):
+    """(scenario cfg, error model, K0, adapt) from a node's params (never trains); `model_of`
+    is the scenario's controller_model."""
     cfg = scenario_config(params.get("overrides", [], type=list))
     task = params.string("task", cfg.string("default_task"))
-    model, k0, adapt = controller_model(params.string("controller", "nominal"), cfg, task, Path.cwd(),
-                                        _no_training, lambda s: None)
+    model, k0, adapt = model_of(params.string("controller", "nominal"), cfg, task, Path.cwd(),
+                                _no_training, lambda s: None)
     return cfg, model, np.asarray(k0, float), adapt
 
 
@@ -149,9 +150,11 @@ class LoadMpcNode:
     STAMP_FROM = "estimate"
     PLANNER = cl.LoadPlanner
     SCENARIO_CONFIG = staticmethod(cl.scenario_config)
+    CONTROLLER_MODEL = staticmethod(controller_model)
 
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
-        self.cfg, self.error_model, self.k, self.adapt = node_controller(params, self.SCENARIO_CONFIG)
+        self.cfg, self.error_model, self.k, self.adapt = node_controller(params, self.SCENARIO_CONFIG,
+                                                                         self.CONTROLLER_MODEL)
         q0 = self.start_configuration(self.cfg)
         self.planner = self.PLANNER(self.cfg, self.error_model, q0, np.zeros(25), np.zeros(3))
         self.adapter = cl.make_adapter(self.cfg, self.error_model)
@@ -167,10 +170,17 @@ class LoadMpcNode:
         """The plant's start posture q (26,) (a door scenario holds the arm elsewhere)."""
         return standing_configuration()
 
+    OBJECT_SCALARS = ["load_x", "load_y", "load_z", "load_vx", "load_vy", "load_vz", "ref_x", "ref_y", "ref_z"]
+
     def _scalar_names(self) -> list[str]:
-        return (["load_x", "load_y", "load_z", "load_vx", "load_vy", "load_vz", "ref_x", "ref_y", "ref_z",
-                 "f_ee_x", "f_ee_y", "f_ee_z", "error_z", "error_y", "e_pred", "rti_ms", "qp_iterations", "plan_ok", "base_plan_z", "state_t"]
-                + [f"k_{i}" for i in range(self.k.size)])
+        return (self.OBJECT_SCALARS + ["f_ee_x", "f_ee_y", "f_ee_z", "error_y", "e_pred", "rti_ms", "qp_iterations",
+                                       "plan_ok", "base_plan_z", "state_t"]
+                + [f"error_z{i}" for i in range(self.error_model.input_dim)] + [f"k_{i}" for i in range(self.k.size)])
+
+    def object_scalars(self, s: dict[str, float], obj_q: np.ndarray, obj_v: np.ndarray, ref: np.ndarray) -> None:
+        """The object's scalars of this tick: the load's position, velocity and reference."""
+        for i, a in enumerate("xyz"):
+            s[f"load_{a}"], s[f"load_v{a}"], s[f"ref_{a}"] = obj_q[i], obj_v[i], ref[0, 12 + i]
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         msg = inputs.get("estimate")
@@ -188,11 +198,13 @@ class LoadMpcNode:
             self.k = self.adapter.stacked_mean()
         plan, ref = self.planner.step(ts, q, v, load_pos, load_vel, self.k)
         s = self._s
+        self.object_scalars(s, load_pos, load_vel, ref)
         for i, a in enumerate("xyz"):
-            s[f"load_{a}"], s[f"load_v{a}"], s[f"ref_{a}"] = load_pos[i], load_vel[i], ref[0, 12 + i]
             s[f"f_ee_{a}"] = plan.u[0, mm.IDX_EE_FORCE][i]
-        s["error_z"], s["error_y"] = float(z[0]), float(y[0])
-        s["e_pred"] = cl._mean(self.error_model, z, self.k)
+        for i in range(self.error_model.input_dim):
+            s[f"error_z{i}"] = float(z[i])
+        s["error_y"] = float(y[0])
+        s["e_pred"] = cl.error_mean(self.error_model, z, self.k)
         s["rti_ms"], s["plan_ok"], s["base_plan_z"] = plan.total_ms, float(plan.status == "ok"), plan.x[1, 2]
         s["qp_iterations"] = float(plan.qp_iterations)
         s["state_t"] = ts
@@ -212,9 +224,10 @@ class LoadWbcNode:
     OBJECT = cl.LoadObject
     WBC_PLAN = staticmethod(cl.whole_body_plan)
     SCENARIO_CONFIG = staticmethod(cl.scenario_config)
+    CONTROLLER_MODEL = staticmethod(controller_model)
 
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
-        cfg, self.error_model, _, _ = node_controller(params, self.SCENARIO_CONFIG)
+        cfg, self.error_model, _, _ = node_controller(params, self.SCENARIO_CONFIG, self.CONTROLLER_MODEL)
         self.wbc = cl.make_wbc(cfg)
         self.arm_q0 = self.wbc.hold_plan(0.0, self.start_configuration(cfg)).arm_q.copy()
         self.obj = self.OBJECT(cfg)
@@ -226,12 +239,17 @@ class LoadWbcNode:
         if est is None:
             return {}
         plan = inputs.get("plan")
+        q, v = np.asarray(est["q"]), np.asarray(est["v"])
         wplan = None
         if plan is not None:
             wplan = self.WBC_PLAN(np.asarray(plan["x"]), np.asarray(plan["u"]), float(plan["t0"][0]),
                                   float(plan["dt"][0]), t, self.error_model, np.asarray(plan["k"]), self.obj,
-                                  self.arm_q0)
-        return {"tau": {"tau": self.wbc.step(t, np.asarray(est["q"]), np.asarray(est["v"]), wplan)}}
+                                  *self.arm_reference(q, v))
+        return {"tau": {"tau": self.wbc.step(t, q, v, wplan)}}
+
+    def arm_reference(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(arm_q, arm_v) of the WBC plan: the load is carried in the start posture's arm."""
+        return self.arm_q0, None
 
     def scalars(self) -> dict[str, float]:
         st = self.wbc.status

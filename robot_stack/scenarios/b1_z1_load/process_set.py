@@ -65,28 +65,35 @@ def result_from_recording(data) -> LoopResult:
     return LoopResult(
         t=t, load_pos=vec("load_"), load_vel=vec("load_v"), load_ref=vec("ref_"), f_ee=vec("f_ee_"),
         base_height=base_z, base_height0=float(base_z[0]),
-        k=np.stack([col[f"k_{i}"] for i in range(n_k)], axis=1), y=col["error_y"], z=col["error_z"][:, None],
+        k=np.stack([col[f"k_{i}"] for i in range(n_k)], axis=1), y=col["error_y"],
+        z=np.stack([col[k] for k in sorted(c for c in col if c.startswith("error_z"))], axis=1),
         e_pred=col["e_pred"], rti_ms=col["rti_ms"],
         statuses=["ok" if s > 0.5 else "failed" for s in col["plan_ok"]],
         wbc_fallbacks=int(np.nanmax(fallbacks)) if fallbacks.size else 0,
         true_disturbance=np.interp(t, t_plant, dist), base_plan_height=col["base_plan_z"])
 
 
-def run_process_set(cfg: Config, options, task: str, duration_s: float, say) -> tuple[dict, LoopResult]:
-    """Run the node set in options.mode ("realtime" | "lockstep"); (summary fields, LoopResult)."""
+def run_process_set(cfg: Config, options, task: str, duration_s: float, say, launch_path: Path = LAUNCH_PATH,
+                    to_result=None, plant_gets_overrides: bool = False) -> tuple[dict, object]:
+    """Run the node set of `launch_path` in options.mode ("realtime" | "lockstep"); (summary
+    fields, the loop's result from the recording by `to_result`, default `result_from_recording`).
+    `plant_gets_overrides`: the scenario --set overrides go to the plant node too (its params
+    read the scenario config)."""
     from robot_stack.runtime.inspect_recording import format_report, inspect_recording, read_recording
     from robot_stack.runtime.launch_config import load_launch_config
     from robot_stack.runtime.launcher import launch
 
-    spec = load_launch_config(LAUNCH_PATH, launch_overrides(cfg, options.controller, task, options.seed,
-                                                            list(options.overrides)))
-    record = options.record or str(Path(tempfile.mkdtemp(prefix="b1_z1_load_rt_")) / "run.rrd")
-    say(f"b1_z1_load: {options.mode} process set {LAUNCH_PATH.name}, {duration_s:.1f} s, recording {record}")
+    sets = launch_overrides(cfg, options.controller, task, options.seed, list(options.overrides))
+    if plant_gets_overrides and options.overrides:
+        sets.append("nodes.plant.params.overrides=[" + ", ".join(json.dumps(o) for o in options.overrides) + "]")
+    spec = load_launch_config(launch_path, sets)
+    record = options.record or str(Path(tempfile.mkdtemp(prefix=f"{spec.name}_rt_")) / "run.rrd")
+    say(f"{spec.name}: {options.mode} process set {launch_path.name}, {duration_s:.1f} s, recording {record}")
     result = launch(spec, options.mode, duration_s, record, announce=say)
     report = inspect_recording(record)
     say(format_report(report))
     data = read_recording(record)
-    loop = result_from_recording(data)
+    loop = (to_result or result_from_recording)(data)
     nodes = {n["name"]: n for n in report["nodes"]}
     solve = data.scalars.get("/nodes/wbc/scalars/solve_ms", {}).get("value", np.zeros(0))
     fields = {
