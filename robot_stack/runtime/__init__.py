@@ -28,5 +28,5 @@ Recording (`recording`): the launcher is the only writer, so all processes land 
 reads it back with `rerun.chunk.RrdReader` and judges it against the budgets stored in it.
 
 CLI: `robot-stack launch`, `robot-stack inspect`, `robot-stack bench latency`;
-`demo.run_demo()` for `robot-stack demo`.
+`demo.run_demo()` for `robot-stack demo --process-set cartpole`.
 """
