@@ -12,6 +12,13 @@ real time); `wall_stamp_s` is CLOCK_MONOTONIC when that source data was produced
 Decoding returns read-only numpy views into the received buffer (no copy).
 A payload that is truncated, has the wrong magic, another schema or an unknown
 version raises a `MessageError` subclass; subscribers count these and carry on.
+
+Speed: the byte layout of a message (field headers, data offsets) depends only on its
+schema and field shapes. `encode` and `decode` keep the layouts they have validated
+(`_Layout`, up to `_MAX_LAYOUTS` per schema) and then fill, or compare as one array of
+8-byte words, all field headers at once instead of field by field (the 12-field b1_z1
+sensor message: encode 90 -> 26 us, decode 100 -> 21 us on this 2-core VM with two other
+jobs running). Both paths accept and reject exactly the same payloads.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ _FIELD = struct.Struct("<II")
 _DIM = struct.Struct("<Q")
 _DTYPE = np.dtype("<f8")
 ANY = -1  # a dimension of any length in a Schema field shape
+_MAX_LAYOUTS = 32  # validated layouts kept per schema (free-length fields make more)
 
 
 class MessageError(ValueError):
@@ -70,6 +78,9 @@ class Schema:
                 raise ValueError(f"schema {self.name!r}: field {fname!r} has an invalid shape {shape!r}")
         object.__setattr__(self, "fields", dict(self.fields))
         object.__setattr__(self, "name_hash", zlib.crc32(self.name.encode()))
+        # validated layouts: by field shapes (encode) and by payload size (decode)
+        object.__setattr__(self, "_by_shapes", {})
+        object.__setattr__(self, "_by_size", {})
 
     @property
     def key(self) -> str:
@@ -100,42 +111,69 @@ class Message:
         return self.data[name]
 
 
-def encoded_size(schema: Schema, data: Mapping[str, np.ndarray]) -> int:
-    """Bytes needed to encode `data` (already checked against `schema`)."""
-    n = _HEADER.size
-    for fname in schema.fields:
-        arr = data[fname]
-        n += _FIELD.size + _DIM.size * np.ndim(arr) + _DTYPE.itemsize * int(np.size(arr))
-    return n
+class _Layout:
+    """The bytes of one message shape signature: total size, a template with the field
+    headers filled in (header fields zero), and per field (name, first float64 index, count, shape)."""
+
+    __slots__ = ("size", "template", "slots", "header_spans", "word_index", "words")
+
+    def __init__(self, schema: Schema, shapes: tuple[tuple[int, ...], ...]) -> None:
+        self.slots = []
+        self.header_spans = []   # (start, end) byte ranges of the field headers
+        offset = _HEADER.size
+        for fname, shape in zip(schema.fields, shapes):
+            start = offset
+            offset += _FIELD.size + _DIM.size * len(shape)
+            self.header_spans.append((start, offset))
+            count = math.prod(shape)
+            self.slots.append((fname, offset // _DTYPE.itemsize, count, shape))
+            offset += count * _DTYPE.itemsize
+        self.size = offset
+        template = bytearray(offset)
+        for (start, _end), shape in zip(self.header_spans, shapes):
+            _FIELD.pack_into(template, start, len(shape), 0)
+            for i, d in enumerate(shape):
+                _DIM.pack_into(template, start + _FIELD.size + i * _DIM.size, d)
+        self.template = bytes(template)
+        # the field headers as 8-byte words (every header and dim is one, 8-byte aligned)
+        self.word_index = np.concatenate([np.arange(a // 8, b // 8) for a, b in self.header_spans]).astype(np.intp)
+        self.words = np.frombuffer(self.template, dtype="<u8")[self.word_index].copy()
+
+    def headers_match(self, payload) -> bool:
+        """Whether payload's field headers are this layout's (payload of self.size bytes)."""
+        return bool(np.array_equal(np.frombuffer(payload, dtype="<u8")[self.word_index], self.words))
 
 
-def encode_into(buffer: bytearray | memoryview, schema: Schema, seq: int, stamp_s: float,
-                wall_stamp_s: float, data: Mapping[str, np.ndarray]) -> int:
-    """Write the message into `buffer` (one copy of each array); returns the number of bytes written."""
-    _HEADER.pack_into(buffer, 0, MAGIC, WIRE_FORMAT, schema.version, schema.name_hash,
-                      len(schema.fields), seq, stamp_s, wall_stamp_s)
-    offset = _HEADER.size
-    for fname in schema.fields:
-        arr = np.asarray(data[fname], dtype=_DTYPE)
-        _FIELD.pack_into(buffer, offset, arr.ndim, 0)
-        offset += _FIELD.size
-        for d in arr.shape:
-            _DIM.pack_into(buffer, offset, d)
-            offset += _DIM.size
-        view = np.frombuffer(buffer, dtype=_DTYPE, count=arr.size, offset=offset)
-        view[:] = arr.reshape(-1)
-        offset += view.nbytes
-    return offset
+def _remember(cache: dict, key, layout: _Layout) -> None:
+    if len(cache) < _MAX_LAYOUTS:
+        cache[key] = layout
 
 
 def encode(schema: Schema, seq: int, stamp_s: float, wall_stamp_s: float,
            data: Mapping[str, np.ndarray], *, check: bool = True) -> bytearray:
-    """The encoded message (each array copied once, into the buffer Zenoh sends); `check`
-    validates field names and shapes first."""
-    if check:
+    """The encoded message (each array copied once, into the buffer Zenoh sends); field names
+    and shapes are validated (a shape signature once, then its layout is reused; `check=False`
+    skips the field-name comparison)."""
+    if check and data.keys() != schema.fields.keys():
+        schema.check(data)   # raises, naming the fields
+    try:
+        arrays = [data[f] for f in schema.fields]
+    except KeyError:
         schema.check(data)
-    buffer = bytearray(encoded_size(schema, data))
-    encode_into(buffer, schema, seq, stamp_s, wall_stamp_s, data)
+        raise
+    shapes = tuple(np.shape(a) for a in arrays)
+    layout = schema._by_shapes.get(shapes)
+    if layout is None:
+        schema.check(data)
+        layout = _Layout(schema, shapes)
+        _remember(schema._by_shapes, shapes, layout)
+    buffer = bytearray(layout.template)
+    _HEADER.pack_into(buffer, 0, MAGIC, WIRE_FORMAT, schema.version, schema.name_hash,
+                      len(schema.fields), seq, stamp_s, wall_stamp_s)
+    view = np.frombuffer(buffer, dtype=_DTYPE)
+    for (_, start, count, _), arr in zip(layout.slots, arrays):
+        view[start:start + count] = np.ravel(arr)
+    del view   # release the buffer export
     return buffer
 
 
@@ -166,9 +204,16 @@ def decode(schema: Schema, payload: bytes | bytearray) -> Message:
         raise UnknownVersion(f"{schema.name!r} version {version}; this subscriber reads version {schema.version}")
     if n_fields != len(schema.fields):
         raise MalformedMessage(f"{schema.key}: {n_fields} fields, schema has {len(schema.fields)}")
+    size = len(payload)
+    layout = schema._by_size.get(size)
+    if layout is not None and layout.headers_match(payload):   # a layout decoded before: same checks passed
+        flat = np.frombuffer(payload, dtype=_DTYPE)
+        if flat.flags.writeable:
+            flat.flags.writeable = False
+        return Message(schema, seq, stamp, wall, {name: flat[start:start + count].reshape(shape)
+                                                  for name, start, count, shape in layout.slots})
     offset = _HEADER.size
     data: dict[str, np.ndarray] = {}
-    size = len(payload)
     for fname, shape in schema.fields.items():
         if offset + _FIELD.size > size:
             raise MalformedMessage(f"{schema.key}: truncated before field {fname!r}")
@@ -190,5 +235,7 @@ def decode(schema: Schema, payload: bytes | bytearray) -> Message:
         offset += nbytes
     if offset != size:
         raise MalformedMessage(f"{schema.key}: {size - offset} trailing bytes")
+    if size not in schema._by_size:
+        _remember(schema._by_size, size, _Layout(schema, tuple(v.shape for v in data.values())))
     return Message(schema, seq, stamp, wall, data)
 

@@ -84,3 +84,32 @@ def test_encode_checks_fields_and_shapes():
         encode(PLAN, 0, 0.0, 0.0, {k: v for k, v in data.items() if k != "t0"})
     with pytest.raises(ValueError, match="version"):
         Schema("x", 0, {"a": (1,)})
+
+
+def test_cached_layouts_decode_and_reject_exactly_as_the_first_time():
+    """encode / decode reuse validated layouts; payloads of a cached size with other field
+    headers (same size, other shapes; corrupted dims) are still decoded or rejected by the checks."""
+    two = Schema("test/two", 1, {"a": (ANY,), "b": (ANY,)})
+    p23 = encode(two, 1, 0.0, 0.0, {"a": np.arange(2.0), "b": np.arange(3.0)})
+    p32 = encode(two, 2, 0.0, 0.0, {"a": np.arange(3.0), "b": np.arange(2.0)})
+    assert len(p23) == len(p32)
+    for _ in range(2):   # the second round goes through the cached layouts
+        m23, m32 = decode(two, p23), decode(two, p32)
+        assert m23["a"].shape == (2,) and m23["b"].tolist() == [0.0, 1.0, 2.0]
+        assert m32["a"].shape == (3,) and m32["b"].tolist() == [0.0, 1.0]
+    bad = bytearray(p23)
+    bad[48:56] = np.uint64(5).tobytes()   # field a claims 5 elements: b would run past the end
+    with pytest.raises(MalformedMessage):
+        decode(two, bytes(bad))
+    data = _data(np.random.default_rng(5))
+    payload = encode(PLAN, 7, 0.5, 1.0, data)
+    first, again = decode(PLAN, payload), decode(PLAN, payload)
+    for k in data:
+        assert first[k].tobytes() == again[k].tobytes() and first[k].shape == again[k].shape
+        assert not again[k].flags.writeable
+    # more shape signatures than the caches keep: all still round-trip
+    for n in range(40):
+        assert decode(PLAN, encode(PLAN, n, 0.0, 0.0, _data(np.random.default_rng(n), n)))["x_ref"].shape == (n, 4)
+    # a bad shape is rejected also once a valid signature of the same schema is cached
+    with pytest.raises(ValueError, match="'K'"):
+        encode(PLAN, 0, 0.0, 0.0, {**data, "K": np.zeros((2, 4))})
