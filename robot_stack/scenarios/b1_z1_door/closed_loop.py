@@ -1,4 +1,8 @@
-"""The lockstep closed loop of the door: plant 1 kHz, MPC (RTI) 70 Hz, whole-body QP 400 Hz.
+"""The door's pieces and its lockstep closed loop: plant 1 kHz, MPC (RTI) 70 Hz, whole-body QP 400 Hz.
+
+`DoorObject`, `DoorPlanner`, `door_whole_body_plan` and `start_configuration` are what the
+runtime nodes (nodes.py) and `run_loop` share; `run_loop` drives them with b1_z1_load's
+`drive_loop` (the same loop as the load's).
 
 Per physics tick (1 ms): the plant advances; the door's constant-acceleration filter takes
 the measured alpha and alpha_dot (`configs/estimation/door_acceleration.toml`). On an MPC
@@ -28,7 +32,8 @@ from robot_stack.models import robot
 from robot_stack.models.object_models import DoorHinge
 from robot_stack.mpc import RTISolver, SolverOptions
 from robot_stack.scenarios.b1_z1_door import mpc_model as dm
-from robot_stack.scenarios.b1_z1_load.closed_loop import error_mean, foot_frame_ids, interpolate, mpc_state, rigid_body
+from robot_stack.scenarios.b1_z1_load.closed_loop import (drive_loop, error_mean, foot_frame_ids, interpolate,
+                                                        mpc_state, rigid_body)
 from robot_stack.wbc import WholeBodyController, WholeBodyPlan
 
 ARM_Q = slice(19, 25)    # joint1..6 in the Pinocchio q (free-flyer 7 + 12 leg joints)
@@ -276,13 +281,10 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
              duration_s: float, seed: int = 0, progress=None, reference: np.ndarray | None = None) -> LoopResult:
     """One closed-loop run of `task` (reference: [time, angle] points, default [reference].points)."""
     from sim_bridge.plant import Plant  # heavy (MuJoCo)
-    from robot_stack.estimation import FloatingBaseEstimator
 
     say = progress or (lambda s: None)
-    cl = cfg.table("closed_loop")
     points = reference_points(cfg) if reference is None else np.asarray(reference, float)
     plant = Plant(task, seed=seed, **plant_overrides(cfg))
-    dt = plant.dt
     out = plant.step(0.0, {})
     q, v = out["ground_truth"]["q_pin"].copy(), out["ground_truth"]["v_pin"].copy()
     door = DoorObject(cfg, q)
@@ -292,83 +294,40 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     model, data = planner.model, planner.data
     tool_id = model.getFrameId("tool_point")
     wbc = WholeBodyController.from_config_file(overrides=list(cfg.table("wbc").get("overrides", type=list)))
-
-    acc_filter = door.acceleration_filter()
-    meas = door.measurement()
-    a_cfg = cfg.table("adaptation")
-    adapter = KalmanAdapter(error_model, sigma_q=a_cfg.positive("sigma_q"), sigma_r=a_cfg.positive("sigma_r"))
-    k = np.asarray(k0, float).copy()
-    estimator = None
-    if cl.string("state_source", choices=["ground_truth", "estimator"]) == "estimator":
-        estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
-
     base_z0 = q[2]
-    settle_s = cl.number("settle_s", min=0.0)
-    fall_tol = cl.positive("fall_height_tolerance_m")
-
-    mpc_period, wbc_period = 1.0 / cl.positive("mpc_rate_hz"), 1.0 / cl.positive("wbc_rate_hz")
-    n_steps = int(round(duration_s / dt))
-    next_mpc, next_wbc = 0.0, 0.0
-    plan, plan_t = None, 0.0
     keys = ("t", "a", "ad", "at", "ades", "addes", "f", "zb", "k", "y", "z", "e", "ms", "g", "d")
     log: dict[str, list] = {k_: [] for k_ in keys}
-    statuses: list[str] = []
-    fell = False
     wall0 = time.perf_counter()
-    for step in range(n_steps + 1):
-        t = step * dt
-        if step > 0:
-            out = plant.step(t, {})
-        sens, gt = out["sensors"], out["ground_truth"]
-        alpha, alpha_dot = float(sens["object_q"][0]), float(sens["object_v"][0])
-        a_hat = door.acceleration_of_interest(acc_filter.update(t, sens["object_q"], sens["object_v"]).acceleration)
-        if estimator is not None:
-            est = estimator.step(t, sens)
-            q, v = est["q"], est["v"]
-        else:
-            q, v = gt["q_pin"], gt["v_pin"]
-        if t + 1e-9 >= next_mpc:
-            next_mpc += mpc_period
-            f_now = door.applied_input(None if plan is None else plan.u, plan_t, planner.dt, t, door.rest_input())
-            sample = meas.measure(t, a_hat, np.array([alpha, alpha_dot]), f_now)
-            if adapt and t >= settle_s:
-                adapter.update(sample.z, sample.y)
-                k = adapter.stacked_mean()
-            plan, ref = planner.step(t, q, v, sens["object_q"], sens["object_v"], k)
-            plan_t = t
-            statuses.append(plan.status)
-            pin.framesForwardKinematics(model, data, gt["q_pin"])
-            p_h_true = np.array(door.handle_kinematics(float(gt["object_q"][0]), 0.0, 0.0)[0]).reshape(-1)
-            log["t"].append(t)
-            log["a"].append(alpha)
-            log["ad"].append(alpha_dot)
-            log["at"].append(float(gt["object_q"][0]))
-            log["ades"].append(float(ref[0, 12]))
-            log["addes"].append(float(ref[0, 13]))
-            log["f"].append(f_now.copy())
-            log["zb"].append(float(gt["q_pin"][2]))
-            log["k"].append(k.copy())
-            log["y"].append(float(sample.y[0]))
-            log["z"].append(sample.z.copy())
-            log["e"].append(error_mean(error_model, sample.z, k))
-            log["ms"].append(plan.total_ms)
-            log["g"].append(float(np.linalg.norm(data.oMf[tool_id].translation - p_h_true)))
-            log["d"].append(float(gt["disturbance"][0]) if gt["disturbance"].size else 0.0)
-            if abs(gt["q_pin"][2] - base_z0) > 4 * fall_tol:
-                say(f"t={t:.2f}s: the robot fell (base height {gt['q_pin'][2]:.3f} m); stopping")
-                fell = True
-                break
-        if t + 1e-9 >= next_wbc:
-            next_wbc += wbc_period
-            q_w = gt["q_pin"] if estimator is None else q
-            v_w = gt["v_pin"] if estimator is None else v
-            wplan = door_whole_body_plan(plan.x, plan.u, plan_t, planner.dt, t, error_model, k, door,
-                                         q_w[ARM_Q].copy(), v_w[ARM_V].copy())
-            tau = wbc.step(t, q_w, v_w, wplan)
-            out = plant.step(t, {"tau": tau})
-        if step % 1000 == 0 and step > 0:
-            say(f"t={t:.1f}s alpha={alpha:.3f} ref={log['ades'][-1]:.3f} base z={gt['q_pin'][2]:.3f} "
-                f"K={np.round(k, 2).tolist()} wall={time.perf_counter() - wall0:.1f}s")
+
+    def on_mpc_tick(t, sens, gt, plan, ref, sample, k, f_now):
+        pin.framesForwardKinematics(model, data, gt["q_pin"])
+        p_h_true = np.array(door.handle_kinematics(float(gt["object_q"][0]), 0.0, 0.0)[0]).reshape(-1)
+        log["t"].append(t)
+        log["a"].append(float(sens["object_q"][0]))
+        log["ad"].append(float(sens["object_v"][0]))
+        log["at"].append(float(gt["object_q"][0]))
+        log["ades"].append(float(ref[0, 12]))
+        log["addes"].append(float(ref[0, 13]))
+        log["f"].append(f_now.copy())
+        log["zb"].append(float(gt["q_pin"][2]))
+        log["k"].append(k.copy())
+        log["y"].append(float(sample.y[0]))
+        log["z"].append(sample.z.copy())
+        log["e"].append(error_mean(error_model, sample.z, k))
+        log["ms"].append(plan.total_ms)
+        log["g"].append(float(np.linalg.norm(data.oMf[tool_id].translation - p_h_true)))
+        log["d"].append(float(gt["disturbance"][0]) if gt["disturbance"].size else 0.0)
+
+    def progress_line(t, sens, gt, k):
+        return (f"t={t:.1f}s alpha={float(sens['object_q'][0]):.3f} ref={log['ades'][-1]:.3f} "
+                f"base z={gt['q_pin'][2]:.3f} K={np.round(k, 2).tolist()} wall={time.perf_counter() - wall0:.1f}s")
+
+    def arm_reference(q_w, v_w):
+        return q_w[ARM_Q].copy(), v_w[ARM_V].copy()
+
+    end = drive_loop(cfg, plant, out, door, planner, wbc, door_whole_body_plan, arm_reference, error_model,
+                     k0, adapt, duration_s, on_mpc_tick, progress_line, say)
+    out, statuses, fell = end.last_output, end.statuses, end.fell
     return LoopResult(t=np.array(log["t"]), alpha=np.array(log["a"]), alpha_dot=np.array(log["ad"]),
                       alpha_true=np.array(log["at"]), alpha_des=np.array(log["ades"]),
                       alpha_dot_des=np.array(log["addes"]), f_ee=np.array(log["f"]),

@@ -290,17 +290,99 @@ def make_adapter(cfg: Config, error_model: ErrorModel) -> KalmanAdapter:
     return KalmanAdapter(error_model, sigma_q=a_cfg.positive("sigma_q"), sigma_r=a_cfg.positive("sigma_r"))
 
 
+@dataclass
+class LoopEnd:
+    """How `drive_loop` ended: the MPC statuses, whether the robot fell (stopped early), the
+    WBC (its fallback counter) and the plant's last output."""
+
+    statuses: list[str]
+    fell: bool
+    wbc: WholeBodyController
+    last_output: dict
+
+
+def drive_loop(cfg: Config, plant, out0: dict, obj, planner, wbc: WholeBodyController, wbc_plan, arm_reference,
+               error_model: ErrorModel, k0: np.ndarray, adapt: bool, duration_s: float, on_mpc_tick,
+               progress_line, say) -> LoopEnd:
+    """The lockstep closed loop of an object scenario (load or door), plant period by plant
+    period, from the plant's output at t = 0 (`out0`, of its first `step(0.0, {})`).
+
+    Every period: the plant steps, the object's acceleration filter takes its measured state,
+    the robot state is the plant's truth or the FloatingBaseEstimator's (closed_loop.state_source).
+    On an MPC tick (mpc_rate_hz): the error sample y at the object input the plan applies now
+    goes to the Kalman adapter (after settle_s), then one RTI step of `planner` (the caller
+    warmed it up); `on_mpc_tick(t, sensors, truth, plan, ref, sample, k, f_now)` logs it, and a
+    base height off its start by 4 fall tolerances stops the run. On a WBC tick (wbc_rate_hz):
+    `wbc_plan(plan.x, plan.u, plan_t, dt, t, error_model, k, obj, *arm_reference(q, v))`, the
+    QP's torques to the plant. Every simulated second: say(progress_line(t, sensors, truth, k)).
+    """
+    from robot_stack.estimation import FloatingBaseEstimator
+
+    cl = cfg.table("closed_loop")
+    dt = plant.dt
+    out = out0
+    acc_filter = obj.acceleration_filter()
+    meas = obj.measurement(list(error_model.input_names))
+    adapter = make_adapter(cfg, error_model)
+    k = np.asarray(k0, float).copy()
+    estimator = None
+    if cl.string("state_source", choices=["ground_truth", "estimator"]) == "estimator":
+        estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
+    base_z0 = out["ground_truth"]["q_pin"][2]
+    settle_s = cl.number("settle_s", min=0.0)
+    fall_tol = cl.positive("fall_height_tolerance_m")
+    mpc_period, wbc_period = 1.0 / cl.positive("mpc_rate_hz"), 1.0 / cl.positive("wbc_rate_hz")
+    n_steps = int(round(duration_s / dt))
+    next_mpc, next_wbc = 0.0, 0.0
+    plan, plan_t = None, 0.0
+    statuses: list[str] = []
+    fell = False
+    for step in range(n_steps + 1):
+        t = step * dt
+        if step > 0:
+            out = plant.step(t, {})
+        sens, gt = out["sensors"], out["ground_truth"]
+        obj_q, obj_v = sens["object_q"], sens["object_v"]
+        a_hat = obj.acceleration_of_interest(acc_filter.update(t, obj_q, obj_v).acceleration)
+        if estimator is not None:
+            est = estimator.step(t, sens)
+            q, v = est["q"], est["v"]
+        else:
+            q, v = gt["q_pin"], gt["v_pin"]
+        if t + 1e-9 >= next_mpc:
+            next_mpc += mpc_period
+            f_now = obj.applied_input(None if plan is None else plan.u, plan_t, planner.dt, t, obj.rest_input())
+            sample = meas.measure(t, a_hat, np.concatenate([obj_q, obj_v]), f_now)
+            if adapt and t >= settle_s:
+                adapter.update(sample.z, sample.y)
+                k = adapter.stacked_mean()
+            plan, ref = planner.step(t, q, v, obj_q, obj_v, k)
+            plan_t = t
+            statuses.append(plan.status)
+            on_mpc_tick(t, sens, gt, plan, ref, sample, k, f_now)
+            if abs(gt["q_pin"][2] - base_z0) > 4 * fall_tol:
+                say(f"t={t:.2f}s: the robot fell (base height {gt['q_pin'][2]:.3f} m); stopping")
+                fell = True
+                break
+        if t + 1e-9 >= next_wbc:
+            next_wbc += wbc_period
+            q_w = gt["q_pin"] if estimator is None else q
+            v_w = gt["v_pin"] if estimator is None else v
+            wplan = wbc_plan(plan.x, plan.u, plan_t, planner.dt, t, error_model, k, obj, *arm_reference(q_w, v_w))
+            out = plant.step(t, {"tau": wbc.step(t, q_w, v_w, wplan)})
+        if step % 1000 == 0 and step > 0:
+            say(progress_line(t, sens, gt, k))
+    return LoopEnd(statuses, fell, wbc, out)
+
+
 def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, adapt: bool,
              duration_s: float, seed: int = 0, progress=None, task_overrides: dict | None = None) -> LoopResult:
     """One closed-loop run of `task` with the MPC's error model (K = k0, adapted if `adapt`);
     `task_overrides` are deep-merged over the task file (sim_bridge.tasks.load_task)."""
     from sim_bridge.plant import Plant  # heavy (MuJoCo)
-    from robot_stack.estimation import FloatingBaseEstimator
 
     say = progress or (lambda s: None)
-    cl = cfg.table("closed_loop")
     plant = Plant(task, seed=seed, **(task_overrides or {}))
-    dt = plant.dt
     out = plant.step(0.0, {})
     q, v = out["ground_truth"]["q_pin"].copy(), out["ground_truth"]["v_pin"].copy()
     wbc = make_wbc(cfg)
@@ -310,77 +392,37 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
     planner = LoadPlanner(cfg, error_model, q, v, load_pos0)
     planner.warm_up_at_start(q, np.asarray(k0, float))   # as the MPC node does before its first tick
     planner.set_origin(q, v, load_pos0)
-    acc_filter = load.acceleration_filter()
-    meas = load.measurement(list(error_model.input_names))
-    adapter = make_adapter(cfg, error_model)
-    k = np.asarray(k0, float).copy()
-    estimator = None
-    if cl.string("state_source", choices=["ground_truth", "estimator"]) == "estimator":
-        estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
-
-    base_z0 = q[2]
-    settle_s = cl.number("settle_s", min=0.0)
-    mpc_period, wbc_period = 1.0 / cl.positive("mpc_rate_hz"), 1.0 / cl.positive("wbc_rate_hz")
-    n_steps = int(round(duration_s / dt))
-    next_mpc, next_wbc = 0.0, 0.0
-    plan, plan_t = None, 0.0
     log: dict[str, list] = {k_: [] for k_ in ("t", "p", "v", "ref", "f", "zb", "k", "y", "z", "e", "ms", "d", "bz", "tau")}
-    statuses: list[str] = []
-    a_hat = [0.0]
     wall0 = time.perf_counter()
-    for step in range(n_steps + 1):
-        t = step * dt
-        if step > 0:
-            out = plant.step(t, {})
-        sens, gt = out["sensors"], out["ground_truth"]
-        load_pos, load_vel = sens["object_q"], sens["object_v"]
-        a_hat = load.acceleration_of_interest(acc_filter.update(t, load_pos, load_vel).acceleration)
-        if estimator is not None:
-            est = estimator.step(t, sens)
-            q, v = est["q"], est["v"]
-        else:
-            q, v = gt["q_pin"], gt["v_pin"]
-        if t + 1e-9 >= next_mpc:
-            next_mpc += mpc_period
-            f_now = load.applied_input(None if plan is None else plan.u, plan_t, planner.dt, t, load.rest_input())
-            sample = meas.measure(t, a_hat, np.concatenate([load_pos, load_vel]), f_now)
-            if adapt and t >= settle_s:
-                adapter.update(sample.z, sample.y)
-                k = adapter.stacked_mean()
-            plan, ref = planner.step(t, q, v, load_pos, load_vel, k)
-            plan_t = t
-            statuses.append(plan.status)
-            log["t"].append(t)
-            log["p"].append(load_pos.copy())
-            log["v"].append(load_vel.copy())
-            log["ref"].append(ref[0, 12:15].copy())
-            log["f"].append(plan.u[0, mm.IDX_EE_FORCE].copy())
-            log["zb"].append(float(gt["q_pin"][2]))
-            log["k"].append(k.copy())
-            log["y"].append(float(sample.y[0]))
-            log["z"].append(sample.z.copy())
-            log["e"].append(error_mean(error_model, sample.z, k))
-            log["ms"].append(plan.total_ms)
-            log["bz"].append(float(plan.x[1, 2]))
-            if planner.torque_parameters is not None:
-                log["tau"].append(jl.joint_torques_numpy(plan.u[0], planner.torque_parameters))
-            log["d"].append(float(gt["disturbance"][0]) if gt["disturbance"].size else 0.0)
-            if abs(gt["q_pin"][2] - base_z0) > 4 * cl.positive("fall_height_tolerance_m"):
-                say(f"t={t:.2f}s: the robot fell (base height {gt['q_pin'][2]:.3f} m); stopping")
-                break
-        if t + 1e-9 >= next_wbc:
-            next_wbc += wbc_period
-            wplan = whole_body_plan(plan.x, plan.u, plan_t, planner.dt, t, error_model, k, load, arm_q0)
-            tau = wbc.step(t, gt["q_pin"] if estimator is None else q, gt["v_pin"] if estimator is None else v, wplan)
-            out = plant.step(t, {"tau": tau})
-        if step % 1000 == 0 and step > 0:
-            say(f"t={t:.1f}s load z={load_pos[2]:.3f} ref={log['ref'][-1][2]:.3f} "
+
+    def on_mpc_tick(t, sens, gt, plan, ref, sample, k, f_now):
+        log["t"].append(t)
+        log["p"].append(sens["object_q"].copy())
+        log["v"].append(sens["object_v"].copy())
+        log["ref"].append(ref[0, 12:15].copy())
+        log["f"].append(plan.u[0, mm.IDX_EE_FORCE].copy())
+        log["zb"].append(float(gt["q_pin"][2]))
+        log["k"].append(k.copy())
+        log["y"].append(float(sample.y[0]))
+        log["z"].append(sample.z.copy())
+        log["e"].append(error_mean(error_model, sample.z, k))
+        log["ms"].append(plan.total_ms)
+        log["bz"].append(float(plan.x[1, 2]))
+        if planner.torque_parameters is not None:
+            log["tau"].append(jl.joint_torques_numpy(plan.u[0], planner.torque_parameters))
+        log["d"].append(float(gt["disturbance"][0]) if gt["disturbance"].size else 0.0)
+
+    def progress_line(t, sens, gt, k):
+        return (f"t={t:.1f}s load z={sens['object_q'][2]:.3f} ref={log['ref'][-1][2]:.3f} "
                 f"base z={gt['q_pin'][2]:.3f} K={np.round(k, 2).tolist()} wall={time.perf_counter() - wall0:.1f}s")
+
+    end = drive_loop(cfg, plant, out, load, planner, wbc, whole_body_plan, lambda q_, v_: (arm_q0,), error_model,
+                     k0, adapt, duration_s, on_mpc_tick, progress_line, say)
     return LoopResult(t=np.array(log["t"]), load_pos=np.array(log["p"]), load_vel=np.array(log["v"]),
                       load_ref=np.array(log["ref"]), f_ee=np.array(log["f"]), base_height=np.array(log["zb"]),
-                      base_height0=float(base_z0), k=np.array(log["k"]), y=np.array(log["y"]),
+                      base_height0=float(q[2]), k=np.array(log["k"]), y=np.array(log["y"]),
                       z=np.array(log["z"]), e_pred=np.array(log["e"]), rti_ms=np.array(log["ms"]),
-                      statuses=statuses, wbc_fallbacks=int(wbc.fallback_ticks),
+                      statuses=end.statuses, wbc_fallbacks=int(end.wbc.fallback_ticks),
                       true_disturbance=np.array(log["d"]), base_plan_height=np.array(log["bz"]),
                       tau_plan=np.array(log["tau"]) if log["tau"] else None,
                       tau_max=None if planner.limits is None else planner.limits.tau_max.copy())
