@@ -226,3 +226,41 @@ def test_configs_load_and_name_bad_keys():
     bad = Config.load(LOAD_CONFIG).with_overrides(["filter.r_position=[1e-6, 1e-6]"]).table("filter")
     with pytest.raises(ConfigError, match="filter.r_position"):
         ConstantAccelerationFilter.from_config(bad)
+
+
+@pytest.mark.parametrize("r_v", [None, [2e-4, 5e-3]])
+def test_channel_updates_equal_the_matrix_form_kalman_filter(r_v):
+    """The float-per-channel predict / correct against the textbook matrix form, step by step:
+    x <- F x, P <- F P F' + Q; K = P H' (H P H' + R)^-1, x <- x + K (z - H x),
+    P <- (I - K H) P (I - K H)' + K R K' (H the measured rows of I)."""
+    rng = np.random.default_rng(11)
+    q, r_p = [3.0, 40.0], [1e-5, 3e-4]
+    flt = ConstantAccelerationFilter(2, q, r_p, r_v, initial_velocity_var=2.0, initial_acceleration_var=5.0)
+    m = 1 if r_v is None else 2
+    H = np.eye(3)[:m]
+    t, x, P = 0.0, None, None
+    for k in range(200):
+        if k:
+            t += rng.choice([1e-3, 1e-3, 2.5e-3, rng.uniform(1e-4, 0.05)])
+        p = rng.normal(size=2)
+        v = None if r_v is None else rng.normal(size=2)
+        flt.update(t, p, v)
+        if k == 0:
+            x, P = flt.state.copy(), flt.covariance.copy()
+            t_prev = t
+            continue
+        dt = t - t_prev
+        t_prev = t
+        F = transition(dt)
+        for i in range(2):
+            xi = F @ x[i]
+            Pi = F @ P[i] @ F.T + process_noise(dt, q[i])
+            R = np.diag([r_p[i]] if r_v is None else [r_p[i], r_v[i]])
+            z = np.array([p[i]] if r_v is None else [p[i], v[i]])
+            K = Pi @ H.T @ np.linalg.inv(H @ Pi @ H.T + R)
+            x[i] = xi + K @ (z - H @ xi)
+            A = np.eye(3) - K @ H
+            P[i] = A @ Pi @ A.T + K @ R @ K.T
+        np.testing.assert_allclose(flt.state, x, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(flt.covariance, P, rtol=1e-9, atol=1e-15)
+        np.testing.assert_array_equal(flt.covariance, flt.covariance.transpose(0, 2, 1))

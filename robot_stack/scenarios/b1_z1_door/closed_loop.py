@@ -29,6 +29,7 @@ from robot_stack.estimation import ConstantAccelerationFilter, ErrorMeasurement
 from robot_stack.learning.error_model import ErrorModel
 from robot_stack.learning.kalman_adapter import KalmanAdapter
 from robot_stack.models import robot
+from robot_stack.models.numeric_function import NumericFunction
 from robot_stack.models.object_models import DoorHinge
 from robot_stack.mpc import RTISolver, SolverOptions
 from robot_stack.scenarios.b1_z1_door import mpc_model as dm
@@ -156,8 +157,11 @@ class DoorObject:
         data = model.createData()
         pin.framesForwardKinematics(model, data, q0)
         self.door = dm.door_model(cfg, data.oMf[model.getFrameId("tool_point")].translation.copy())
-        self.handle_kinematics = handle_kinematics_function(self.door)
-        self.dynamics = self.door.function("dynamics")
+        # numeric forms (numpy buffers: ~1 us a call instead of ~50 us through DMs; the WBC
+        # evaluates both at 400 Hz): (alpha, alpha_dot, alpha_ddot) -> (p, v, a) of the handle,
+        # (x_o, f_ee, e) -> x_o_dot
+        self.handle_kinematics = NumericFunction(handle_kinematics_function(self.door))
+        self.dynamics = NumericFunction(self.door.function("dynamics"))
         self.est_cfg = Config.load(repo_configs_dir() / "estimation" / self.FILTER_CONFIG)
 
     def acceleration_filter(self) -> ConstantAccelerationFilter:
@@ -255,8 +259,8 @@ def door_whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, 
     quat_xyzw = pin.Quaternion(pin.exp3(xs[3:6])).coeffs()
     f_ee = us[dm.IDX_EE_FORCE]
     a_s, ad_s = float(xs[12]), float(xs[13])
-    add_s = float(door.dynamics([a_s, ad_s], f_ee, 0.0)[1]) + error_mean(error_model, [a_s, ad_s], k)
-    p_h, v_h, acc_h = (np.array(o).reshape(-1) for o in door.handle_kinematics(a_s, ad_s, add_s))
+    add_s = float(door.dynamics((a_s, ad_s), f_ee, 0.0)[0][1]) + error_mean(error_model, [a_s, ad_s], k)
+    p_h, v_h, acc_h = door.handle_kinematics(a_s, ad_s, add_s)
     return WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
                          base_vel_world=xs[6:12], base_acc_world=acc_base,
                          arm_q=np.array(arm_q, float), arm_v=np.zeros(6) if arm_v is None else np.array(arm_v, float),
@@ -301,7 +305,7 @@ def run_loop(cfg: Config, task: str, error_model: ErrorModel, k0: np.ndarray, ad
 
     def on_mpc_tick(t, sens, gt, plan, ref, sample, k, f_now):
         pin.framesForwardKinematics(model, data, gt["q_pin"])
-        p_h_true = np.array(door.handle_kinematics(float(gt["object_q"][0]), 0.0, 0.0)[0]).reshape(-1)
+        p_h_true = door.handle_kinematics(float(gt["object_q"][0]), 0.0, 0.0)[0]
         log["t"].append(t)
         log["a"].append(float(sens["object_q"][0]))
         log["ad"].append(float(sens["object_v"][0]))
