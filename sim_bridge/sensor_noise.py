@@ -39,17 +39,20 @@ class SensorNoise:
         draw = self.rng.standard_normal(sum(sizes))
         start = 0
         for (name, sigma), size in zip(self.sigma.items(), sizes):
-            noise = draw[start:start + size] * sigma
-            start += size
+            stop = start + size
             if sigma == 0.0:
+                start = stop
                 continue
             if name == QUAT_CHANNEL:
-                dq = np.empty(4)
+                # on floats (a 4-vector: numpy's per-element overhead would dominate)
+                noise = draw[start:stop] * sigma
                 angle = math.sqrt(float(noise @ noise))
+                n0, n1, n2 = noise.tolist()
                 half = 0.5 * angle
-                dq[0] = math.cos(half)
-                dq[1:] = noise * (math.sin(half) / angle) if angle > 0.0 else 0.0
-                q = quat_wxyz_multiply(readings[name], dq)
+                c = math.sin(half) / angle if angle > 0.0 else 0.0
+                q = quat_wxyz_multiply(readings[name].tolist(), (math.cos(half), n0 * c, n1 * c, n2 * c))
                 readings[name] = q / math.sqrt(float(q @ q))
             else:
-                readings[name] = readings[name] + noise.reshape(readings[name].shape)
+                value = readings[name]
+                readings[name] = value + (draw[start:stop] * sigma).reshape(value.shape)
+            start = stop
