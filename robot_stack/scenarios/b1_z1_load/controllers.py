@@ -17,7 +17,6 @@ Kalman adapter updates K online.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Callable
 
@@ -26,6 +25,7 @@ import numpy as np
 from robot_stack.config import Config
 from robot_stack.learning import (ComponentModel, ConstantFeatures, ErrorModel, TaskData, TrigFeatures,
                                   fit_multitask, fit_nn, fit_offset, fit_singletask)
+from robot_stack.learning.model_cache import trained_or_cached
 
 CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask", "nn")
 LEARNED = ("offset", "singletask", "multitask", "nn")
@@ -87,36 +87,40 @@ def load_task_data(tasks_dir: Path, names: list[str]) -> list[TaskData]:
 
 def trained_model(name: str, cfg: Config, root: Path, collect: Callable[[list[str]], list[str]],
                   say: Callable[[str], None], seed: int = 0) -> ErrorModel:
-    """The cached artifact models_dir/<name>.json, or collect missing task data, train and cache it."""
-    models_dir = root / cfg.string("models_dir")
-    path = models_dir / f"{name}.json"
-    if path.exists():
-        return ErrorModel.load(path)
+    """The cached artifact models_dir/<name>.json if it was trained on the current task data and
+    [training] settings (robot_stack.learning.model_cache), else collect missing task data,
+    train and cache it. A cached model whose task data were deleted is used as it is."""
+    if name not in LEARNED:
+        raise ValueError(f"controller {name!r} is not a learned one ({', '.join(LEARNED)})")
+    path = root / cfg.string("models_dir") / f"{name}.json"
     tasks_dir = root / cfg.string("tasks_dir")
     names = [str(n) for n in cfg.get("training_tasks", type=list)]
     missing = [n for n in names if not (tasks_dir / f"{n}.npz").exists()]
+    if missing and path.exists():
+        return ErrorModel.load(path)  # nothing to check it against
     if missing:
         say(f"{name}: no task data for {missing}; collecting under the nominal controller")
         collect(missing)
     tasks = load_task_data(tasks_dir, names)
     tr = cfg.table("training")
-    say(f"{name}: training on {names}")
-    if name == "multitask":
-        model = fit_multitask(tasks, tr.integer("n_frequencies", min=1), seed=seed, progress=say)
-    elif name == "singletask":
-        which = tr.string("singletask_task")
-        model = fit_singletask(tasks[names.index(which)], tr.integer("n_frequencies", min=1), seed=seed, progress=say)
-    elif name == "offset":
-        model = fit_offset(tasks, seed=seed, progress=say)
-    elif name == "nn":
-        model = fit_nn(tasks, n_features=tr.integer("nn_features", min=1), seed=seed, progress=say,
-                       n_iter=tr.integer("nn_iter", min=1))
-    else:
-        raise ValueError(f"controller {name!r} is not a learned one ({', '.join(LEARNED)})")
-    os.makedirs(models_dir, exist_ok=True)
-    model.save(path)
-    say(f"{name}: saved {path}")
-    return model
+
+    def train() -> ErrorModel:
+        say(f"{name}: training on {names}")
+        if name == "multitask":
+            return fit_multitask(tasks, tr.integer("n_frequencies", min=1), seed=seed, progress=say)
+        if name == "singletask":
+            which = tr.string("singletask_task")
+            return fit_singletask(tasks[names.index(which)], tr.integer("n_frequencies", min=1), seed=seed,
+                                  progress=say)
+        if name == "offset":
+            return fit_offset(tasks, seed=seed, progress=say)
+        return fit_nn(tasks, n_features=tr.integer("nn_features", min=1), seed=seed, progress=say,
+                      n_iter=tr.integer("nn_iter", min=1))
+
+    used = {"multitask": ["n_frequencies"], "singletask": ["n_frequencies", "singletask_task"], "offset": [],
+            "nn": ["nn_features", "nn_iter"]}[name]   # the [training] keys this fit reads
+    settings = {"method": name, "seed": seed, **{k: tr.get(k) for k in used}}
+    return trained_or_cached(path, tasks, settings, train, lambda s: say(f"{name}: {s}"))
 
 
 def controller_model(name: str, cfg: Config, task: str, root: Path, collect, say,

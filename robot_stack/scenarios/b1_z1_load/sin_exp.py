@@ -27,6 +27,7 @@ import numpy as np
 
 from robot_stack.config import Config
 from robot_stack.learning import ErrorModel, TaskData, fit_multitask, fit_nn
+from robot_stack.learning.model_cache import trained_or_cached
 from robot_stack.scenarios.b1_z1_load.controllers import INPUT_NAMES_2D, OUTPUT_NAMES, ground_truth_model, nominal_model
 
 CONTROLLERS = ("nominal", "ground_truth", "multitask6", "multitask9", "nn9", "nn20")
@@ -104,30 +105,35 @@ def collect(cfg: Config, abs_: list[tuple[float, float]], root: Path, say: Calla
 
 
 def trained_model(name: str, cfg: Config, root: Path, say: Callable[[str], None], seed: int = 0) -> ErrorModel:
-    """The cached model `name` of LEARNED, or collect its training tasks, train and cache it."""
+    """The cached model `name` of LEARNED if it was trained on the current task data and
+    [sin_exp] settings (robot_stack.learning.model_cache), else collect its training tasks,
+    train and cache it. A cached model whose task data were deleted is used as it is."""
     if name not in LEARNED:
         raise ValueError(f"{name!r} is not a learned sin_exp controller ({', '.join(LEARNED)})")
     s = cfg.table("sin_exp")
     path = root / s.string("models_dir") / f"{name}.json"
-    if path.exists():
-        return ErrorModel.load(path)
     method, size, bias = LEARNED[name]
     n_tasks = s.integer("multitask_tasks" if method == "multitask" else "nn_tasks", min=1)
     training = pairs(cfg, "training_ab")
     if n_tasks > len(training):
         raise ValueError(f"sin_exp: {n_tasks} training tasks asked, {len(training)} listed in training_ab")
+    tasks_dir = root / s.string("tasks_dir")
+    if path.exists() and not all((tasks_dir / f"{task_name(ab)}.npz").exists() for ab in training[:n_tasks]):
+        return ErrorModel.load(path)  # nothing to check it against
     tasks = collect(cfg, training[:n_tasks], root, say, seed)
-    say(f"sin_exp: training {name} on {[t.name for t in tasks]}")
-    if method == "multitask":
-        model = fit_multitask(tasks, size, seed=seed, progress=say, bias=bias)
-    else:
+
+    def train() -> ErrorModel:
+        say(f"sin_exp: training {name} on {[t.name for t in tasks]}")
+        if method == "multitask":
+            return fit_multitask(tasks, size, seed=seed, progress=say, bias=bias)
         hidden = tuple(int(h) for h in s.get("nn_hidden", type=list))
-        model = fit_nn(tasks, hidden=hidden, n_features=size, seed=seed, progress=say,
-                       n_iter=s.integer("nn_iter", min=1))
-    os.makedirs(path.parent, exist_ok=True)
-    model.save(path)
-    say(f"sin_exp: saved {path}")
-    return model
+        return fit_nn(tasks, hidden=hidden, n_features=size, seed=seed, progress=say,
+                      n_iter=s.integer("nn_iter", min=1))
+
+    settings = {"method": name, "seed": seed, "size": size, "bias": bias}
+    if method != "multitask":
+        settings.update(nn_hidden=s.get("nn_hidden", type=list), nn_iter=s.integer("nn_iter", min=1))
+    return trained_or_cached(path, tasks, settings, train, lambda m: say(f"sin_exp: {name}: {m}"))
 
 
 def controller_model(name: str, cfg: Config, ab: tuple[float, float], root: Path, say: Callable[[str], None],

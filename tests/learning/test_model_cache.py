@@ -1,0 +1,85 @@
+"""Cached trained models carry a training key: reused when the task data and settings match,
+retrained when either changed or the cached model has no key."""
+
+from pathlib import Path
+
+import numpy as np
+
+from robot_stack.learning import TaskData, fit_offset
+from robot_stack.learning.model_cache import KEY_FIELD, cached_model, trained_or_cached, training_key
+
+
+def _tasks(shift: float = 0.0) -> list[TaskData]:
+    rng = np.random.default_rng(0)
+    return [TaskData(z=rng.normal(size=(40, 1)), y=rng.normal(size=(40, 1)) + shift + i, name=f"task{i}",
+                     input_names=["z"], output_names=["y"]) for i in range(2)]
+
+
+def test_key_depends_on_every_sample_name_and_setting():
+    base = training_key(_tasks(), {"method": "offset", "seed": 0})
+    assert base == training_key(_tasks(), {"seed": 0, "method": "offset"})  # order of settings: same key
+    moved = _tasks()
+    moved[1].y[17, 0] += 1e-12
+    assert training_key(moved, {"method": "offset", "seed": 0}) != base
+    renamed = _tasks()
+    renamed[0].name = "other"
+    assert training_key(renamed, {"method": "offset", "seed": 0}) != base
+    assert training_key(_tasks(), {"method": "offset", "seed": 1}) != base
+    assert training_key(_tasks()[::-1], {"method": "offset", "seed": 0}) != base
+
+
+def test_trained_once_then_cached_then_retrained_on_new_data(tmp_path: Path):
+    path = tmp_path / "models" / "offset.json"
+    trained, said = [], []
+
+    def fit(tasks):
+        def train():
+            trained.append(1)
+            return fit_offset(tasks, seed=0)
+        return train
+
+    tasks = _tasks()
+    settings = {"method": "offset", "seed": 0}
+    m1 = trained_or_cached(path, tasks, settings, fit(tasks), said.append)
+    assert len(trained) == 1 and path.is_file()
+    assert m1.info[KEY_FIELD] == training_key(tasks, settings)
+    m2 = trained_or_cached(path, tasks, settings, fit(tasks), said.append)
+    assert len(trained) == 1  # reused
+    np.testing.assert_array_equal(m2.stacked_prior_mean(), m1.stacked_prior_mean())
+    new = _tasks(shift=2.0)
+    m3 = trained_or_cached(path, new, settings, fit(new), said.append)
+    assert len(trained) == 2 and any("other task data" in s for s in said)
+    assert not np.allclose(m3.components[0].prior_var, m1.components[0].prior_var)  # fitted to the new data
+
+
+def test_a_cached_model_without_key_is_not_trusted(tmp_path: Path):
+    path = tmp_path / "offset.json"
+    model = fit_offset(_tasks(), seed=0)
+    model.save(path)  # as an older version cached it: no key
+    said = []
+    assert cached_model(path, training_key(_tasks(), {}), said.append) is None
+    assert "no training key" in said[0]
+    assert cached_model(tmp_path / "absent.json", "k") is None
+
+
+def test_the_scenarios_trained_model_retrains_after_recollection(tmp_path: Path):
+    from robot_stack.config import Config
+    from robot_stack.scenarios.b1_z1_load.controllers import trained_model
+
+    cfg = Config.from_dict({"models_dir": "models", "tasks_dir": "tasks", "training_tasks": ["task0", "task1"],
+                            "training": {"n_frequencies": 1, "singletask_task": "task0", "nn_features": 2,
+                                         "nn_iter": 5}})
+    (tmp_path / "tasks").mkdir()
+    for t in _tasks():
+        t.save(tmp_path / "tasks" / f"{t.name}.npz")
+    said, collected = [], []
+    trained_model("offset", cfg, tmp_path, collected.append, said.append)
+    trained_model("offset", cfg, tmp_path, collected.append, said.append)
+    assert sum("training on" in s for s in said) == 1  # the second call reused the cache
+    _tasks(shift=1.0)[1].save(tmp_path / "tasks" / "task1.npz")  # recollected: other samples
+    trained_model("offset", cfg, tmp_path, collected.append, said.append)
+    assert sum("training on" in s for s in said) == 2
+    for t in ("task0", "task1"):
+        (tmp_path / "tasks" / f"{t}.npz").unlink()
+    trained_model("offset", cfg, tmp_path, collected.append, said.append)  # data gone: the cache as it is
+    assert collected == [] and sum("training on" in s for s in said) == 2
