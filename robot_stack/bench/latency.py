@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--large", type=int, default=262144, help="large message size in bytes (default 256 KiB)")
     parser.add_argument("--policy", choices=("fifo", "other"), default="fifo",
                         help="scheduling policy of both processes (SCHED_FIFO where permitted)")
+    parser.add_argument("--data-plane", choices=("plain", "express"), default="plain",
+                        help="plain: Zenoh's default publishers (the runtime's default, [transport] data_plane); "
+                             "express: unbatched at REAL_TIME priority")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--role", default="main", help=argparse.SUPPRESS)
     parser.add_argument("--ports", default="", help=argparse.SUPPRESS)
@@ -57,6 +60,18 @@ def _stats(lat_s: np.ndarray) -> dict[str, float]:
             "max_us": float(us.max())}
 
 
+def _publisher(session, key: str, data_plane: str, block: bool = False):
+    """A data publisher as the runtime declares it for each [transport] data_plane."""
+    import zenoh
+
+    from robot_stack.runtime.zenoh_transport import data_publisher
+
+    if data_plane == "express":
+        return data_publisher(session, key, block)
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK if block
+                                     else zenoh.CongestionControl.DROP)
+
+
 def _peer(args: argparse.Namespace) -> int:
     """The second process: publisher for the one-way runs, then the controller of the loop."""
     import zenoh
@@ -67,11 +82,11 @@ def _peer(args: argparse.Namespace) -> int:
     mine, main_port = (int(p) for p in args.ports.split(","))
     s = _session(mine, main_port)
     go = s.declare_subscriber("bench/go", zenoh.handlers.FifoChannel(16))
-    pub = s.declare_publisher("bench/oneway", congestion_control=zenoh.CongestionControl.BLOCK)
+    pub = _publisher(s, "bench/oneway", args.data_plane, block=True)
     state = Schema("bench/state", 1, {"x": (4,)})
     command = Schema("bench/command", 1, {"u": (1,)})
     loop_in = s.declare_subscriber("bench/state", zenoh.handlers.FifoChannel(16))
-    loop_out = s.declare_publisher("bench/command")
+    loop_out = _publisher(s, "bench/command", args.data_plane)
     token = s.liveliness().declare_token("bench/peer")
     period = 1.0 / args.rate
     try:
@@ -117,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
                                               if os.environ.get("PYTHONPATH") else ""))
     peer = subprocess.Popen([sys.executable, "-m", "robot_stack.bench.latency", "--role", "peer",
                              "--ports", f"{peer_port},{main_port}", "--rate", str(args.rate),
-                             "--policy", args.policy], env=env, stdin=subprocess.DEVNULL)
+                             "--policy", args.policy, "--data-plane", args.data_plane], env=env, stdin=subprocess.DEVNULL)
     _policy(args.policy)
     s = _session(main_port, None)
     results: dict[str, dict] = {}
@@ -128,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         oneway = s.declare_subscriber("bench/oneway", zenoh.handlers.FifoChannel(args.count + 16))
         state = Schema("bench/state", 1, {"x": (4,)})
         command = Schema("bench/command", 1, {"u": (1,)})
-        loop_out = s.declare_publisher("bench/state")
+        loop_out = _publisher(s, "bench/state", args.data_plane)
         loop_in = s.declare_subscriber("bench/command", zenoh.handlers.RingChannel(1))
         time.sleep(0.3)  # let the declarations meet
         for label, size in (("one-way small", args.small), ("one-way large", args.large)):
@@ -174,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
             peer.kill()
             peer.wait()
     config = (f"config: zenoh peer tcp/127.0.0.1, multicast scouting off, {args.count} messages at {args.rate:g} Hz "
-              f"per row (first tenth dropped), policy {args.policy}, 2 processes")
+              f"per row (first tenth dropped), policy {args.policy}, data plane {args.data_plane}, 2 processes")
     if args.json:
         print(json.dumps({"machine": machine_line(), "config": config, "results": results}, indent=1))
         return 0

@@ -4,7 +4,10 @@ Schema (TOML; every key is validated before any process starts):
 
     [launch]      name = "demo", seed = 0, duration_s = 10.0, mode = "realtime"
     [transport]   prefix = "robot_stack", zenoh_config = "path.json5" (optional: replaces the
-                  embedded peer-on-127.0.0.1 config; relative to the launch file)
+                  embedded peer-on-127.0.0.1 config; relative to the launch file),
+                  data_plane = "plain" (default: Zenoh's default publishers for node outputs) |
+                  "express" (sent unbatched at Zenoh's REAL_TIME priority; no clear gain measured
+                  on the 2-core VM, README); telemetry always goes at DATA_LOW, below the outputs
     [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s,
                   on_failure = "stop" (stop the set) | "continue" (keep the others running on
                   their fallbacks until the duration ends; the exit code still reports it)
@@ -57,6 +60,7 @@ from robot_stack.config import Config, ConfigError
 from robot_stack.runtime.node import load_node_class
 
 MODES = ("realtime", "lockstep", "distributed-lockstep")
+DATA_PLANES = ("express", "plain")
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,7 @@ class LaunchSpec:
     mode: str
     prefix: str
     zenoh_config: str | None
+    data_plane: str
     heartbeat_period_s: float
     heartbeat_timeout_s: float
     startup_timeout_s: float
@@ -149,6 +154,7 @@ class LaunchSpec:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "LaunchSpec":
         d = dict(data)
+        d.setdefault("data_plane", "plain")  # specs stored before the key existed ran Zenoh's defaults
         nodes = []
         for n in d.pop("nodes"):
             n = dict(n)
@@ -315,6 +321,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         mode=launch.string("mode", "realtime", choices=MODES),
         prefix=transport.string("prefix", "robot_stack"),
         zenoh_config=zenoh_config,
+        data_plane=transport.string("data_plane", "plain", choices=DATA_PLANES),
         heartbeat_period_s=hb_period,
         heartbeat_timeout_s=hb_timeout,
         startup_timeout_s=health.positive("startup_timeout_s"),

@@ -34,7 +34,7 @@ from robot_stack.runtime.launch_config import LaunchSpec, NodeSpec
 from robot_stack.runtime.node import build_node, load_node_class
 from robot_stack.runtime.node_runner import NodeRunner
 from robot_stack.runtime.realtime_clock import set_affinity, set_realtime_policy, sleep_until
-from robot_stack.runtime.zenoh_transport import Keys, session_config
+from robot_stack.runtime.zenoh_transport import Keys, data_publisher, session_config, telemetry_publisher
 
 EXIT_OK, EXIT_BUILD, EXIT_RAISED, EXIT_PROTOCOL = 0, 2, 3, 4
 _PR_SET_PDEATHSIG = 1
@@ -102,11 +102,12 @@ def main(argv: list[str]) -> int:
             return EXIT_BUILD
         runner = NodeRunner(ns, node, 1)
         runner.set_telemetry_capacity(telemetry_rows_per_message(runner))
-        pubs = {topic: session.declare_publisher(keys.data(topic)) for topic in set(ns.outputs.values())}
+        pubs = {topic: data_publisher(session, keys.data(topic)) if spec.data_plane == "express"
+                else session.declare_publisher(keys.data(topic)) for topic in set(ns.outputs.values())}
         subs = [(port, ArrivalStampedInput(session, keys.data(inp.topic)) if inp.record_arrival and realtime
                  else LatestInput(session, keys.data(inp.topic))) for port, inp in ns.inputs.items()]
         hb_pub = session.declare_publisher(keys.heartbeat(name))
-        tel_pub = session.declare_publisher(keys.telemetry(name), congestion_control=block)
+        tel_pub = telemetry_publisher(session, keys.telemetry(name))
         ctl = queue.SimpleQueue()
         ctl_subs = [session.declare_subscriber(keys.ctl(k), lambda s, k=k: ctl.put((k, s.payload.to_bytes())))
                     for k in ("start", "stop", f"tick/{name}")]

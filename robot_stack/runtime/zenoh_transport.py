@@ -55,6 +55,26 @@ def session_config(listen: list[str], connect: list[str], config_file: str | Non
     return cfg
 
 
+def data_publisher(session, key: str, block: bool = False):
+    """A publisher of the control data plane (sensors, estimates, plans, commands): sent at
+    once (`express`, no batching with other messages) at Zenoh's REAL_TIME priority, so it
+    overtakes telemetry batches and heartbeats queued on the same link. `block` waits for
+    the link instead of dropping when its queue is full (the benchmark's one-way runs)."""
+    import zenoh
+
+    cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+    return session.declare_publisher(key, congestion_control=cc, priority=zenoh.Priority.REAL_TIME, express=True)
+
+
+def telemetry_publisher(session, key: str):
+    """A publisher of telemetry batches (large, 10 Hz, must arrive): blocking, at DATA_LOW
+    priority, batched, below the data plane."""
+    import zenoh
+
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                     priority=zenoh.Priority.DATA_LOW)
+
+
 @dataclass(frozen=True)
 class Keys:
     """Key expressions of one run."""

@@ -33,6 +33,10 @@ def test_demo_config_loads_and_round_trips():
     assert spec.node("mpc").rate_hz == 70.0
     assert len({n.seed for n in spec.nodes}) == 4
     assert LaunchSpec.from_dict(spec.to_dict()) == spec
+    assert spec.data_plane == "plain"
+    stored = spec.to_dict()
+    del stored["data_plane"]  # a spec recorded before the key existed ran Zenoh's default publishers
+    assert LaunchSpec.from_dict(stored).data_plane == "plain"
 
 
 @pytest.mark.parametrize("edit, match", [
@@ -54,6 +58,7 @@ def test_demo_config_loads_and_round_trips():
     (lambda d: d["health"].__setitem__("heartbeat_timeout_s", 0.012), "heartbeat_timeout_s"),
     (lambda d: d["launch"].__setitem__("mode", "fast"), "expected one of"),
     (lambda d: d.pop("timing"), "'timing' is missing"),
+    (lambda d: d["transport"].__setitem__("data_plane", "fast"), r"transport\.data_plane.*expected one of"),
     (lambda d: d["nodes"]["plant"]["inputs"]["force"].pop("record_arrival"),
      r"arrival_latency_p99_ms\.cartpole/force.*record_arrival = true"),
     (lambda d: d["nodes"]["plant"]["inputs"]["force"].__setitem__("record_arrival", "yes"), "record_arrival"),

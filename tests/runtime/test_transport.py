@@ -8,7 +8,8 @@ import numpy as np
 from robot_stack.config import ConfigError, repo_configs_dir
 from robot_stack.runtime.launch_config import load_launch_config
 from robot_stack.runtime.messages import Schema, decode, encode
-from robot_stack.runtime.zenoh_transport import Keys, endpoint, free_tcp_ports, session_config
+from robot_stack.runtime.zenoh_transport import (Keys, data_publisher, endpoint, free_tcp_ports, session_config,
+                                                 telemetry_publisher)
 
 STATE = Schema("test/state", 1, {"x": (4,)})
 
@@ -80,3 +81,37 @@ def test_latency_benchmark_runs_and_reports_every_row():
     for r in rows.values():
         assert r["n"] >= 40 and 0 < r["median_us"] <= r["p99_us"] <= r["max_us"]
     assert rows["loop plant->controller->plant"]["lost"] <= 5  # a reply later than 50 ms counts as lost
+
+
+def test_express_data_and_low_priority_telemetry_publishers_deliver_in_order():
+    import zenoh
+
+    p1, p2 = free_tcp_ports(2)
+    a = zenoh.open(session_config([endpoint(p1)], []))
+    b = zenoh.open(session_config([endpoint(p2)], [endpoint(p1)]))
+    try:
+        keys = Keys("test", "run")
+        data_sub = b.declare_subscriber(keys.data("state"), zenoh.handlers.FifoChannel(64))
+        tel_sub = b.declare_subscriber(keys.telemetry("n"), zenoh.handlers.FifoChannel(64))
+        data_pub, tel_pub = data_publisher(a, keys.data("state")), telemetry_publisher(a, keys.telemetry("n"))
+        assert data_pub.priority == zenoh.Priority.REAL_TIME
+        assert tel_pub.priority == zenoh.Priority.DATA_LOW
+        time.sleep(0.3)
+        for seq in range(10):
+            data_pub.put(encode(STATE, seq, 0.0, 0.0, {"x": np.full(4, float(seq))}))
+            tel_pub.put(bytes(5000))
+        deadline = time.monotonic() + 2.0
+        got, tel = [], 0
+        while (not got or got[-1] != 9 or tel < 10) and time.monotonic() < deadline:
+            s = data_sub.try_recv()
+            if s is not None:
+                got.append(decode(STATE, s.payload.to_bytes()).seq)
+            if tel_sub.try_recv() is not None:
+                tel += 1
+            time.sleep(0.001)
+        # data: in order, the newest arrives (a full link may drop an older one: congestion DROP);
+        # telemetry: every batch (BLOCK)
+        assert got and got == sorted(set(got)) and got[-1] == 9 and tel == 10
+    finally:
+        a.close()
+        b.close()
