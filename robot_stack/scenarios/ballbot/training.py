@@ -1,8 +1,9 @@
 """Learned error models of the ballbot scenario, trained on demand and cached.
 
 `trained_model(cfg, kind, out_dir)` returns the offset / singletask / multitask model:
-loaded from out_dir/models/ballbot_<kind>.json if present, else trained from the task
-files in out_dir/tasks/ballbot/ (collected first if any is missing) and saved.
+loaded from out_dir/models/ballbot_<kind>.json if it was trained on the current task files
+and settings (its training key), else trained from the task files in out_dir/tasks/ballbot/
+(collected first if any is missing) and saved.
 Single-task uses one training task drawn with the seed (paper Sec. IV-B).
 """
 
@@ -14,6 +15,7 @@ import numpy as np
 
 from robot_stack.config import Config
 from robot_stack.learning import ErrorModel, TaskData, fit_multitask, fit_offset, fit_singletask
+from robot_stack.learning.model_cache import trained_or_cached
 from robot_stack.scenarios.ballbot.trajectories import trajectory_names
 
 KINDS = ("offset", "singletask", "multitask")
@@ -47,34 +49,41 @@ def _strided(task: TaskData, stride: int) -> TaskData:
 
 
 def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress=None) -> ErrorModel:
-    """The cached or freshly trained model of `kind` (ValueError for an unknown kind)."""
+    """The cached model of `kind` if it was trained on the current task files and [learning]
+    settings (robot_stack.learning.model_cache), else trained and cached (ValueError for an
+    unknown kind). A cached model whose task files were deleted is used as it is."""
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {list(KINDS)}, got {kind!r}")
     path = model_path(out_dir, kind)
-    if path.is_file():
-        return ErrorModel.load(path)
+    folder = Path(out_dir) / "tasks" / "ballbot"
+    if path.is_file() and not all((folder / f"{n}.npz").is_file() for n in trajectory_names(cfg)[0]):
+        return ErrorModel.load(path)  # nothing to check it against
     lrn = cfg.table("learning")
     stride = lrn.integer("train_stride", 1, min=1)
     full = training_tasks(cfg, out_dir, seed, progress)
     tasks = [_strided(t, stride) for t in full]
     n_freq = lrn.integer("n_frequencies", min=1)
-    if kind == "offset":
-        model = fit_offset(tasks, seed=seed, progress=progress)
-    elif kind == "multitask":
-        options = lrn.table("multitask", {}).to_dict()
-        model = fit_multitask(tasks, n_frequencies=n_freq, seed=seed, progress=progress, **options)
-    else:
-        pick = int(np.random.default_rng(seed).integers(len(tasks)))
-        if progress:
-            progress(f"single-task model on training task {tasks[pick].name!r}")
-        model = fit_singletask(tasks[pick], n_frequencies=n_freq, seed=seed, progress=progress)
-    used = [t for t in full if t.name in model.task_names]
-    for name in ("y", "z"):
-        values = np.vstack([getattr(t, name) for t in used])
-        model.info[f"{name}_range"] = {"min": values.min(axis=0).tolist(), "max": values.max(axis=0).tolist()}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(path)
-    return model
+    options = lrn.table("multitask", {}).to_dict()
+
+    def train() -> ErrorModel:
+        if kind == "offset":
+            model = fit_offset(tasks, seed=seed, progress=progress)
+        elif kind == "multitask":
+            model = fit_multitask(tasks, n_frequencies=n_freq, seed=seed, progress=progress, **options)
+        else:
+            pick = int(np.random.default_rng(seed).integers(len(tasks)))
+            if progress:
+                progress(f"single-task model on training task {tasks[pick].name!r}")
+            model = fit_singletask(tasks[pick], n_frequencies=n_freq, seed=seed, progress=progress)
+        used = [t for t in full if t.name in model.task_names]
+        for name in ("y", "z"):
+            values = np.vstack([getattr(t, name) for t in used])
+            model.info[f"{name}_range"] = {"min": values.min(axis=0).tolist(), "max": values.max(axis=0).tolist()}
+        return model
+
+    settings = {"method": kind, "seed": seed, "stride": stride, "n_frequencies": n_freq,
+                **({"multitask": options} if kind == "multitask" else {})}
+    return trained_or_cached(path, full, settings, train, progress or (lambda m: None))
 
 
 def data_range(model: ErrorModel, out_dir: Path, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
