@@ -149,19 +149,6 @@ class ConstantAccelerationFilter:
         return t
 
     # -- the filter -------------------------------------------------------------------
-    # The channels are updated one by one on Python floats (state s = [p, v, a], the covariance
-    # as nested lists): for 1-3 channels of 3 states this is ~5x faster than batched numpy on
-    # (n, 3, 3) arrays, whose per-call overhead dominates at this size (the estimator runs it at
-    # 1 kHz). tests/estimation/test_acceleration_filter.py checks it against the matrix form.
-    def _noise(self, dt: float) -> list:
-        """Q(dt) per channel as nested lists (reused while dt stays the same)."""
-        # fixed-rate loops reuse Q (steps equal to DT_REUSE_TOLERANCE relative: float rounding
-        # of t makes them differ in the last bits)
-        if self._cached_dt is None or abs(dt - self._cached_dt) > DT_REUSE_TOLERANCE * dt:
-            self._cached_dt = dt
-            self._Q = [process_noise(dt, q).tolist() for q in self.q_jerk]
-        return self._Q
-
     def predict(self, t: float) -> AccelerationEstimate:
         """Propagate the estimate to time t [s] (>= the last stamp) without a measurement."""
         t = self._check_time(t)
@@ -169,10 +156,15 @@ class ConstantAccelerationFilter:
             raise ValueError("predict() before the first update(): the filter has no state yet")
         dt = t - self.stamp
         if dt > 0.0:
-            S, P = self.state.tolist(), self.covariance.tolist()
-            for s, Pc, Q in zip(S, P, self._noise(dt)):
-                _predict_channel(s, Pc, dt, Q)
-            self.state, self.covariance = np.array(S), np.array(P)
+            # fixed-rate loops reuse F and Q (steps equal to DT_REUSE_TOLERANCE relative: float
+            # rounding of t makes them differ in the last bits)
+            if self._cached_dt is None or abs(dt - self._cached_dt) > DT_REUSE_TOLERANCE * dt:
+                self._cached_dt = dt
+                self._F = transition(dt)
+                self._Q = np.stack([process_noise(dt, q) for q in self.q_jerk])
+            F = self._F
+            self.state = self.state @ F.T
+            self.covariance = F @ self.covariance @ F.T + self._Q
             self.stamp = t
         return self.estimate()
 
@@ -193,19 +185,11 @@ class ConstantAccelerationFilter:
         if self.stamp is None:
             self._initialise(t, p, v)
             return self.estimate()
-        dt = t - self.stamp
-        S, P = self.state.tolist(), self.covariance.tolist()
-        Qs = self._noise(dt) if dt > 0.0 else None
-        for i, (s, Pc) in enumerate(zip(S, P)):
-            if Qs is not None:
-                _predict_channel(s, Pc, dt, Qs[i])
-            if v is None:
-                _correct_position_channel(s, Pc, float(p[i]), float(self.r_position[i]))
-            else:
-                _correct_position_velocity_channel(s, Pc, float(p[i]), float(v[i]), float(self.r_position[i]),
-                                                   float(self.r_velocity[i]))
-        self.state, self.covariance = np.array(S), np.array(P)
-        self.stamp = t
+        self.predict(t)
+        if v is None:
+            self._correct_position(p)
+        else:
+            self._correct_position_velocity(p, v)
         return self.estimate()
 
     def _initialise(self, t: float, p: np.ndarray, v: np.ndarray | None) -> None:
@@ -220,6 +204,37 @@ class ConstantAccelerationFilter:
         else:
             self.covariance[:, 1, 1] = self.initial_velocity_var
         self.covariance[:, 2, 2] = self.initial_acceleration_var
+
+    def _correct_position(self, p: np.ndarray) -> None:
+        P = self.covariance
+        s = P[:, 0, 0] + self.r_position                  # (n,) innovation variance
+        K = P[:, :, 0] / s[:, None]                       # (n, 3) gain
+        innovation = p - self.state[:, 0]
+        self.state += K * innovation[:, None]
+        # Joseph form: (I - K H) P (I - K H)^T + K R K^T, H = [1, 0, 0]
+        I_KH = np.eye(3)[None] - K[:, :, None] * np.array([1.0, 0.0, 0.0])[None, None, :]
+        self.covariance = I_KH @ P @ I_KH.transpose(0, 2, 1) + self.r_position[:, None, None] * (
+            K[:, :, None] * K[:, None, :])
+
+    def _correct_position_velocity(self, p: np.ndarray, v: np.ndarray) -> None:
+        # all channels at once: H = [[1, 0, 0], [0, 1, 0]], S (n, 2, 2) inverted in closed form
+        P = self.covariance
+        s00 = P[:, 0, 0] + self.r_position
+        s11 = P[:, 1, 1] + self.r_velocity
+        s01 = P[:, 0, 1]
+        det = s00 * s11 - s01 * s01
+        S_inv = np.empty((self.n, 2, 2))
+        S_inv[:, 0, 0] = s11 / det
+        S_inv[:, 1, 1] = s00 / det
+        S_inv[:, 0, 1] = S_inv[:, 1, 0] = -s01 / det
+        K = P[:, :, 0:2] @ S_inv                                      # (n, 3, 2)
+        innovation = np.stack([p - self.state[:, 0], v - self.state[:, 1]], axis=1)
+        self.state += np.einsum("nij,nj->ni", K, innovation)
+        I_KH = np.broadcast_to(np.eye(3), (self.n, 3, 3)).copy()
+        I_KH[:, :, 0:2] -= K
+        R = np.zeros((self.n, 2, 2))
+        R[:, 0, 0], R[:, 1, 1] = self.r_position, self.r_velocity
+        self.covariance = I_KH @ P @ I_KH.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)  # Joseph form
 
     def estimate(self) -> AccelerationEstimate:
         """The current estimate (copies)."""
@@ -236,71 +251,3 @@ class ConstantAccelerationFilter:
             raise ValueError("inputs must hold 'position'")
         return self.update(t, inputs["position"], inputs.get("velocity")).as_dict()
 
-
-# -- one channel on floats (s = [p, v, a] and the 3x3 covariance P as lists, updated in place) --
-def _predict_channel(s: list, P: list, dt: float, Q: list) -> None:
-    """s <- F s, P <- F P F^T + Q with F = F(dt) (P symmetric)."""
-    h = 0.5 * dt * dt
-    s[0] += dt * s[1] + h * s[2]
-    s[1] += dt * s[2]
-    (p00, p01, p02), (_, p11, p12), (_, _, p22) = P
-    r00, r01, r02 = p00 + dt * p01 + h * p02, p01 + dt * p11 + h * p12, p02 + dt * p12 + h * p22  # row 0 of F P
-    r11, r12 = p11 + dt * p12, p12 + dt * p22                                                # row 1
-    a00 = r00 + dt * r01 + h * r02 + Q[0][0]
-    a01 = r01 + dt * r02 + Q[0][1]
-    a02 = r02 + Q[0][2]
-    a11 = r11 + dt * r12 + Q[1][1]
-    a12 = r12 + Q[1][2]
-    a22 = p22 + Q[2][2]
-    P[0][:] = (a00, a01, a02)
-    P[1][:] = (a01, a11, a12)
-    P[2][:] = (a02, a12, a22)
-
-
-def _joseph(P: list, k0: tuple, k1: tuple | None, r0: float, r1: float) -> None:
-    """P <- (I - K H) P (I - K H)^T + K R K^T (Joseph form; P symmetric) for the position
-    measured (gain column k0, variance r0) and, if k1 is given, the velocity (k1, r1)."""
-    (p00, p01, p02), (_, p11, p12), (_, _, p22) = P
-    x0, x1, x2 = k0
-    y0, y1, y2 = k1 if k1 is not None else (0.0, 0.0, 0.0)
-    # A = I - K H = [[1 - x0, -y0, 0], [-x1, 1 - y1, 0], [-x2, -y2, 1]]
-    a00, a01, a10, a11, a20, a21 = 1.0 - x0, -y0, -x1, 1.0 - y1, -x2, -y2
-    b00, b01, b02 = a00 * p00 + a01 * p01, a00 * p01 + a01 * p11, a00 * p02 + a01 * p12  # rows of A P
-    b10, b11, b12 = a10 * p00 + a11 * p01, a10 * p01 + a11 * p11, a10 * p02 + a11 * p12
-    b20, b21, b22 = (a20 * p00 + a21 * p01 + p02, a20 * p01 + a21 * p11 + p12, a20 * p02 + a21 * p12 + p22)
-    c00 = b00 * a00 + b01 * a01 + r0 * x0 * x0 + r1 * y0 * y0
-    c01 = b00 * a10 + b01 * a11 + r0 * x0 * x1 + r1 * y0 * y1
-    c02 = b00 * a20 + b01 * a21 + b02 + r0 * x0 * x2 + r1 * y0 * y2
-    c11 = b10 * a10 + b11 * a11 + r0 * x1 * x1 + r1 * y1 * y1
-    c12 = b10 * a20 + b11 * a21 + b12 + r0 * x1 * x2 + r1 * y1 * y2
-    c22 = b20 * a20 + b21 * a21 + b22 + r0 * x2 * x2 + r1 * y2 * y2
-    P[0][:] = (c00, c01, c02)
-    P[1][:] = (c01, c11, c12)
-    P[2][:] = (c02, c12, c22)
-
-
-def _correct_position_channel(s: list, P: list, p: float, r_p: float) -> None:
-    """Kalman correction with the position measured (variance r_p)."""
-    S = P[0][0] + r_p
-    k = (P[0][0] / S, P[1][0] / S, P[2][0] / S)
-    e = p - s[0]
-    s[0] += k[0] * e
-    s[1] += k[1] * e
-    s[2] += k[2] * e
-    _joseph(P, k, None, r_p, 0.0)
-
-
-def _correct_position_velocity_channel(s: list, P: list, p: float, v: float, r_p: float, r_v: float) -> None:
-    """Kalman correction with position and velocity measured (variances r_p, r_v); S (2x2)
-    inverted in closed form."""
-    s00, s01, s11 = P[0][0] + r_p, P[0][1], P[1][1] + r_v
-    det = s00 * s11 - s01 * s01
-    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-    (p00, p01, _), (p10, p11, _), (p20, p21, _) = P
-    k0 = (p00 * i00 + p01 * i01, p10 * i00 + p11 * i01, p20 * i00 + p21 * i01)  # gain of the position
-    k1 = (p00 * i01 + p01 * i11, p10 * i01 + p11 * i11, p20 * i01 + p21 * i11)  # gain of the velocity
-    e0, e1 = p - s[0], v - s[1]
-    s[0] += k0[0] * e0 + k1[0] * e1
-    s[1] += k0[1] * e0 + k1[1] * e1
-    s[2] += k0[2] * e0 + k1[2] * e1
-    _joseph(P, k0, k1, r_p, r_v)
