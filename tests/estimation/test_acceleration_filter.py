@@ -230,7 +230,7 @@ def test_configs_load_and_name_bad_keys():
 
 @pytest.mark.parametrize("r_v", [None, [2e-4, 5e-3]])
 def test_channel_updates_equal_the_matrix_form_kalman_filter(r_v):
-    """The float-per-channel predict / correct against the textbook matrix form, step by step:
+    """The filter's batched predict / correct against the textbook matrix form, step by step:
     x <- F x, P <- F P F' + Q; K = P H' (H P H' + R)^-1, x <- x + K (z - H x),
     P <- (I - K H) P (I - K H)' + K R K' (H the measured rows of I)."""
     rng = np.random.default_rng(11)
@@ -263,4 +263,4 @@ def test_channel_updates_equal_the_matrix_form_kalman_filter(r_v):
             P[i] = A @ Pi @ A.T + K @ R @ K.T
         np.testing.assert_allclose(flt.state, x, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(flt.covariance, P, rtol=1e-9, atol=1e-15)
-        np.testing.assert_array_equal(flt.covariance, flt.covariance.transpose(0, 2, 1))
+        np.testing.assert_allclose(flt.covariance, flt.covariance.transpose(0, 2, 1), rtol=1e-12, atol=1e-18)
