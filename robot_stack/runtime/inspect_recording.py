@@ -178,13 +178,17 @@ def inspect_recording(path: str | Path) -> dict:
         })
     events = [text for _, text in data.logs.get("/launch/events", [])]
     failures = [text for level, text in data.logs.get("/launch/events", []) if level in ("ERROR", "CRITICAL")]
-    return {"recording": str(path), "mode": mode, "config": spec["source"],
+    return {"recording": str(path), "mode": mode, "config": spec["source"], "machine": launch.get("machine"),
             "budgets_met": all_met and not failures, "nodes": nodes, "failures": failures, "events": events}
 
 
 def format_report(report: dict) -> str:
     """A human-readable table of an `inspect_recording` report."""
     lines = [f"recording: {report['recording']}  (mode {report['mode']}, config {report['config']})"]
+    m = report.get("machine")
+    if m:
+        lines.append(f"machine: {m.get('cpu')} | {m.get('cores')} cores | {m.get('os')} | Python {m.get('python')} | "
+                     f"reference work {m.get('reference_work_us')} us at the start (robot_stack.bench.machine)")
     header = (f"{'node':<12} {'pid':>7} {'target':>8} {'rate':>9} {'ticks':>7} {'compute p50/p99/max ms':>24} "
               f"{'misses (late+skipped)':>22} {'late p99':>9}  verdict")
     lines.append(header)

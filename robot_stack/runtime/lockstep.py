@@ -125,8 +125,11 @@ def run_lockstep(spec: LaunchSpec, duration_s: float, record_path: str | None = 
 
 
 def write_header(recorder: Recorder, spec: LaunchSpec, mode: str, pids: dict[str, int]) -> None:
-    """Store the launch spec, the mode and each node's identity in the recording."""
-    recorder.log_json("/launch/config", {"mode": mode, "spec": spec.to_dict()})
+    """Store the launch spec, the mode, the machine (with its reference work time, measured
+    now) and each node's identity in the recording."""
+    from robot_stack.bench.machine import machine_info
+
+    recorder.log_json("/launch/config", {"mode": mode, "spec": spec.to_dict(), "machine": machine_info()})
     for ns in spec.nodes:
         recorder.log_json(f"/nodes/{ns.name}/info", {
             "name": ns.name, "pid": pids.get(ns.name, 0), "class": ns.class_path, "target_hz": ns.rate_hz,

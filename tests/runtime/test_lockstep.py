@@ -104,6 +104,7 @@ def test_a_raising_node_ends_the_run_with_its_traceback_in_the_recording(tmp_pat
     report = inspect_recording(path)
     sink = next(n for n in report["nodes"] if n["name"] == "sink")
     assert not report["budgets_met"] and not sink["budgets_met"]
+    assert report["machine"]["cores"] >= 1 and report["machine"]["reference_work_us"] > 0  # stored at the start
     assert any("deliberate failure at tick 6" in e and "Traceback" in e for e in sink["errors"])
 
 
