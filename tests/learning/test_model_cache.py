@@ -83,3 +83,27 @@ def test_the_scenarios_trained_model_retrains_after_recollection(tmp_path: Path)
         (tmp_path / "tasks" / f"{t}.npz").unlink()
     trained_model("offset", cfg, tmp_path, collected.append, said.append)  # data gone: the cache as it is
     assert collected == [] and sum("training on" in s for s in said) == 2
+
+
+def test_the_multitask_search_options_reach_the_fit_and_the_key(tmp_path: Path):
+    from robot_stack.config import Config
+    from robot_stack.scenarios.b1_z1_load.controllers import trained_model
+
+    (tmp_path / "tasks").mkdir()
+    for t in _tasks():
+        t.save(tmp_path / "tasks" / f"{t.name}.npz")
+
+    def cfg(lam_hi: float) -> Config:
+        return Config.from_dict({"models_dir": "models", "tasks_dir": "tasks", "training_tasks": ["task0", "task1"],
+                                 "training": {"n_frequencies": 1, "singletask_task": "task0", "nn_features": 2,
+                                              "nn_iter": 5,
+                                              "multitask": {"n_restarts": 1, "lam_bounds": [1e-6, lam_hi]}}})
+
+    said = []
+    m = trained_model("multitask", cfg(1e2), tmp_path, lambda names: None, said.append)
+    assert m.info["options"]["lam_bounds"] == [1e-6, 1e2]
+    assert float(np.max(m.components[0].prior_var)) <= 1e2 * float(np.mean(np.concatenate([t.y for t in _tasks()]) ** 2)) * 1.01
+    trained_model("multitask", cfg(1e2), tmp_path, lambda names: None, said.append)
+    assert sum("training on" in s for s in said) == 1
+    trained_model("multitask", cfg(1e3), tmp_path, lambda names: None, said.append)  # other options: retrained
+    assert sum("training on" in s for s in said) == 2

@@ -103,11 +103,12 @@ def trained_model(name: str, cfg: Config, root: Path, collect: Callable[[list[st
         collect(missing)
     tasks = load_task_data(tasks_dir, names)
     tr = cfg.table("training")
+    mt_options = tr.table("multitask", {}).to_dict()  # [training.multitask]: fit_multitask's search options
 
     def train() -> ErrorModel:
         say(f"{name}: training on {names}")
         if name == "multitask":
-            return fit_multitask(tasks, tr.integer("n_frequencies", min=1), seed=seed, progress=say)
+            return fit_multitask(tasks, tr.integer("n_frequencies", min=1), seed=seed, progress=say, **mt_options)
         if name == "singletask":
             which = tr.string("singletask_task")
             return fit_singletask(tasks[names.index(which)], tr.integer("n_frequencies", min=1), seed=seed,
@@ -119,7 +120,8 @@ def trained_model(name: str, cfg: Config, root: Path, collect: Callable[[list[st
 
     used = {"multitask": ["n_frequencies"], "singletask": ["n_frequencies", "singletask_task"], "offset": [],
             "nn": ["nn_features", "nn_iter"]}[name]   # the [training] keys this fit reads
-    settings = {"method": name, "seed": seed, **{k: tr.get(k) for k in used}}
+    settings = {"method": name, "seed": seed, **{k: tr.get(k) for k in used},
+                **({"multitask": mt_options} if name == "multitask" and mt_options else {})}
     return trained_or_cached(path, tasks, settings, train, lambda s: say(f"{name}: {s}"))
 
 
