@@ -60,33 +60,22 @@ def _stats(lat_s: np.ndarray) -> dict[str, float]:
             "max_us": float(us.max())}
 
 
-def _publisher(session, key: str, data_plane: str, block: bool = False):
-    """A data publisher as the runtime declares it for each [transport] data_plane."""
-    import zenoh
-
-    from robot_stack.runtime.zenoh_transport import data_publisher
-
-    if data_plane == "express":
-        return data_publisher(session, key, block)
-    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK if block
-                                     else zenoh.CongestionControl.DROP)
-
-
 def _peer(args: argparse.Namespace) -> int:
     """The second process: publisher for the one-way runs, then the controller of the loop."""
     import zenoh
 
     from robot_stack.runtime.messages import Schema, decode, encode
+    from robot_stack.runtime.zenoh_transport import data_publisher
 
     _policy(args.policy)
     mine, main_port = (int(p) for p in args.ports.split(","))
     s = _session(mine, main_port)
     go = s.declare_subscriber("bench/go", zenoh.handlers.FifoChannel(16))
-    pub = _publisher(s, "bench/oneway", args.data_plane, block=True)
+    pub = data_publisher(s, "bench/oneway", args.data_plane, block=True)
     state = Schema("bench/state", 1, {"x": (4,)})
     command = Schema("bench/command", 1, {"u": (1,)})
     loop_in = s.declare_subscriber("bench/state", zenoh.handlers.FifoChannel(16))
-    loop_out = _publisher(s, "bench/command", args.data_plane)
+    loop_out = data_publisher(s, "bench/command", args.data_plane)
     token = s.liveliness().declare_token("bench/peer")
     period = 1.0 / args.rate
     try:
@@ -121,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 
     from robot_stack.bench.machine import machine_line
     from robot_stack.runtime.messages import Schema, decode, encode
-    from robot_stack.runtime.zenoh_transport import free_tcp_ports
+    from robot_stack.runtime.zenoh_transport import data_publisher, free_tcp_ports
 
     if args.count < 10 or args.rate <= 0 or args.small < _STAMP.size or args.large < _STAMP.size:
         print("bench latency: --count >= 10, --rate > 0, sizes >= 16 bytes", file=sys.stderr)
@@ -143,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         oneway = s.declare_subscriber("bench/oneway", zenoh.handlers.FifoChannel(args.count + 16))
         state = Schema("bench/state", 1, {"x": (4,)})
         command = Schema("bench/command", 1, {"u": (1,)})
-        loop_out = _publisher(s, "bench/state", args.data_plane)
+        loop_out = data_publisher(s, "bench/state", args.data_plane)
         loop_in = s.declare_subscriber("bench/command", zenoh.handlers.RingChannel(1))
         time.sleep(0.3)  # let the declarations meet
         for label, size in (("one-way small", args.small), ("one-way large", args.large)):

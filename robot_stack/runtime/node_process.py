@@ -102,8 +102,7 @@ def main(argv: list[str]) -> int:
             return EXIT_BUILD
         runner = NodeRunner(ns, node, 1)
         runner.set_telemetry_capacity(telemetry_rows_per_message(runner))
-        pubs = {topic: data_publisher(session, keys.data(topic)) if spec.data_plane == "express"
-                else session.declare_publisher(keys.data(topic)) for topic in set(ns.outputs.values())}
+        pubs = {topic: data_publisher(session, keys.data(topic), spec.data_plane) for topic in set(ns.outputs.values())}
         subs = [(port, ArrivalStampedInput(session, keys.data(inp.topic)) if inp.record_arrival and realtime
                  else LatestInput(session, keys.data(inp.topic))) for port, inp in ns.inputs.items()]
         hb_pub = session.declare_publisher(keys.heartbeat(name))

@@ -55,15 +55,21 @@ def session_config(listen: list[str], connect: list[str], config_file: str | Non
     return cfg
 
 
-def data_publisher(session, key: str, block: bool = False):
-    """A publisher of the control data plane (sensors, estimates, plans, commands): sent at
-    once (`express`, no batching with other messages) at Zenoh's REAL_TIME priority, so it
-    overtakes telemetry batches and heartbeats queued on the same link. `block` waits for
-    the link instead of dropping when its queue is full (the benchmark's one-way runs)."""
+def data_publisher(session, key: str, data_plane: str, block: bool = False):
+    """A publisher of the control data plane (sensors, estimates, plans, commands), as the
+    launch config's `[transport] data_plane` says: "plain" is Zenoh's default publisher,
+    "express" sends each message at once (no batching with other messages) at Zenoh's
+    REAL_TIME priority, so it overtakes telemetry batches and heartbeats queued on the same
+    link. `block` waits for the link instead of dropping when its queue is full (the
+    benchmark's one-way runs)."""
     import zenoh
 
     cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
-    return session.declare_publisher(key, congestion_control=cc, priority=zenoh.Priority.REAL_TIME, express=True)
+    if data_plane == "express":
+        return session.declare_publisher(key, congestion_control=cc, priority=zenoh.Priority.REAL_TIME, express=True)
+    if data_plane == "plain":
+        return session.declare_publisher(key, congestion_control=cc)
+    raise ValueError(f"data_plane must be 'plain' or 'express', got {data_plane!r}")
 
 
 def telemetry_publisher(session, key: str):

@@ -93,13 +93,14 @@ def test_express_data_and_low_priority_telemetry_publishers_deliver_in_order():
         keys = Keys("test", "run")
         data_sub = b.declare_subscriber(keys.data("state"), zenoh.handlers.FifoChannel(64))
         tel_sub = b.declare_subscriber(keys.telemetry("n"), zenoh.handlers.FifoChannel(64))
-        data_pub, tel_pub = data_publisher(a, keys.data("state")), telemetry_publisher(a, keys.telemetry("n"))
+        data_pub, tel_pub = data_publisher(a, keys.data("state"), "express"), telemetry_publisher(a, keys.telemetry("n"))
         assert data_pub.priority == zenoh.Priority.REAL_TIME
         assert tel_pub.priority == zenoh.Priority.DATA_LOW
         time.sleep(0.3)
-        for seq in range(10):
+        for seq in range(10):  # paced as a 1 kHz node (back to back, DROP may drop the newest sample)
             data_pub.put(encode(STATE, seq, 0.0, 0.0, {"x": np.full(4, float(seq))}))
             tel_pub.put(bytes(5000))
+            time.sleep(0.001)
         deadline = time.monotonic() + 2.0
         got, tel = [], 0
         while (not got or got[-1] != 9 or tel < 10) and time.monotonic() < deadline:
