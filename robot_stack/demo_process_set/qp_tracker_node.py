@@ -16,12 +16,13 @@ node's own LQR gain; a QP that does not solve -> u_des clipped to the force limi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import proxsuite
 
 from robot_stack.config import Config
-from robot_stack.demo_process_set.cartpole_dynamics import (bias_forces, linearise_upright, load_cartpole_params,
-                                                             lqr_continuous, mass_matrix)
+from robot_stack.demo_process_set.cartpole_dynamics import linearise_upright, load_cartpole_params, lqr_continuous
 from robot_stack.demo_process_set.messages import PLAN, STATE_ESTIMATE
 from robot_stack.runtime.messages import Message
 from sim_bridge.cartpole.messages import FORCE_COMMAND
@@ -62,51 +63,64 @@ class CartPoleQpTracker:
         self.fallback = 0.0
         self.qp_failures = 0
 
-    def _fill(self, x: np.ndarray, u_des: float) -> None:
-        m = mass_matrix(self.p, x[1])
-        self.a_eq[:, :2] = m
-        self.a_eq[0, 2] = -1.0
-        self.b_eq[:] = -bias_forces(self.p, x[1], x[2], x[3])
+    def _fill(self, x, u_des: float) -> None:
+        """The QP's dynamics rows M(q) qdd - [u, 0] = -h(q, qd) and limits at state x (floats,
+        the same numbers as cartpole_dynamics.mass_matrix / bias_forces: this runs at 400 Hz)."""
+        p = self.p
+        theta, xdot, thetadot = float(x[1]), float(x[2]), float(x[3])
+        s, c = math.sin(theta), math.cos(theta)
+        mc = p.pole_mass * p.pole_com * c
+        a_eq, b_eq = self.a_eq, self.b_eq
+        a_eq[0, 0] = p.cart_mass + p.pole_mass
+        a_eq[0, 1] = mc
+        a_eq[1, 0] = mc
+        a_eq[1, 1] = p.pole_mass * p.pole_com ** 2 + p.pole_inertia
+        a_eq[0, 2] = -1.0
+        b_eq[0] = -(-p.pole_mass * p.pole_com * s * thetadot ** 2 + p.cart_damping * xdot)
+        b_eq[1] = -(-p.pole_mass * p.gravity * p.pole_com * s + p.pole_damping * thetadot)
         self.g[2] = -2 * self.w_force * u_des
-        fmax = self.p.force_max
+        fmax = p.force_max
         self.l_in[0], self.u_in[0] = -fmax, fmax
-        limit = self.p.track_half_length - self.track_margin
+        limit = p.track_half_length - self.track_margin
         tb = self.braking_time
-        self.l_in[1] = 2.0 * (-limit - x[0] - x[2] * tb) / tb ** 2
-        self.u_in[1] = 2.0 * (limit - x[0] - x[2] * tb) / tb ** 2
-        if self.l_in[1] > self.u_in[1]:
-            self.l_in[1] = self.u_in[1] = 0.5 * (self.l_in[1] + self.u_in[1])
+        x0 = float(x[0])
+        lo = 2.0 * (-limit - x0 - xdot * tb) / tb ** 2
+        hi = 2.0 * (limit - x0 - xdot * tb) / tb ** 2
+        if lo > hi:
+            lo = hi = 0.5 * (lo + hi)
+        self.l_in[1], self.u_in[1] = lo, hi
 
-    def reference(self, t: float, plan: Message) -> tuple[np.ndarray, float]:
-        """(x_ref, u_ref) of the plan at time t (linear interpolation, held at the ends)."""
+    def reference(self, t: float, plan: Message) -> tuple[list[float], float]:
+        """(x_ref, u_ref) of the plan at time t (linear interpolation between knots, held at the ends)."""
         x_ref, u_ref = plan["x_ref"], plan["u_ref"]
-        s = (t - plan["t0"][0]) / plan["dt"][0]
-        k = int(np.clip(np.floor(s), 0, len(u_ref) - 1))
-        w = float(np.clip(s - k, 0.0, 1.0))
-        return (1 - w) * x_ref[k] + w * x_ref[k + 1], float(u_ref[k, 0])
+        s = (t - float(plan["t0"][0])) / float(plan["dt"][0])
+        k = min(max(math.floor(s), 0), len(u_ref) - 1)
+        w = min(max(s - k, 0.0), 1.0)
+        a, b = x_ref[k].tolist(), x_ref[k + 1].tolist()
+        return [(1 - w) * ai + w * bi for ai, bi in zip(a, b)], float(u_ref[k, 0])
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         est, plan = inputs.get("estimate"), inputs.get("plan")
         if est is None:
             self.force, self.fallback = 0.0, 1.0
             return {"force": {"force": np.array([0.0])}}
-        x = np.asarray(est["x_hat"])
+        x = est["x_hat"].tolist()
         if plan is not None:
             x_ref, u_ref = self.reference(t, plan)
-            gain = plan["K"][0]
+            gain = plan["K"][0].tolist()
             self.fallback = 0.0
         else:
-            x_ref, u_ref = np.array([x[0], 0.0, 0.0, 0.0]), 0.0
-            gain = self.k_fallback[0]
+            x_ref, u_ref = [x[0], 0.0, 0.0, 0.0], 0.0
+            gain = self.k_fallback[0].tolist()
             self.fallback = 1.0
-        self.u_des = u_ref - float(gain @ (x - x_ref))
+        self.u_des = u_ref - sum(gi * (xi - ri) for gi, xi, ri in zip(gain, x, x_ref))
         self._fill(x, self.u_des)
         self.qp.update(g=self.g, A=self.a_eq, b=self.b_eq, l=self.l_in, u=self.u_in, update_preconditioner=False)
         self.qp.solve()
         force = float(self.qp.results.x[2])
-        if self.qp.results.info.status != self._solved or not np.isfinite(force):
+        if self.qp.results.info.status != self._solved or not math.isfinite(force):
             self.qp_failures += 1
-            force = float(np.clip(self.u_des, -self.p.force_max, self.p.force_max))
+            force = min(max(self.u_des, -self.p.force_max), self.p.force_max)
         self.force = force
         return {"force": {"force": np.array([force])}}
 

@@ -40,10 +40,11 @@ as a command, without the plant's own sampling.
 
 Waiting for a fresh input (real time only): with wait_s > 0 a tick, once due, waits up to
 wait_s for a sample of PORT whose source measurement is at most wait_age_s old (now minus its
-wall stamp) before it steps, yielding the CPU to its own Zenoh threads meanwhile. So a 400 Hz
-controller ticking just after the estimator's phase uses this period's estimate when the
-estimate is a little late, instead of the one from the period before. Its compute time is
-counted from the end of the wait.
+wall stamp) before it steps, asleep meanwhile: the input's subscription callback wakes it
+when a sample arrives. So a node ticking early in the period starts as soon as this period's
+data is in (a chain plant -> estimator -> controller runs at the speed of its messages, not of
+fixed phases), and a late sample costs at most wait_s before the tick runs on what it has. Its
+compute time is counted from the end of the wait.
 
 Nodes are listed in file order; that order breaks ties between nodes due at the same
 instant in lockstep (so a plant at t publishes before its estimator at t reads).

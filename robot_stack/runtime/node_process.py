@@ -37,6 +37,7 @@ from robot_stack.runtime.realtime_clock import set_affinity, set_realtime_policy
 from robot_stack.runtime.zenoh_transport import Keys, data_publisher, session_config, telemetry_publisher
 
 EXIT_OK, EXIT_BUILD, EXIT_RAISED, EXIT_PROTOCOL = 0, 2, 3, 4
+HEARTBEAT_MARGIN_S = 0.0005   # a beat between ticks only if it is due this long before the next tick
 _PR_SET_PDEATHSIG = 1
 LOCKSTEP_INPUT_TIMEOUT_S = 5.0
 TELEMETRY_MESSAGE_BYTES = 2048
@@ -103,7 +104,11 @@ def main(argv: list[str]) -> int:
         runner = NodeRunner(ns, node, 1)
         runner.set_telemetry_capacity(telemetry_rows_per_message(runner))
         pubs = {topic: data_publisher(session, keys.data(topic), spec.data_plane) for topic in set(ns.outputs.values())}
-        subs = [(port, ArrivalStampedInput(session, keys.data(inp.topic)) if inp.record_arrival and realtime
+        # Inputs a real-time tick may wait for, or whose arrival is recorded, are taken by a
+        # callback that stamps the arrival and wakes a waiting tick (`arrived`).
+        arrived = threading.Condition()
+        subs = [(port, ArrivalStampedInput(session, keys.data(inp.topic), arrived)
+                 if realtime and (inp.record_arrival or inp.wait_s > 0)
                  else LatestInput(session, keys.data(inp.topic))) for port, inp in ns.inputs.items()]
         hb_pub = session.declare_publisher(keys.heartbeat(name))
         tel_pub = telemetry_publisher(session, keys.telemetry(name))
@@ -144,7 +149,7 @@ def main(argv: list[str]) -> int:
         gc.collect()
         gc.freeze()
         if run["mode"] == "realtime":
-            code = realtime_loop(spec, ns, runner, subs, pubs, hb_pub, ship, ctl, stop, t0)
+            code = realtime_loop(spec, ns, runner, subs, pubs, hb_pub, ship, ctl, stop, t0, arrived)
         else:
             code = lockstep_loop(spec, ns, runner, subs, pubs, hb_pub, done_pub, ship, ctl, stop)
     except Exception:
@@ -188,25 +193,31 @@ class LatestInput:
 class ArrivalStampedInput:
     """The newest sample of a subscription with its arrival time (time.monotonic), taken by a
     callback on Zenoh's receiving thread (it needs the GIL there: a few us per message, delayed
-    while the control loop holds the GIL, so the recorded arrival errs late, never early)."""
+    while the control loop holds the GIL, so the recorded arrival errs late, never early).
+    Each arrival notifies `arrived`, on which a tick waiting for fresh inputs sleeps."""
 
-    def __init__(self, session, key: str) -> None:
+    def __init__(self, session, key: str, arrived: threading.Condition) -> None:
         import zenoh
 
-        self._lock = threading.Lock()
+        self._arrived = arrived
         self._item: tuple[bytes, float] | None = None
         self._sub = session.declare_subscriber(key, zenoh.handlers.Callback(self._put, indirect=False))
 
     def _put(self, sample) -> None:
         now = time.monotonic()
         item = (sample.payload.to_bytes(), now)
-        with self._lock:
+        with self._arrived:
             self._item = item
+            self._arrived.notify_all()
 
     def take(self) -> tuple[bytes, float] | None:
-        with self._lock:
+        with self._arrived:
             item, self._item = self._item, None
         return item
+
+    def has_new(self) -> bool:
+        """Whether a sample arrived since the last take (call with `arrived` held)."""
+        return self._item is not None
 
 
 def telemetry_rows_per_message(runner: NodeRunner) -> int:
@@ -235,7 +246,8 @@ def ns_priority(spec: LaunchSpec, name: str) -> int:
 
 
 def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list, pubs: dict, hb_pub,
-                  ship: Callable, ctl: queue.SimpleQueue, stop: _Stop, t0: float) -> int:
+                  ship: Callable, ctl: queue.SimpleQueue, stop: _Stop, t0: float,
+                  arrived: threading.Condition) -> int:
     """Tick at the node's rate on the wall clock from t0 (time.monotonic) until stopped."""
     period = ns.period_ns * 1e-9
     offset = ns.offset_ns * 1e-9
@@ -256,6 +268,12 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         time.sleep(hb_period / 2)
     while not stop.requested:
         scheduled = t0 + tick_time(k)
+        # A heartbeat due well before the next tick is sent while waiting for it, so that a slow
+        # node's beats are not one tick apart (nor after a stalled tick only).
+        while next_hb < scheduled - HEARTBEAT_MARGIN_S and not stop.requested:
+            sleep_until(next_hb, spin)
+            hb_pub.put(b"")
+            next_hb = time.monotonic() + hb_period
         sleep_until(scheduled, spin)
         wake = time.monotonic()
         late_start = False
@@ -269,7 +287,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
             late_start = True
         take_inputs(subs, runner)
         if waits:
-            wait_for_fresh_inputs(waits, subs, runner, wake)
+            wait_for_fresh_inputs(waits, subs, runner, wake, arrived)
         start, cpu_start = time.monotonic(), time.thread_time()
         if not ctl.empty():
             kind, _ = ctl.get_nowait()
@@ -307,15 +325,19 @@ def take_inputs(subs: list, runner: NodeRunner) -> None:
 
 
 def wait_for_fresh_inputs(waits: list[tuple[str, float, float]], subs: list, runner: NodeRunner,
-                          wake: float) -> None:
+                          wake: float, arrived: threading.Condition) -> None:
     """Until every (port, wait_s, wait_age_s) has a sample at most wait_age_s old, or its wait_s
-    after `wake` (time.monotonic) has passed: yield the CPU (to this process's Zenoh threads at
-    the same SCHED_FIFO priority) and take what arrived."""
+    after `wake` (time.monotonic) has passed: sleep on `arrived` (notified by the waited inputs'
+    callbacks, so the tick starts as soon as its data is in, without spinning) and take what arrived."""
     while True:
         now = time.monotonic()
-        if all(now >= wake + wait_s or runner.wall_age(port, now) <= age_s for port, wait_s, age_s in waits):
+        pending = [wake + wait_s - now for port, wait_s, age_s in waits
+                   if now < wake + wait_s and runner.wall_age(port, now) > age_s]
+        if not pending:
             return
-        os.sched_yield()
+        with arrived:
+            if not any(sub.has_new() for _, sub in subs if hasattr(sub, "has_new")):
+                arrived.wait(max(pending))
         take_inputs(subs, runner)
 
 

@@ -96,3 +96,20 @@ def test_tracking_qp_saturates_at_the_force_limit_and_brakes_before_the_track_en
 def test_tracker_with_no_estimate_commands_zero_force():
     tr = _tracker()
     assert tr.step(0.0, {})["force"]["force"][0] == 0.0 and tr.fallback == 1.0
+
+
+def test_tracker_interpolates_the_plan_between_knots_and_holds_it_at_the_ends():
+    tr = _tracker()
+    rng = np.random.default_rng(3)
+    x_ref, u_ref = rng.normal(size=(51, 4)), rng.normal(size=(50, 1))
+    plan = decode(PLAN, encode(PLAN, 0, 0.0, 0.0, {"t0": np.array([0.5]), "dt": np.array([0.02]),
+                                                 "x_ref": x_ref, "u_ref": u_ref, "K": np.zeros((1, 4))}))
+    x, u = tr.reference(0.5 + 0.02 * 7.25, plan)   # a quarter of the way from knot 7 to knot 8
+    np.testing.assert_allclose(x, 0.75 * x_ref[7] + 0.25 * x_ref[8], rtol=0, atol=1e-14)
+    assert u == u_ref[7, 0]
+    x, u = tr.reference(0.0, plan)                  # before the plan: its first knot
+    np.testing.assert_allclose(x, x_ref[0], rtol=0, atol=0)
+    assert u == u_ref[0, 0]
+    x, u = tr.reference(10.0, plan)                 # after it: its last knot, the last input
+    np.testing.assert_allclose(x, x_ref[50], rtol=0, atol=0)
+    assert u == u_ref[49, 0]

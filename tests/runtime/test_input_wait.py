@@ -1,6 +1,7 @@
 """Waiting for a fresh input at a real-time tick (inputs.PORT.wait_s / wait_age_s)."""
 
 import math
+import threading
 import time
 
 import pytest
@@ -24,36 +25,65 @@ class _Runner:
 
 
 class _Sub:
-    """Yields nothing for `empty` takes, then one sample stamped at the moment it is taken."""
+    """A callback subscription: `deliver()` (from another thread) stores a sample stamped now and
+    notifies the condition, as ArrivalStampedInput's Zenoh callback does."""
 
-    def __init__(self, empty: int) -> None:
-        self.empty, self.takes = empty, 0
+    def __init__(self, arrived: threading.Condition) -> None:
+        self.arrived, self.item, self.takes = arrived, None, 0
+
+    def deliver(self) -> None:
+        with self.arrived:
+            self.item = (time.monotonic(), math.nan)
+            self.arrived.notify_all()
 
     def take(self):
         self.takes += 1
-        return (time.monotonic(), math.nan) if self.takes == self.empty + 1 else None
+        with self.arrived:
+            item, self.item = self.item, None
+        return item
+
+    def has_new(self) -> bool:
+        return self.item is not None
 
 
-def test_the_wait_ends_when_a_fresh_sample_arrives():
-    runner, sub = _Runner(), _Sub(empty=3)
+def test_the_wait_sleeps_until_a_fresh_sample_arrives_then_ends():
+    arrived = threading.Condition()
+    runner, sub = _Runner(), _Sub(arrived)
+    delivered = []
+    timer = threading.Timer(0.05, lambda: (delivered.append(time.monotonic()), sub.deliver()))
     wake = time.monotonic()
-    wait_for_fresh_inputs([("x", 10.0, 0.5)], [("x", sub)], runner, wake)
-    assert sub.takes == 4 and math.isfinite(runner.stamp)  # returned on the 4th take, long before 10 s
+    timer.start()
+    wait_for_fresh_inputs([("x", 10.0, 0.5)], [("x", sub)], runner, wake, arrived)
+    done = time.monotonic()
+    timer.join()
+    assert delivered and done >= delivered[0]          # it did not end before the sample came
+    assert done < wake + 5.0 and math.isfinite(runner.stamp)   # nor wait for its 10 s bound
+    assert sub.takes <= 3                               # asleep meanwhile, not polling
 
 
 def test_an_old_sample_does_not_end_the_wait_and_the_wait_is_bounded():
-    runner, sub = _Runner(), _Sub(empty=10**9)
+    arrived = threading.Condition()
+    runner, sub = _Runner(), _Sub(arrived)
     runner.stamp = time.monotonic() - 1.0   # a sample 1 s old: older than wait_age_s
     wake = time.monotonic()
-    wait_for_fresh_inputs([("x", 0.002, 0.5)], [("x", sub)], runner, wake)
-    # it waited the whole bound (an old sample does not end it), polling at least once (more on an idle machine)
-    assert time.monotonic() >= wake + 0.002 and sub.takes >= 1
+    wait_for_fresh_inputs([("x", 0.02, 0.5)], [("x", sub)], runner, wake, arrived)
+    assert time.monotonic() >= wake + 0.02 and runner.stamp < wake   # waited the whole bound, in vain
+
+
+def test_a_sample_already_in_ends_the_wait_at_once():
+    arrived = threading.Condition()
+    runner, sub = _Runner(), _Sub(arrived)
+    sub.deliver()                             # arrived before the tick, not yet taken
+    wake = time.monotonic()
+    wait_for_fresh_inputs([("x", 10.0, 0.5)], [("x", sub)], runner, wake, arrived)
+    assert time.monotonic() < wake + 1.0 and sub.takes == 1
 
 
 def test_no_wait_configured_means_fresh_enough_returns_at_once():
-    runner, sub = _Runner(), _Sub(empty=10**9)
+    arrived = threading.Condition()
+    runner, sub = _Runner(), _Sub(arrived)
     runner.stamp = time.monotonic()
-    wait_for_fresh_inputs([("x", 10.0, 0.5)], [("x", sub)], runner, time.monotonic())
+    wait_for_fresh_inputs([("x", 10.0, 0.5)], [("x", sub)], runner, time.monotonic(), arrived)
     assert sub.takes == 0
 
 
