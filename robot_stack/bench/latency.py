@@ -2,7 +2,9 @@
 plant -> controller -> plant loop, between two processes on this machine (loopback only).
 
 One-way: a second process publishes messages stamped with CLOCK_MONOTONIC (shared by all
-processes of a host) at a fixed rate; this process receives them and subtracts. Loop:
+processes of a host) at a fixed rate; this process stamps their arrival on Zenoh's receiving
+thread and subtracts (messages missing when the sending time plus a margin has passed count
+as lost). Loop:
 this process ("plant") publishes a runtime Message at the plant rate, the second process
 ("controller") waits for it, decodes it, encodes a command carrying the same source stamp
 and publishes it; the plant receives the reply and records now - stamp. Both use the
@@ -13,16 +15,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
 _STAMP = struct.Struct("<dQ")
+ONEWAY_MARGIN_S = 3.0   # wait this long past the sending time for the last one-way messages
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,17 +40,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data-plane", choices=("plain", "express"), default="plain",
                         help="plain: Zenoh's default publishers (the runtime's default, [transport] data_plane); "
                              "express: unbatched at REAL_TIME priority")
+    parser.add_argument("--lowlatency", action="store_true",
+                        help="Zenoh's low-latency unicast transport, QoS off ([transport] lowlatency; needs "
+                             "--data-plane plain)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--role", default="main", help=argparse.SUPPRESS)
     parser.add_argument("--ports", default="", help=argparse.SUPPRESS)
 
 
-def _session(listen: int, connect: int | None):
+def _session(listen: int, connect: int | None, lowlatency: bool):
     import zenoh
 
     from robot_stack.runtime.zenoh_transport import endpoint, session_config
 
-    return zenoh.open(session_config([endpoint(listen)], [endpoint(connect)] if connect else []))
+    return zenoh.open(session_config([endpoint(listen)], [endpoint(connect)] if connect else [],
+                                     lowlatency=lowlatency))
 
 
 def _policy(policy: str) -> None:
@@ -69,7 +78,7 @@ def _peer(args: argparse.Namespace) -> int:
 
     _policy(args.policy)
     mine, main_port = (int(p) for p in args.ports.split(","))
-    s = _session(mine, main_port)
+    s = _session(mine, main_port, args.lowlatency)
     go = s.declare_subscriber("bench/go", zenoh.handlers.FifoChannel(16))
     pub = data_publisher(s, "bench/oneway", args.data_plane, block=True)
     state = Schema("bench/state", 1, {"x": (4,)})
@@ -115,34 +124,52 @@ def run(args: argparse.Namespace) -> int:
     if args.count < 10 or args.rate <= 0 or args.small < _STAMP.size or args.large < _STAMP.size:
         print("bench latency: --count >= 10, --rate > 0, sizes >= 16 bytes", file=sys.stderr)
         return 2
+    if args.lowlatency and args.data_plane != "plain":
+        print("bench latency: --lowlatency has no QoS: use it with --data-plane plain", file=sys.stderr)
+        return 2
     main_port, peer_port = free_tcp_ports(2)
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=root + (os.pathsep + os.environ["PYTHONPATH"]
                                               if os.environ.get("PYTHONPATH") else ""))
     peer = subprocess.Popen([sys.executable, "-m", "robot_stack.bench.latency", "--role", "peer",
                              "--ports", f"{peer_port},{main_port}", "--rate", str(args.rate),
-                             "--policy", args.policy, "--data-plane", args.data_plane], env=env, stdin=subprocess.DEVNULL)
+                             "--policy", args.policy, "--data-plane", args.data_plane]
+                            + (["--lowlatency"] if args.lowlatency else []), env=env, stdin=subprocess.DEVNULL)
     _policy(args.policy)
-    s = _session(main_port, None)
+    s = _session(main_port, None, args.lowlatency)
     results: dict[str, dict] = {}
     try:
         alive = s.liveliness().declare_subscriber("bench/peer", zenoh.handlers.FifoChannel(4), history=True)
         alive.recv()
         go = s.declare_publisher("bench/go", congestion_control=zenoh.CongestionControl.BLOCK)
-        oneway = s.declare_subscriber("bench/oneway", zenoh.handlers.FifoChannel(args.count + 16))
+        arrivals: list[tuple[float, bytes]] = []
+        all_in = threading.Event()
+
+        def on_oneway(sample) -> None:   # stamped on Zenoh's receiving thread, as the runtime's inputs are
+            arrivals.append((time.monotonic(), sample.payload.to_bytes()[:_STAMP.size]))
+            if len(arrivals) >= expected[0]:
+                all_in.set()
+
+        expected = [args.count]
+        oneway = s.declare_subscriber("bench/oneway", zenoh.handlers.Callback(on_oneway, indirect=False))
         state = Schema("bench/state", 1, {"x": (4,)})
         command = Schema("bench/command", 1, {"u": (1,)})
         loop_out = data_publisher(s, "bench/state", args.data_plane)
         loop_in = s.declare_subscriber("bench/command", zenoh.handlers.RingChannel(1))
         time.sleep(0.3)  # let the declarations meet
         for label, size in (("one-way small", args.small), ("one-way large", args.large)):
+            arrivals.clear()
+            all_in.clear()
             go.put(json.dumps({"what": "oneway", "size": size, "count": args.count}))
-            lat = np.empty(args.count)
-            for i in range(args.count):
-                sample = oneway.recv()
-                now = time.monotonic()
-                lat[i] = now - _STAMP.unpack_from(sample.payload.to_bytes(), 0)[0]
-            results[f"{label} ({size} B)"] = _stats(lat[args.count // 10:])  # drop the warm-up tenth
+            # A message that never comes (lost) must not hang the benchmark: wait for the send
+            # time plus a margin, then count what is missing.
+            all_in.wait(args.count / args.rate + ONEWAY_MARGIN_S)
+            got = list(arrivals)
+            stamps = [_STAMP.unpack_from(head, 0) for _, head in got]
+            lat = np.array([now - sent for (now, _), (sent, i) in zip(got, stamps) if i >= args.count // 10])
+            row = _stats(lat) if lat.size else {"n": 0, "median_us": math.nan, "p99_us": math.nan, "max_us": math.nan}
+            row["lost"] = args.count - len(got)
+            results[f"{label} ({size} B)"] = row  # the warm-up tenth dropped
         go.put(json.dumps({"what": "loop", "count": args.count}))
         time.sleep(0.05)
         x = np.zeros(4)
@@ -178,7 +205,8 @@ def run(args: argparse.Namespace) -> int:
             peer.kill()
             peer.wait()
     config = (f"config: zenoh peer tcp/127.0.0.1, multicast scouting off, {args.count} messages at {args.rate:g} Hz "
-              f"per row (first tenth dropped), policy {args.policy}, data plane {args.data_plane}, 2 processes")
+              f"per row (first tenth dropped), policy {args.policy}, data plane {args.data_plane}, "
+              f"{'low-latency transport (QoS off)' if args.lowlatency else 'default transport'}, 2 processes")
     if args.json:
         print(json.dumps({"machine": machine_line(), "config": config, "results": results}, indent=1))
         return 0

@@ -157,6 +157,10 @@ def inspect_recording(path: str | Path) -> dict:
         checks.append({"check": "no errors", "value": len(errors), "limit": 0, "ok": not errors})
         checks.append({"check": "recording complete (final counters present)", "value": float(bool(summary)),
                        "limit": 1, "ok": bool(summary)})
+        if summary and "ticks" in summary:
+            # every tick the node counted has its telemetry row (a lost batch would hide its ticks)
+            checks.append({"check": "telemetry rows == ticks the node counted", "value": ticks,
+                           "limit": float(summary["ticks"]), "ok": ticks == int(summary["ticks"])})
         for c in checks:
             c["ok"], c["value"] = bool(c["ok"]), float(c["value"])
         met = all(c["ok"] for c in checks)

@@ -7,7 +7,11 @@ Schema (TOML; every key is validated before any process starts):
                   embedded peer-on-127.0.0.1 config; relative to the launch file),
                   data_plane = "plain" (default: Zenoh's default publishers for node outputs) |
                   "express" (sent unbatched at Zenoh's REAL_TIME priority; no clear gain measured
-                  on the 2-core VM, README); telemetry always goes at DATA_LOW, below the outputs
+                  on the 2-core VM, README); telemetry always goes at DATA_LOW, below the outputs,
+                  lowlatency = false (default) | true: Zenoh's low-latency unicast transport
+                  (each put written to the link by the calling thread: no TX queue, no batching;
+                  it has no QoS, so data_plane must be "plain" and priorities do not apply; the
+                  cart-pole loop's p99 came ~0.3 ms lower with it on this VM, README)
     [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s,
                   on_failure = "stop" (stop the set) | "continue" (keep the others running on
                   their fallbacks until the duration ends; the exit code still reports it)
@@ -130,6 +134,7 @@ class LaunchSpec:
     prefix: str
     zenoh_config: str | None
     data_plane: str
+    lowlatency: bool
     heartbeat_period_s: float
     heartbeat_timeout_s: float
     startup_timeout_s: float
@@ -156,6 +161,7 @@ class LaunchSpec:
     def from_dict(cls, data: dict[str, Any]) -> "LaunchSpec":
         d = dict(data)
         d.setdefault("data_plane", "plain")  # specs stored before the key existed ran Zenoh's defaults
+        d.setdefault("lowlatency", False)
         nodes = []
         for n in d.pop("nodes"):
             n = dict(n)
@@ -314,6 +320,14 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         raise ConfigError(f"{cfg.source}: key 'health.heartbeat_timeout_s' ({hb_timeout} s) must exceed "
                           f"heartbeat_period_s plus the longest node period ({slowest.name}: "
                           f"{1.0 / slowest.rate_hz} s), or healthy nodes would be declared hung")
+    data_plane = transport.string("data_plane", "plain", choices=DATA_PLANES)
+    lowlatency = transport.get("lowlatency", False, type=bool)
+    if lowlatency and data_plane != "plain":
+        raise ConfigError(f"{cfg.source}: key 'transport.lowlatency': Zenoh's low-latency transport has no QoS, "
+                          f"so data_plane must be 'plain' (got {data_plane!r})")
+    if lowlatency and zenoh_config is not None:
+        raise ConfigError(f"{cfg.source}: key 'transport.lowlatency': set it in the Zenoh config file "
+                          f"({zenoh_config}: transport/unicast/lowlatency), which replaces the embedded config")
     return LaunchSpec(
         name=launch.string("name"),
         source=cfg.source,
@@ -322,7 +336,8 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         mode=launch.string("mode", "realtime", choices=MODES),
         prefix=transport.string("prefix", "robot_stack"),
         zenoh_config=zenoh_config,
-        data_plane=transport.string("data_plane", "plain", choices=DATA_PLANES),
+        data_plane=data_plane,
+        lowlatency=lowlatency,
         heartbeat_period_s=hb_period,
         heartbeat_timeout_s=hb_timeout,
         startup_timeout_s=health.positive("startup_timeout_s"),

@@ -225,7 +225,7 @@ class ProcessSet:
         # The watchdog runs below every node's priority but above the rest of the machine.
         fifo = self.mode == "realtime" and spec.realtime_policy == "fifo" and \
             set_realtime_policy("fifo", watchdog_priority(spec)) is None
-        session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config))
+        session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config, spec.lowlatency))
         try:
             self.hb_sub = session.declare_subscriber(self.keys.heartbeat(), zenoh.handlers.FifoChannel(100000))
             self.alive_sub = session.liveliness().declare_subscriber(self.keys.alive(), zenoh.handlers.FifoChannel(1000),

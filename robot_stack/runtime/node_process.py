@@ -83,7 +83,8 @@ def main(argv: list[str]) -> int:
     # loop starts.
     warning = set_realtime_policy(spec.realtime_policy, transport_priority(spec, name)) if realtime else None
     endpoints = run["endpoints"]
-    session = zenoh.open(session_config([endpoints[name]], endpoints["_connect"][name], spec.zenoh_config))
+    session = zenoh.open(session_config([endpoints[name]], endpoints["_connect"][name], spec.zenoh_config,
+                                        spec.lowlatency))
     block = zenoh.CongestionControl.BLOCK
     ev_pub = session.declare_publisher(keys.event(name), congestion_control=block)
 

@@ -41,8 +41,11 @@ def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
-def session_config(listen: list[str], connect: list[str], config_file: str | None = None):
-    """A zenoh.Config: from `config_file` if given, else the embedded loopback peer config."""
+def session_config(listen: list[str], connect: list[str], config_file: str | None = None,
+                   lowlatency: bool = False):
+    """A zenoh.Config: from `config_file` if given, else the embedded loopback peer config
+    (with `lowlatency`, Zenoh's low-latency unicast transport, which needs QoS off; every
+    session of a set must agree on it)."""
     import zenoh
 
     if config_file:
@@ -52,6 +55,9 @@ def session_config(listen: list[str], connect: list[str], config_file: str | Non
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
     cfg.insert_json5("scouting/multicast/enabled", "false")
+    if lowlatency:
+        cfg.insert_json5("transport/unicast/lowlatency", "true")
+        cfg.insert_json5("transport/unicast/qos/enabled", "false")
     return cfg
 
 

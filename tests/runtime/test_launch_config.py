@@ -37,6 +37,8 @@ def test_demo_config_loads_and_round_trips():
     stored = spec.to_dict()
     del stored["data_plane"]  # a spec recorded before the key existed ran Zenoh's default publishers
     assert LaunchSpec.from_dict(stored).data_plane == "plain"
+    del stored["lowlatency"]  # likewise for the low-latency transport: off
+    assert LaunchSpec.from_dict(stored).lowlatency is False
 
 
 @pytest.mark.parametrize("edit, match", [
@@ -59,6 +61,11 @@ def test_demo_config_loads_and_round_trips():
     (lambda d: d["launch"].__setitem__("mode", "fast"), "expected one of"),
     (lambda d: d.pop("timing"), "'timing' is missing"),
     (lambda d: d["transport"].__setitem__("data_plane", "fast"), r"transport\.data_plane.*expected one of"),
+    (lambda d: d["transport"].update(lowlatency=True, data_plane="express"), r"transport\.lowlatency.*no QoS"),
+    (lambda d: d["transport"].update(lowlatency=True,
+                                     zenoh_config=str(repo_configs_dir() / "launch" / "zenoh_router_client.json5")),
+     r"transport\.lowlatency.*Zenoh config file"),
+    (lambda d: d["transport"].__setitem__("lowlatency", "yes"), r"transport\.lowlatency"),
     (lambda d: d["nodes"]["plant"]["inputs"]["force"].pop("record_arrival"),
      r"arrival_latency_p99_ms\.cartpole/force.*record_arrival = true"),
     (lambda d: d["nodes"]["plant"]["inputs"]["force"].__setitem__("record_arrival", "yes"), "record_arrival"),

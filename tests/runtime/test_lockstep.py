@@ -159,3 +159,35 @@ def test_inspect_json_schema_and_verdict_from_the_budgets_stored_in_the_recordin
     assert not mpc["budgets_met"]
     assert [c["check"] for c in mpc["checks"] if not c["ok"]] == ["rate_hz >= min_rate_hz"]
     assert all(n["budgets_met"] for n in report["nodes"] if n["name"] != "mpc")
+
+
+def test_inspect_flags_a_recording_that_lost_a_telemetry_batch(tmp_path, monkeypatch):
+    from robot_stack.runtime import lockstep
+    from robot_stack.runtime.inspect_recording import inspect_recording
+    from robot_stack.runtime.recording import Recorder
+
+    spec = load_launch_config(repo_configs_dir() / "launch" / "demo.toml")
+    monkeypatch.setattr(lockstep, "TELEMETRY_CAPACITY", 64)   # several batches per node in 0.5 s
+    whole = tmp_path / "whole.rrd"
+    run_lockstep(spec, 0.5, str(whole))
+    check = "telemetry rows == ticks the node counted"
+
+    def verdicts(path):
+        return {n["name"]: next(c for c in n["checks"] if c["check"] == check) for n in inspect_recording(path)["nodes"]}
+
+    assert all(c["ok"] and c["value"] == c["limit"] > 0 for c in verdicts(whole).values())
+    add, seen = Recorder.add, []
+
+    def lose_the_plants_second_batch(self, batch):
+        if batch.node == "plant":
+            seen.append(batch)
+            if len(seen) == 2:
+                return
+        add(self, batch)
+
+    monkeypatch.setattr(Recorder, "add", lose_the_plants_second_batch)
+    lossy = tmp_path / "lossy.rrd"
+    run_lockstep(spec, 0.5, str(lossy))
+    v = verdicts(lossy)
+    assert not v["plant"]["ok"] and v["plant"]["limit"] - v["plant"]["value"] == 64
+    assert v["controller"]["ok"]
