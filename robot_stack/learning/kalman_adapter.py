@@ -12,6 +12,12 @@ first: the first `init_batch` samples are buffered, sigma_r maximises their
 marginal likelihood under the prior (bounded to `sigma_r_bounds` times the
 model's default noise variance, FIELD-NOTES: the estimate can absorb model
 mismatch), and then the buffered samples are filtered in order.
+
+`innovation_gate` (in standard deviations; inf = off, the paper's filter): a sample whose
+innovation y - phi'K exceeds that many predicted standard deviations, sqrt(phi'P phi +
+sigma_r), leaves the component's K unchanged (the random-walk step still widens P) and is
+counted in `gated`. It keeps K from chasing errors the features cannot represent (a push
+that is a function of time, not of z) once K has settled.
 """
 
 from __future__ import annotations
@@ -52,7 +58,8 @@ class KalmanAdapter:
 
     def __init__(self, model: ErrorModel, sigma_q: float | Sequence[float],
                  sigma_r: float | Sequence[float] | None = None, init_batch: int = 50,
-                 sigma_r_bounds: tuple[float, float] = (1e-3, 1e3), on_invalid: str = "raise") -> None:
+                 sigma_r_bounds: tuple[float, float] = (1e-3, 1e3), on_invalid: str = "raise",
+                 innovation_gate: float = math.inf) -> None:
         if not isinstance(model, ErrorModel):
             raise ValueError(f"model must be an ErrorModel, got {type(model).__name__}")
         if on_invalid not in ("raise", "skip"):
@@ -71,6 +78,11 @@ class KalmanAdapter:
         self.init_batch = int(init_batch)
         self.sigma_r_bounds = (float(lo), float(hi))
         self.on_invalid = on_invalid
+        gate = float(innovation_gate)
+        if not gate > 0:
+            raise ValueError(f"innovation_gate must be > 0 standard deviations (inf: off), got {innovation_gate}")
+        self.innovation_gate2 = gate * gate
+        self.gated = 0
         self.rejected = 0
         self.n_updates = 0
         self._fast = [isinstance(c.features, TrigFeatures) and not c.features.bias for c in model.components]
@@ -161,8 +173,13 @@ class KalmanAdapter:
             if self.sigma_q[j]:
                 P += self._q_eye[j]
             Pphi = P @ phi
-            gain = Pphi / (phi @ Pphi + self.sigma_r[j])
-            self.mean[j] += gain * (y_row[j] - phi @ self.mean[j])
+            s_var = phi @ Pphi + self.sigma_r[j]
+            innovation = y_row[j] - phi @ self.mean[j]
+            if innovation * innovation > self.innovation_gate2 * s_var:
+                self.gated += 1
+                continue
+            gain = Pphi / s_var
+            self.mean[j] += gain * innovation
             P -= np.multiply.outer(gain, Pphi)
         self.n_updates += 1
         self._since_sym += 1

@@ -90,3 +90,38 @@ def test_multi_output_shapes_and_bad_shapes(rng):
         ad.update(rng.uniform(size=(10, 1)), rng.normal(size=(10, 3)))
     with pytest.raises(ValueError, match="sigma_q"):
         KalmanAdapter(model(n_out=2), sigma_q=[0.1, 0.1, 0.1], sigma_r=0.1)
+
+
+def test_innovation_gate_leaves_k_unchanged_on_an_outlier_and_matches_the_ungated_filter_otherwise(rng):
+    m = model()
+    k_true = np.array([0.5, 0.0, -0.3, 0.2])
+    z = rng.uniform(0, 1, size=(300, 1))
+    y = m.features(z) @ k_true + 0.1 * rng.normal(size=300)
+    gated = KalmanAdapter(m, sigma_q=1e-6, sigma_r=0.01, innovation_gate=4.0)
+    plain = KalmanAdapter(m, sigma_q=1e-6, sigma_r=0.01)
+    for i in range(300):
+        gated.update(z[i], float(y[i]))
+        plain.update(z[i], float(y[i]))
+    # inliers: the same filter (a sample beyond 4 predicted std of 0.1 noise is ~1e-4 likely)
+    assert gated.gated == 0
+    np.testing.assert_allclose(gated.mean[0], plain.mean[0], rtol=0, atol=0)
+    # an outlier (a push: 50 std off) moves the plain filter's K, not the gated one's
+    zo = np.array([0.3])
+    phi = m.features(zo.reshape(1, -1))[0]
+    s = float(np.sqrt(phi @ gated.cov[0] @ phi + 0.01))
+    k_before, p_trace = gated.mean[0].copy(), np.trace(gated.cov[0])
+    gated.update(zo, float(phi @ k_before + 50 * s))
+    plain.update(zo, float(phi @ plain.mean[0] + 50 * s))
+    assert gated.gated == 1
+    np.testing.assert_array_equal(gated.mean[0], k_before)
+    assert np.trace(gated.cov[0]) == pytest.approx(p_trace + 4 * 1e-6)   # only the random-walk step
+    assert np.linalg.norm(plain.mean[0] - k_before) > 1e-3
+    # just inside the gate: updated as usual
+    gated.update(zo, float(phi @ gated.mean[0] + 3.9 * s))
+    assert gated.gated == 1 and not np.array_equal(gated.mean[0], k_before)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan")])
+def test_innovation_gate_must_be_positive(bad):
+    with pytest.raises(ValueError, match="innovation_gate"):
+        KalmanAdapter(model(), sigma_q=0.0, sigma_r=0.01, innovation_gate=bad)

@@ -12,6 +12,8 @@ always the noisy `object_q`, `object_v` sensors.
 
 from __future__ import annotations
 
+import math
+
 import time
 from dataclasses import dataclass, field
 
@@ -287,7 +289,9 @@ def make_wbc(cfg: Config) -> WholeBodyController:
 def make_adapter(cfg: Config, error_model: ErrorModel) -> KalmanAdapter:
     """The Kalman adapter of K with the scenario's [adaptation] tuning."""
     a_cfg = cfg.table("adaptation")
-    return KalmanAdapter(error_model, sigma_q=a_cfg.positive("sigma_q"), sigma_r=a_cfg.positive("sigma_r"))
+    gate = a_cfg.number("innovation_gate_std", 0.0, min=0.0)   # 0: no gate
+    return KalmanAdapter(error_model, sigma_q=a_cfg.positive("sigma_q"), sigma_r=a_cfg.positive("sigma_r"),
+                         innovation_gate=gate if gate > 0 else math.inf)
 
 
 @dataclass
