@@ -1,6 +1,8 @@
 """Nodes for exercising the runtime's fault handling (used by tests; handy for trying a launch config).
 
-`TickSource` publishes its tick count; `RaiseAfter` reads it and raises after `ticks` ticks.
+`TickSource` publishes its tick count; `RaiseAfter` reads it and raises after `ticks` ticks;
+`HangAfter` reads it and, after `ticks` ticks, spins in its step forever (a hung control loop:
+its heartbeat stops while its Zenoh threads and liveliness token live on).
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ class TickSource:
         return {"count": {"n": np.array([float(self.n)])}}
 
 
-class RaiseAfter:
+class _FailAfter:
+    """Reads the count; after `ticks` ticks each step calls `fail()`."""
+
     INPUTS = {"count": COUNT}
     OUTPUTS: dict = {}
 
@@ -36,5 +40,24 @@ class RaiseAfter:
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         self.n += 1
         if self.n > self.limit:
-            raise RuntimeError(f"RaiseAfter: deliberate failure at tick {self.n}")
+            self.fail()
         return {}
+
+    def fail(self) -> None:
+        raise NotImplementedError
+
+
+class RaiseAfter(_FailAfter):
+    def fail(self) -> None:
+        raise RuntimeError(f"RaiseAfter: deliberate failure at tick {self.n}")
+
+
+class HangAfter(_FailAfter):
+    def fail(self) -> None:
+        spin_forever()
+
+
+def spin_forever() -> None:
+    """A busy loop that never returns (the stack a hung node's dump should show)."""
+    while True:
+        pass

@@ -32,6 +32,7 @@ from robot_stack.config import Config, ConfigError
 from robot_stack.runtime.launch_config import LaunchSpec
 from robot_stack.runtime.lockstep import run_lockstep, schedule, write_header
 from robot_stack.runtime.node import build_node, load_node_class
+from robot_stack.runtime.node_process import stack_dump_path
 from robot_stack.runtime.realtime_clock import set_normal_policy, set_realtime_policy
 from robot_stack.runtime.recording import Recorder
 from robot_stack.runtime.telemetry import TelemetryBatch
@@ -39,6 +40,7 @@ from robot_stack.runtime.zenoh_transport import Keys, endpoint, free_tcp_ports, 
 
 START_DELAY_S = 0.2        # the common t0 lies this far after the start command
 MONITOR_PERIOD_S = 0.002   # the launcher's watch loop
+STACK_DUMP_WAIT_S = 0.05   # a hung node has this long after SIGUSR1 to write its stacks before SIGKILL
 RECORD_FLUSH_PERIOD_S = 1.0
 LOCKSTEP_TICK_TIMEOUT_S = 10.0
 EXIT_FAILED, EXIT_SIGINT, EXIT_SIGTERM = 1, 130, 143
@@ -188,7 +190,33 @@ class ProcessSet:
                 if now - t > self.spec.heartbeat_timeout_s and name in self.procs and name not in self.child_exit \
                         and name not in self.failed:
                     self._fail(name, f"no heartbeat for {1e3 * (now - t):.1f} ms (hung); SIGKILL")
-                    self.procs[name].kill()
+                    self._kill_hung(name)
+
+    def _kill_hung(self, name: str) -> None:
+        """SIGKILL a hung node after asking it for its Python stacks (SIGUSR1, written by its
+        faulthandler to <run dir>/<node>.stack; at most STACK_DUMP_WAIT_S), and record them as
+        the node's error: where its control loop was stuck."""
+        proc = self.procs[name]
+        path = Path(stack_dump_path(self.run_json, name))
+        try:
+            os.kill(proc.pid, signal.SIGUSR1)
+        except ProcessLookupError:
+            pass
+        deadline = time.monotonic() + STACK_DUMP_WAIT_S
+        while time.monotonic() < deadline and not (path.is_file() and path.stat().st_size > 0):
+            time.sleep(0.002)
+        time.sleep(0.005)   # let a dump that has started finish
+        proc.kill()
+        try:
+            stacks = path.read_text(encoding="utf-8", errors="replace").strip()
+        except OSError:
+            stacks = ""
+        text = (f"stacks of node {name} when it was declared hung:\n{stacks}" if stacks else
+                f"no stacks from node {name} within {1e3 * STACK_DUMP_WAIT_S:.0f} ms of SIGUSR1: the process "
+                f"did not run (stopped, or starved of CPU)")
+        if self.recorder:
+            self.recorder.event(f"/nodes/{name}/errors", "ERROR", text, time.monotonic() - self.t0 if self.t0 else 0.0)
+        self.announce(f"[{name}] {text}")
 
     def _on_node_event(self, ev: dict) -> None:
         node, level, text = ev.get("node", "?"), ev.get("level", "INFO"), ev.get("text", "")
@@ -215,6 +243,7 @@ class ProcessSet:
         eps["_connect"] = {n: [eps["_launcher"]] + [eps[m] for m in names[:i]] for i, n in enumerate(names)}
         run_dir = Path(tempfile.mkdtemp(prefix=f"robot_stack_{self.run_id}_"))
         run_json = run_dir / "run.json"
+        self.run_json = str(run_json)
         run_json.write_text(json.dumps({"spec": spec.to_dict(), "run_id": self.run_id, "mode": self.mode,
                                         "endpoints": eps, "launcher_pid": os.getpid()}))
         self.stopping = False

@@ -17,6 +17,7 @@ Exit codes: 0 clean stop, 2 node could not be built, 3 node raised, 4 lockstep p
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import gc
 import json
 import os
@@ -48,6 +49,11 @@ class _Stop:
     requested = False
 
 
+def stack_dump_path(run_json: str | os.PathLike, node: str) -> str:
+    """Where a node process writes its stacks on SIGUSR1: beside the run's run.json."""
+    return os.path.join(os.path.dirname(os.fspath(run_json)), f"{node}.stack")
+
+
 def _die_with_parent(parent_pid: int) -> None:
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
@@ -75,6 +81,11 @@ def main(argv: list[str]) -> int:
 
     spec = LaunchSpec.from_dict(run["spec"])
     ns = spec.node(name)
+    # SIGUSR1 (from the launcher, when it declares this process hung) writes every thread's
+    # Python stack to <run dir>/<node>.stack, from the signal handler itself: it works while
+    # the control loop spins or holds the GIL.
+    stack_file = open(stack_dump_path(run_json, name), "w", encoding="utf-8")
+    faulthandler.register(signal.SIGUSR1, file=stack_file, all_threads=True)
     keys = Keys(spec.prefix, run["run_id"])
     affinity_warning = set_affinity(ns.cpus)  # before the session opens: Zenoh's threads inherit it
     realtime = run["mode"] == "realtime"

@@ -293,3 +293,24 @@ def test_node_processes_die_with_a_killed_launcher():
         for p in ready["pids"].values():
             if pid_alive(p):
                 os.kill(p, signal.SIGKILL)
+
+
+def test_a_hung_node_is_killed_with_its_python_stack_in_the_recording(tmp_path):
+    """A control loop spinning in its step: no heartbeat, SIGUSR1 -> its stacks, SIGKILL."""
+    cfg = tmp_path / "hang.toml"
+    cfg.write_text(FAULT_SET.replace("fault_nodes:RaiseAfter", "fault_nodes:HangAfter"))
+    rrd = tmp_path / "hang.rrd"
+    launcher = LauncherProcess(str(cfg), "--record", str(rrd))
+    try:
+        ready = launcher.ready()
+        line = launcher.wait_for("failed:", timeout=20)
+        assert "node sink" in line and "no heartbeat" in line
+        assert launcher.finish(timeout=30) == 1
+    finally:
+        launcher.kill()
+    assert not any(pid_alive(p) for p in ready["pids"].values())
+    rc, report = inspect_json(rrd)
+    sink = next(n for n in report["nodes"] if n["name"] == "sink")
+    dump = next(e for e in sink["errors"] if "declared hung" in e)
+    # the main thread's stack, innermost first: the busy loop inside the node's step
+    assert "spin_forever" in dump and "fault_nodes.py" in dump and "step" in dump
