@@ -9,9 +9,11 @@ Schema (TOML; every key is validated before any process starts):
                   "express" (sent unbatched at Zenoh's REAL_TIME priority; no clear gain measured
                   on the 2-core VM, README); telemetry always goes at DATA_LOW, below the outputs,
                   lowlatency = false (default) | true: Zenoh's low-latency unicast transport
-                  (each put written to the link by the calling thread: no TX queue, no batching;
-                  it has no QoS, so data_plane must be "plain" and priorities do not apply; the
-                  cart-pole loop's p99 came ~0.3 ms lower with it on this VM, README)
+                  in real-time runs (each put written to the link by the calling thread: no TX
+                  queue, no batching; it has no QoS, so data_plane must be "plain" and
+                  priorities do not apply; the cart-pole loop's p99 came ~0.5 ms lower with it
+                  on this VM, README). Lockstep modes keep the default transport: this one has
+                  lost messages, and their tick protocol needs every one.
     [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s,
                   on_failure = "stop" (stop the set) | "continue" (keep the others running on
                   their fallbacks until the duration ends; the exit code still reports it)

@@ -32,7 +32,7 @@ from robot_stack.config import Config, ConfigError
 from robot_stack.runtime.launch_config import LaunchSpec
 from robot_stack.runtime.lockstep import run_lockstep, schedule, write_header
 from robot_stack.runtime.node import build_node, load_node_class
-from robot_stack.runtime.node_process import stack_dump_path
+from robot_stack.runtime.node_process import low_latency_transport, stack_dump_path
 from robot_stack.runtime.realtime_clock import set_normal_policy, set_realtime_policy
 from robot_stack.runtime.recording import Recorder
 from robot_stack.runtime.telemetry import TelemetryBatch
@@ -254,7 +254,7 @@ class ProcessSet:
         # The watchdog runs below every node's priority but above the rest of the machine.
         fifo = self.mode == "realtime" and spec.realtime_policy == "fifo" and \
             set_realtime_policy("fifo", watchdog_priority(spec)) is None
-        session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config, spec.lowlatency))
+        session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config, low_latency_transport(spec, self.mode)))
         try:
             self.hb_sub = session.declare_subscriber(self.keys.heartbeat(), zenoh.handlers.FifoChannel(100000))
             self.alive_sub = session.liveliness().declare_subscriber(self.keys.alive(), zenoh.handlers.FifoChannel(1000),

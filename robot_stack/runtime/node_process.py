@@ -49,6 +49,15 @@ class _Stop:
     requested = False
 
 
+def low_latency_transport(spec: LaunchSpec, mode: str) -> bool:
+    """Whether this run's sessions use Zenoh's low-latency transport: `[transport] lowlatency`
+    in real time only. It has lost messages (large ones at 1 kHz in `bench latency`, and the
+    first tick command of a distributed-lockstep run in 1 of ~14 test runs), which a real-time
+    data plane survives (the newest value wins; inspect flags lost telemetry) but lockstep's
+    tick protocol, which waits for every reply, does not."""
+    return spec.lowlatency and mode == "realtime"
+
+
 def stack_dump_path(run_json: str | os.PathLike, node: str) -> str:
     """Where a node process writes its stacks on SIGUSR1: beside the run's run.json."""
     return os.path.join(os.path.dirname(os.fspath(run_json)), f"{node}.stack")
@@ -95,7 +104,7 @@ def main(argv: list[str]) -> int:
     warning = set_realtime_policy(spec.realtime_policy, transport_priority(spec, name)) if realtime else None
     endpoints = run["endpoints"]
     session = zenoh.open(session_config([endpoints[name]], endpoints["_connect"][name], spec.zenoh_config,
-                                        spec.lowlatency))
+                                        low_latency_transport(spec, run["mode"])))
     block = zenoh.CongestionControl.BLOCK
     ev_pub = session.declare_publisher(keys.event(name), congestion_control=block)
 

@@ -160,3 +160,15 @@ def test_express_data_and_low_priority_telemetry_publishers_deliver_in_order():
     finally:
         a.close()
         b.close()
+
+
+def test_the_low_latency_transport_is_for_real_time_runs_only():
+    from robot_stack.runtime.node_process import low_latency_transport
+
+    spec = load_launch_config(repo_configs_dir() / "launch" / "demo.toml")
+    assert spec.lowlatency is True
+    assert low_latency_transport(spec, "realtime") is True
+    assert low_latency_transport(spec, "lockstep") is False
+    assert low_latency_transport(spec, "distributed-lockstep") is False   # its ticks need every message
+    off = load_launch_config(repo_configs_dir() / "launch" / "demo.toml", ["transport.lowlatency=false"])
+    assert low_latency_transport(off, "realtime") is False
