@@ -147,10 +147,9 @@ def run(args: argparse.Namespace) -> int:
 
         def on_oneway(sample) -> None:   # stamped on Zenoh's receiving thread, as the runtime's inputs are
             arrivals.append((time.monotonic(), sample.payload.to_bytes()[:_STAMP.size]))
-            if len(arrivals) >= expected[0]:
+            if len(arrivals) >= args.count:
                 all_in.set()
 
-        expected = [args.count]
         oneway = s.declare_subscriber("bench/oneway", zenoh.handlers.Callback(on_oneway, indirect=False))
         state = Schema("bench/state", 1, {"x": (4,)})
         command = Schema("bench/command", 1, {"u": (1,)})

@@ -292,7 +292,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         # A heartbeat due well before the next tick is sent while waiting for it, so that a slow
         # node's beats are not one tick apart (nor after a stalled tick only).
         while next_hb < scheduled - HEARTBEAT_MARGIN_S and not stop.requested:
-            sleep_until(next_hb, spin)
+            time.sleep(max(0.0, next_hb - time.monotonic()))   # a beat needs no busy-wait precision
             hb_pub.put(b"")
             next_hb = time.monotonic() + hb_period
         sleep_until(scheduled, spin)
