@@ -40,8 +40,9 @@ class B1Z1PlantNode:
         if self.plant.scene not in ("b1_z1", "b1_z1_load", "b1_z1_door"):
             raise ValueError(f"B1Z1PlantNode: task {self.plant.task.name!r} has scene {self.plant.scene!r}, "
                              "not a b1_z1 scene")
-        if abs(self.plant.dt * rate_hz - 1.0) > 1e-9:
-            raise ValueError(f"the plant node must run at the physics rate {1.0 / self.plant.dt} Hz, got {rate_hz}")
+        if rate_hz * self.plant.dt > 1.0 + 1e-9:
+            raise ValueError(f"the plant node may run at most at the physics rate {1.0 / self.plant.dt} Hz "
+                             f"(it steps the physics to each tick's time), got {rate_hz}")
         self.tau = np.zeros(N_JOINTS)
         self._truth: dict[str, np.ndarray] = {}
 

@@ -31,6 +31,7 @@ import numpy as np
 from robot_stack.config import Config
 
 DT_REUSE_TOLERANCE = 1e-9  # relative difference of two steps below which F(dt), Q(dt) are reused
+CACHED_STEPS = 4           # step lengths whose F, Q are kept
 
 
 def transition(dt: float) -> np.ndarray:
@@ -96,7 +97,7 @@ class ConstantAccelerationFilter:
         self.initial_acceleration_var = _per_channel(initial_acceleration_var, n, "initial_acceleration_var")
         self.on_invalid = on_invalid
         self.rejected = 0
-        self._cached_dt: float | None = None
+        self._cached: list[tuple[float, np.ndarray, np.ndarray]] = []   # (dt, F, Q), newest first
         self.reset()
 
     @classmethod
@@ -156,17 +157,23 @@ class ConstantAccelerationFilter:
             raise ValueError("predict() before the first update(): the filter has no state yet")
         dt = t - self.stamp
         if dt > 0.0:
-            # fixed-rate loops reuse F and Q (steps equal to DT_REUSE_TOLERANCE relative: float
-            # rounding of t makes them differ in the last bits)
-            if self._cached_dt is None or abs(dt - self._cached_dt) > DT_REUSE_TOLERANCE * dt:
-                self._cached_dt = dt
-                self._F = transition(dt)
-                self._Q = np.stack([process_noise(dt, q) for q in self.q_jerk])
-            F = self._F
+            F, Q = self._transition_and_noise(dt)
             self.state = self.state @ F.T
-            self.covariance = F @ self.covariance @ F.T + self._Q
+            self.covariance = F @ self.covariance @ F.T + Q
             self.stamp = t
         return self.estimate()
+
+    def _transition_and_noise(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """F(dt) and the per-channel Q(dt), cached: fixed-rate loops reuse them (steps within
+        DT_REUSE_TOLERANCE relative: float rounding of t makes them differ in the last bits),
+        and a loop on a coarser tick grid alternates a few step lengths (400 Hz on a 1 ms grid:
+        2 and 3 ms), each kept (the CACHED_STEPS most recent)."""
+        for cached_dt, F, Q in self._cached:
+            if abs(dt - cached_dt) <= DT_REUSE_TOLERANCE * dt:
+                return F, Q
+        F, Q = transition(dt), np.stack([process_noise(dt, q) for q in self.q_jerk])
+        self._cached = [(dt, F, Q)] + self._cached[:CACHED_STEPS - 1]
+        return F, Q
 
     def update(self, t: float, position, velocity=None) -> AccelerationEstimate:
         """Predict to t [s], then correct with the measured position (n,) and, if the filter was

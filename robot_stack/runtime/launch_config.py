@@ -45,8 +45,10 @@ receiving thread: for a plant's command input, the time a measurement takes to c
 as a command, without the plant's own sampling.
 
 Waiting for a fresh input (real time only): with wait_s > 0 a tick, once due, waits up to
-wait_s for a sample of PORT whose source measurement is at most wait_age_s old (now minus its
-wall stamp) before it steps, asleep meanwhile: the input's subscription callback wakes it
+wait_s for a sample of PORT whose source measurement is at most wait_age_s old (the tick's
+scheduled time minus its wall stamp; both measured from the schedule, so a tick that wakes
+late does not wait for a newer sample than an on-time one) before it steps, asleep
+meanwhile: the input's subscription callback wakes it
 when a sample arrives. So a node ticking early in the period starts as soon as this period's
 data is in (a chain plant -> estimator -> controller runs at the speed of its messages, not of
 fixed phases), and a late sample costs at most wait_s before the tick runs on what it has. Its

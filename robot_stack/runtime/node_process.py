@@ -308,7 +308,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
             late_start = True
         take_inputs(subs, runner)
         if waits:
-            wait_for_fresh_inputs(waits, subs, runner, wake, arrived)
+            wait_for_fresh_inputs(waits, subs, runner, scheduled, arrived)
         start, cpu_start = time.monotonic(), time.thread_time()
         if not ctl.empty():
             kind, _ = ctl.get_nowait()
@@ -346,14 +346,18 @@ def take_inputs(subs: list, runner: NodeRunner) -> None:
 
 
 def wait_for_fresh_inputs(waits: list[tuple[str, float, float]], subs: list, runner: NodeRunner,
-                          wake: float, arrived: threading.Condition) -> None:
-    """Until every (port, wait_s, wait_age_s) has a sample at most wait_age_s old, or its wait_s
-    after `wake` (time.monotonic) has passed: sleep on `arrived` (notified by the waited inputs'
-    callbacks, so the tick starts as soon as its data is in, without spinning) and take what arrived."""
+                          scheduled: float, arrived: threading.Condition) -> None:
+    """Until every (port, wait_s, wait_age_s) has a sample at most wait_age_s old at the tick's
+    `scheduled` time (time.monotonic), or wait_s after it has passed: sleep on `arrived`
+    (notified by the waited inputs' callbacks, so the tick starts as soon as its data is in,
+    without spinning) and take what arrived. Both are measured from the schedule, not from the
+    wake-up: a tick that starts late takes the sample an on-time tick would have taken and
+    waits less, so one late tick does not make the next wait for the next sample (a lag that
+    would sustain itself)."""
     while True:
         now = time.monotonic()
-        pending = [wake + wait_s - now for port, wait_s, age_s in waits
-                   if now < wake + wait_s and runner.wall_age(port, now) > age_s]
+        pending = [scheduled + wait_s - now for port, wait_s, age_s in waits
+                   if now < scheduled + wait_s and runner.wall_age(port, scheduled) > age_s]
         if not pending:
             return
         with arrived:

@@ -264,3 +264,24 @@ def test_channel_updates_equal_the_matrix_form_kalman_filter(r_v):
         np.testing.assert_allclose(flt.state, x, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(flt.covariance, P, rtol=1e-9, atol=1e-15)
         np.testing.assert_allclose(flt.covariance, flt.covariance.transpose(0, 2, 1), rtol=1e-12, atol=1e-18)
+
+
+def test_alternating_steps_of_a_tick_grid_reuse_their_discretisation(monkeypatch):
+    """400 Hz on a 1 ms grid steps 2, 3, 2, 3 ... ms: F(dt), Q(dt) are computed once per step
+    length, and the result equals a filter that recomputes them every step."""
+    import robot_stack.estimation.acceleration_filter as af
+
+    calls = []
+    real = af.transition
+    monkeypatch.setattr(af, "transition", lambda dt: calls.append(dt) or real(dt))
+    cached = ConstantAccelerationFilter(1, [20.0], [1e-6], [1e-4], initial_velocity_var=1.0, initial_acceleration_var=1.0)
+    fresh = ConstantAccelerationFilter(1, [20.0], [1e-6], [1e-4], initial_velocity_var=1.0, initial_acceleration_var=1.0)
+    rng = np.random.default_rng(3)
+    t = 0.0
+    for k in range(40):
+        t = round(t + (0.002 if k % 2 else 0.003), 9)
+        p, v = rng.normal(size=1), rng.normal(size=1)
+        fresh._cached = []            # forget: recompute every step
+        a, b = cached.update(t, p, v), fresh.update(t, p, v)
+        np.testing.assert_allclose(a.acceleration, b.acceleration, rtol=1e-12)   # dt differs in its last bits
+    assert len(calls) == 2 + 39       # cached: one per step length; fresh: every step after the first

@@ -87,6 +87,22 @@ def test_no_wait_configured_means_fresh_enough_returns_at_once():
     assert sub.takes == 0
 
 
+def test_a_late_tick_takes_the_sample_an_on_time_tick_would_take_and_waits_less():
+    """Age and bound run from the schedule: a tick scheduled 0.3 s ago (woken late) takes a
+    sample stamped 0.2 s after its schedule at once (0.5 s old now, fresh at the schedule),
+    and a tick whose wait_s has passed since its schedule does not wait at all."""
+    arrived = threading.Condition()
+    runner, sub = _Runner(), _Sub(arrived)
+    now = time.monotonic()
+    scheduled = now - 0.3
+    runner.stamp = scheduled - 0.2       # 0.5 s old now, 0.2 s old at the schedule
+    wait_for_fresh_inputs([("x", 10.0, 0.25)], [("x", sub)], runner, scheduled, arrived)
+    assert time.monotonic() < now + 1.0 and sub.takes == 0
+    runner.stamp = -math.inf             # nothing fresh, but the 0.1 s bound ended 0.2 s ago
+    wait_for_fresh_inputs([("x", 0.1, 0.25)], [("x", sub)], runner, scheduled, arrived)
+    assert time.monotonic() < now + 1.0 and sub.takes == 0
+
+
 def _spec(**inp):
     nodes = {
         "src": {"class": "robot_stack.runtime.fault_nodes:TickSource", "rate_hz": 100.0, "outputs": {"count": "a"}},

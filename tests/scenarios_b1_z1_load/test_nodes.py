@@ -16,7 +16,7 @@ from robot_stack.scenarios.b1_z1_load.controllers import nominal_model
 from robot_stack.scenarios.b1_z1_load.nodes import (B1Z1_ESTIMATE, B1Z1EstimatorNode, LoadMpcNode, LoadWbcNode,
                                                     standing_configuration)
 from robot_stack.scenarios.b1_z1_load.process_set import LAUNCH_PATH, launch_overrides, run_process_set
-from sim_bridge.b1_z1_plant_node import B1Z1_SENSORS, B1Z1PlantNode
+from sim_bridge.b1_z1_plant_node import B1Z1_SENSORS, B1Z1_TAU, B1Z1PlantNode
 
 STEP = ["closed_loop.height_reference=[[0.0, 0.0], [0.3, 0.10]]"]
 
@@ -113,8 +113,8 @@ def test_bad_node_params_are_clear_errors():
         B1Z1EstimatorNode(Config.from_dict({"state_source": "oracle"}), np.random.default_rng(0), 1000.0)
     with pytest.raises(ValueError, match="unknown controller 'pid'"):
         LoadMpcNode(Config.from_dict({"controller": "pid"}), np.random.default_rng(0), 70.0)
-    with pytest.raises(ValueError, match="physics rate"):
-        B1Z1PlantNode(Config.from_dict({"task": "load_sin_w2"}), np.random.default_rng(0), 500.0)
+    with pytest.raises(ValueError, match="at most at the physics rate"):
+        B1Z1PlantNode(Config.from_dict({"task": "load_sin_w2"}), np.random.default_rng(0), 2000.0)
 
 
 def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
@@ -214,3 +214,20 @@ def test_lockstep_node_set_adapts_k_like_the_single_process_loop(tmp_path, monke
     assert b.k[-1, 0] == pytest.approx(a.k[-1, 0], abs=0.15)
     late = b.t > 1.0
     assert np.mean(b.y[late]) == pytest.approx(np.mean(a.y[a.t > 1.0]), abs=0.2)   # m/s^2
+
+
+def test_a_plant_node_below_the_physics_rate_steps_the_physics_to_each_tick():
+    """At 400 Hz the node steps the 1 kHz physics to each tick's time: 2 or 3 steps on a 1 ms
+    tick grid (0, 2, 5, 7 ms), the floor of the time on an exact 2.5 ms period; the reading is
+    stamped with the physics time, and the same torque held over the steps gives the state of
+    a 1 kHz node that holds it."""
+    params = Config.from_dict({"task": "load_sin_w2", "seed": 1})
+    slow = B1Z1PlantNode(params, np.random.default_rng(0), 400.0)
+    fast = B1Z1PlantNode(params, np.random.default_rng(0), 1000.0)
+    tau = {"tau": _msg(B1Z1_TAU, {"tau": np.full(19, 0.5)}, 0.0)}
+    for k, (t, physics_t) in enumerate([(0.0, 0.0), (0.002, 0.002), (0.005, 0.005), (0.0075, 0.007)]):
+        slow.step(t, tau)
+        assert slow.plant.time == pytest.approx(physics_t, abs=1e-12)
+    for i in range(8):
+        fast.step(i * 0.001, tau)
+    np.testing.assert_array_equal(slow.plant.data.qpos, fast.plant.data.qpos)
