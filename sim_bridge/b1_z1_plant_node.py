@@ -6,6 +6,9 @@ Params: `task` (a configs/tasks name of a b1_z1* scene, default "load_sin_w2"), 
 arm home posture).
 Reads `tau` (19, N m, `plant.input_names` order = the Pinocchio model's joint order); with
 no fresh command the torques are zero (the plant's documented fallback: the motors stop).
+A tick latches the newest torque, publishes the reading of the physics at its time, then
+(`after_publish`) steps the physics with that torque to the next tick; the node may run
+below the physics rate (e.g. 400 Hz on a 1 kHz physics: 2 or 3 steps a tick).
 Publishes `sensors`: the noisy IMU, encoders and object readings (`object_q`, `object_v`:
 the load's CoM position / velocity (3,) or the door's hinge angle / rate (1,); empty
 without an object) and, for evaluation and for ground-truth-state controllers, the true
@@ -43,6 +46,7 @@ class B1Z1PlantNode:
         if rate_hz * self.plant.dt > 1.0 + 1e-9:
             raise ValueError(f"the plant node may run at most at the physics rate {1.0 / self.plant.dt} Hz "
                              f"(it steps the physics to each tick's time), got {rate_hz}")
+        self.period = 1.0 / rate_hz
         self.tau = np.zeros(N_JOINTS)
         self._truth: dict[str, np.ndarray] = {}
 
@@ -59,6 +63,13 @@ class B1Z1PlantNode:
                       q_pin=gt["q_pin"], v_pin=gt["v_pin"], object_q_true=gt.get("object_q", empty),
                       object_v_true=gt.get("object_v", empty), disturbance=gt["disturbance"])
         return {"sensors": fields}
+
+    def after_publish(self, t: float) -> None:
+        """Step the physics to the next tick (t + one period, with the torque latched at t)
+        once this tick's reading is out: the next tick then only reads, and its reading
+        leaves right at its start instead of after the physics steps. The same physics
+        as stepping at the next tick (same torques over the same steps)."""
+        self.plant.advance_to(t + self.period)
 
     def scalars(self) -> dict[str, float]:
         """True base height [m], object position (load: x, y, z m; door: angle rad) and the first disturbance."""

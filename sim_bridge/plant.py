@@ -193,15 +193,7 @@ class Plant:
     # -- the node ----------------------------------------------------------------------
     def step(self, t: float, inputs: dict[str, np.ndarray] | None = None) -> dict[str, dict[str, np.ndarray]]:
         """Advance to t with the held command, latch inputs["tau"], return the readings."""
-        if not math.isfinite(t):
-            raise ValueError(f"t must be finite, got {t}")
-        if self._time0 is None:
-            self._time0 = float(t)
-        n = math.floor((t - self.time) / self.dt + _TIME_TOLERANCE)
-        if n < 0 and t < self.time - _TIME_TOLERANCE * self.dt:
-            raise ValueError(f"t = {t} s is before the plant time {self.time} s (time must not go back)")
-        for _ in range(max(n, 0)):
-            self._substep()
+        self.advance_to(t)
         if inputs:
             unknown = set(inputs) - {"tau"}
             if unknown:
@@ -215,6 +207,20 @@ class Plant:
                 raise ValueError(f"inputs['tau'] must be finite, got {tau}")
             self._command = tau.copy()
         return self.outputs()
+
+    def advance_to(self, t: float) -> None:
+        """Step the physics with the held command to the last physics step at or before t [s]
+        (none if the plant is there already); no readings. `step(t)` starts with it; a caller
+        may run it ahead, for the next tick, so that `step` at that tick only reads."""
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite, got {t}")
+        if self._time0 is None:
+            self._time0 = float(t)
+        n = math.floor((t - self.time) / self.dt + _TIME_TOLERANCE)
+        if n < 0 and t < self.time - _TIME_TOLERANCE * self.dt:
+            raise ValueError(f"t = {t} s is before the plant time {self.time} s (time must not go back)")
+        for _ in range(max(n, 0)):
+            self._substep()
 
     def _substep(self) -> None:
         m, d = self.model, self.data

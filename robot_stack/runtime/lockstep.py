@@ -84,6 +84,10 @@ def run_lockstep(spec: LaunchSpec, duration_s: float, record_path: str | None = 
             start = time.perf_counter()
             try:
                 published = r.tick(t, t, start - wall0)
+                for topic, payload in published:
+                    for sub, port in subscribers.get(topic, ()):
+                        sub.offer(port, payload)
+                r.after_publish(t)
             except Exception:
                 result.exit_code = 1
                 break
@@ -92,9 +96,6 @@ def run_lockstep(spec: LaunchSpec, duration_s: float, record_path: str | None = 
                     result.events.append((r.spec.name, level, text))
                     if recorder:
                         recorder.event(f"/nodes/{r.spec.name}/errors", level, text, start - wall0)
-            for topic, payload in published:
-                for sub, port in subscribers.get(topic, ()):
-                    sub.offer(port, payload)
             compute = time.perf_counter() - start
             period = r.spec.period_ns * 1e-9 if last_t[i] is None else t - last_t[i]
             last_t[i] = t

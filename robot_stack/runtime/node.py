@@ -9,6 +9,7 @@ A node class declares its ports as class attributes and is built from its params
 
         def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float): ...
         def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]: ...
+        def after_publish(self, t: float) -> None: ...  # optional, see below
         def scalars(self) -> dict[str, float]: ...   # optional, logged every tick
         def close(self) -> None: ...                 # optional
 
@@ -18,6 +19,12 @@ older than its configured `max_age_s`, is absent, and the node takes its
 documented fallback. `step` returns field arrays per output port; the runtime adds
 sequence numbers and stamps. A port absent from the returned dict is not published
 this tick.
+
+`after_publish(t)`, if the node has it, runs right after the tick's outputs are handed to
+the transport (in lockstep: delivered), as part of the same tick (its time counts in the
+tick's compute and deadline): work whose result only the next tick needs, done off the
+path of this tick's outputs (a plant steps its physics to the next tick there, so that its
+reading leaves as soon as the tick starts).
 """
 
 from __future__ import annotations

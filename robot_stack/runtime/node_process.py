@@ -317,11 +317,12 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         t = tick_time(k)
         try:
             published = runner.tick(t, wake - t0, wake)
+            for topic, payload in published:
+                pubs[topic].put(payload)
+            runner.after_publish(t)
         except Exception:
             ship(runner.take_batch())
             return EXIT_RAISED
-        for topic, payload in published:
-            pubs[topic].put(payload)
         end, cpu_end = time.monotonic(), time.thread_time()
         miss = late_start or end > t0 + tick_time(k + 1)
         batch = runner.record(t, wake - t0, end - start, period if prev_wake is None else wake - prev_wake,
@@ -406,12 +407,13 @@ def lockstep_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         start = time.monotonic()
         try:
             published = runner.tick(t, t, start)
+            for topic, data in published:
+                pubs[topic].put(data)
+            runner.after_publish(t)
         except Exception:
             ship(runner.take_batch())
             done_pub.put(json.dumps({"error": True}))
             return EXIT_RAISED
-        for topic, data in published:
-            pubs[topic].put(data)
         end = time.monotonic()
         done_pub.put(json.dumps({"published": runner.last_outputs_seq}))
         period = ns.period_ns * 1e-9 if last_t is None else t - last_t

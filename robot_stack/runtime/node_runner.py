@@ -34,6 +34,8 @@ class NodeRunner:
     def __init__(self, spec: NodeSpec, node: Any, telemetry_capacity: int) -> None:
         self.spec = spec
         self.node = node
+        hook = getattr(node, "after_publish", None)
+        self._after_publish = hook if callable(hook) else None
         cls = type(node)
         self._in_schema = {p: cls.INPUTS[p] for p in spec.inputs}
         self._out_schema = {p: cls.OUTPUTS[p] for p in spec.outputs}
@@ -99,6 +101,20 @@ class NodeRunner:
         return -1 if msg is None else msg.seq
 
     # -- tick -------------------------------------------------------------------
+    def after_publish(self, t: float) -> None:
+        """The node's optional `after_publish(t)` (see robot_stack.runtime.node); exceptions
+        are counted, logged and propagate as in `tick`."""
+        hook = self._after_publish
+        if hook is None:
+            return
+        try:
+            hook(t)
+        except Exception:
+            self.counters["errors"] += 1
+            self.events.append(("ERROR", f"node {self.spec.name} raised in after_publish at t={t:.6f}:\n"
+                                         f"{traceback.format_exc()}"))
+            raise
+
     def tick(self, t: float, now_s: float, wall_now: float) -> list[tuple[str, bytes]]:
         """Step the node at tick time `t`; `now_s` is the clock reading inputs are aged against.
 
