@@ -26,7 +26,10 @@ def test_launch_config_holds_the_issue_budgets_and_the_load_placement():
     assert door.max_deadline_miss_fraction == 0.005
     for name in ("plant", "estimator", "mpc", "wbc"):
         a, b = door.node(name), load.node(name)
-        assert (a.rate_hz, a.cpus, a.offset_s, a.priority) == (b.rate_hz, b.cpus, b.offset_s, b.priority), name
+        assert (a.rate_hz, a.cpus, a.offset_s, a.priority, a.transport_priority, a.tick_grid_s) == \
+            (b.rate_hz, b.cpus, b.offset_s, b.priority, b.transport_priority, b.tick_grid_s), name
+        assert {p: (i.wait_s, i.wait_age_s) for p, i in a.inputs.items()} == \
+            {p: (i.wait_s, i.wait_age_s) for p, i in b.inputs.items()}, name
     assert door.node("mpc").params["controller"] == "multitask"
 
 
@@ -45,9 +48,9 @@ def test_mpc_node_is_warm_before_its_first_tick():
 
 def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
     """The launch config in the runtime's in-process lockstep vs closed_loop.run_loop, 2 s of the
-    opening ramp, nominal MPC. They differ by the node set's one plant period of command delay
-    and the sensor noise draws: the true door angles agree to a fraction of a degree, and both
-    open the door with the robot standing."""
+    opening ramp, nominal MPC. They differ by the node set's 400 Hz exchange (readings every
+    2.5 ms, 2-3 ms of command delay) and the sensor noise draws: the true door angles agree to
+    a fraction of a degree, and both open the door with the robot standing."""
     cfg = dcl.scenario_config([])
     model, k0 = nominal_model()
     a = dcl.run_loop(cfg, "door_friction_2p5kg", model, k0, False, 2.0)
@@ -60,7 +63,8 @@ def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
     np.testing.assert_allclose(np.interp(a.t[5:], b.t, b.alpha_des), a.alpha_des[5:], atol=0.005)
     assert np.degrees(b.alpha_true[-1]) > 10.0                                 # the door opens
     assert np.abs(b.base_height - b.base_height0).max() < 0.005               # the robot stands
-    assert b.wbc_fallbacks == 0 and all(s == "ok" for s in b.statuses)
+    # one posture-hold tick: the WBC's first (at 0.4 ms) comes before the MPC's first plan (0.9 ms)
+    assert b.wbc_fallbacks <= 1 and all(s == "ok" for s in b.statuses)
     assert b.z.shape == (b.t.size, 2)                                          # z = (alpha, alpha_dot)
 
 

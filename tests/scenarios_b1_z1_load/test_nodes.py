@@ -38,14 +38,22 @@ def test_launch_config_holds_the_issue_budgets():
     assert (mpc.rate_hz, mpc.min_rate_hz, mpc.compute_p99_ms) == (70.0, 69.0, 14.0)
     assert (wbc.rate_hz, wbc.min_rate_hz, wbc.compute_p99_ms) == (400.0, 398.0, 2.5)
     assert spec.max_deadline_miss_fraction == 0.005
-    assert spec.node("plant").rate_hz == spec.node("estimator").rate_hz == 1000.0
-    # rate-monotonic above Zenoh's threads; the WBC's own Zenoh threads at its priority, above the MPC's
+    plant, est = spec.node("plant"), spec.node("estimator")
+    # the 400 Hz chain: plant -> estimator -> WBC in each 2.5 ms period, each waiting for the
+    # input of its period (fresh at most one period: the previous one is a period older)
+    assert plant.rate_hz == est.rate_hz == wbc.rate_hz == 400.0
+    assert plant.offset_s < est.offset_s < wbc.offset_s < 1.0 / 400.0
+    for node, port in ((est, "sensors"), (wbc, "estimate")):
+        inp = node.inputs[port]
+        assert 0 < inp.wait_s < 1.0 / 400.0 and inp.wait_s + node.offset_s < inp.wait_age_s < 1.0 / 400.0
+    # rate-monotonic above Zenoh's threads; the estimator above the WBC it shares a core with;
+    # the WBC's own Zenoh threads at its priority, above the MPC's
     from robot_stack.runtime.node_process import ns_priority, transport_priority
-    assert all(spec.node(n).priority is None for n in ("plant", "estimator", "mpc", "wbc"))
+    assert ns_priority(spec, "estimator") > ns_priority(spec, "wbc") > ns_priority(spec, "mpc")
+    assert ns_priority(spec, "plant") > ns_priority(spec, "mpc")
     assert ns_priority(spec, "mpc") < transport_priority(spec, "wbc") == ns_priority(spec, "wbc")
-    # plant + estimator on one core, WBC + MPC on the other
-    assert spec.node("plant").cpus == spec.node("estimator").cpus and mpc.cpus == wbc.cpus
-    assert set(mpc.cpus).isdisjoint(spec.node("plant").cpus)
+    # plant + MPC on one core, estimator + WBC on the other
+    assert plant.cpus == mpc.cpus and est.cpus == wbc.cpus and set(mpc.cpus).isdisjoint(wbc.cpus)
 
 
 def test_run_overrides_reach_every_controller_node():
@@ -121,10 +129,11 @@ def test_bad_node_params_are_clear_errors():
 
 def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
     """The launch config in the runtime's in-process lockstep vs closed_loop.run_loop, 2.5 s,
-    nominal MPC, 10 cm step at 0.3 s. They differ by the node set's one plant period of
-    command delay (the WBC's torque reaches the next plant tick) and by the sensor noise
-    draws, nothing else: measured load positions agree to a few mm (the load sensor noise),
-    the end points to 2 mm, the robot stands in both."""
+    nominal MPC, 10 cm step at 0.3 s. They differ by the node set's 400 Hz exchange (the
+    plant's readings every 2.5 ms instead of 1 ms, the WBC's torque applied from the plant's
+    next tick: 2-3 ms of command delay instead of 1) and by the sensor noise draws, nothing
+    else: measured load positions agree to a few mm (the load sensor noise), the end points
+    to 3 mm, the robot stands in both."""
     cfg = scenario_config(STEP)
     model, k0 = nominal_model()
     a = run_loop(cfg, "load_sin_w2", model, k0, False, 2.5)
@@ -136,11 +145,12 @@ def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
     for axis in range(3):
         d = np.interp(a.t, b.t, b.load_pos[:, axis]) - a.load_pos[:, axis]
         assert np.sqrt(np.mean(d ** 2)) < 0.004 and np.abs(d).max() < 0.01
-    assert b.load_pos[-1, 2] == pytest.approx(a.load_pos[-1, 2], abs=0.002)
+    assert b.load_pos[-1, 2] == pytest.approx(a.load_pos[-1, 2], abs=0.003)
     np.testing.assert_allclose(b.load_ref[-1], a.load_ref[-1], atol=1e-12)    # same reference
     assert b.load_pos[-1, 2] - b.load_pos[0, 2] > 0.07                         # the load tracks the step
     assert np.abs(b.base_height - b.base_height0).max() < 0.005               # the robot stands
-    assert b.wbc_fallbacks == 0 and all(s == "ok" for s in b.statuses)
+    # one posture-hold tick: the WBC's first (at 0.4 ms) comes before the MPC's first plan (0.9 ms)
+    assert b.wbc_fallbacks <= 1 and all(s == "ok" for s in b.statuses)
     df = np.interp(a.t, b.t, b.f_ee[:, 2]) - a.f_ee[:, 2]
     assert np.sqrt(np.mean(df ** 2)) < 1.0                                     # N, of a 7-18 N range
 
