@@ -80,6 +80,21 @@ def preflight(spec: LaunchSpec) -> None:
             close()
 
 
+# Thread pools of the math libraries a node imports (numpy's OpenBLAS, OpenMP): in a node
+# process they are started at import time, before the node pins itself to its CPUs and
+# takes its SCHED_FIFO priority, so they inherit the launcher's (any CPU, below every node).
+# A BLAS call that splits its work hands part of it to such a thread and waits for it: the
+# control thread stalls while the worker waits behind another core's nodes (measured: the
+# WBC's tick preempted ~1 ms in a quarter of its ticks). Each node is one thread of
+# compute by design, so the pools get one thread; a value the user set is kept.
+MATH_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_threaded_math_env(env: dict[str, str]) -> dict[str, str]:
+    """The MATH_THREAD_VARIABLES not set in `env`, each = "1"."""
+    return {k: "1" for k in MATH_THREAD_VARIABLES if k not in env}
+
+
 def watchdog_priority(spec: LaunchSpec) -> int:
     """SCHED_FIFO priority of the launcher's watch loop: one below Zenoh's base and below any
     node's own `priority` or `transport_priority` (its recording flushes take tens of ms; no
@@ -270,6 +285,7 @@ class ProcessSet:
             env = dict(os.environ)
             root = str(Path(__file__).resolve().parents[2])
             env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+            env.update(single_threaded_math_env(env))
             for n in names:
                 self.procs[n] = subprocess.Popen([sys.executable, "-m", "robot_stack.runtime.node_process",
                                                   str(run_json), n], stdin=subprocess.DEVNULL, env=env)
