@@ -73,23 +73,23 @@ def test_error_model_enters_the_alpha_ddot_row_only():
     rng = np.random.default_rng(2)
     cfg = scenario_config()
     door = dm.door_model(cfg, HANDLE0)
-    model, k_true = ground_truth_model("door_spring", cfg)   # e = -k alpha / I - d alpha_dot / I
+    model, k_true = ground_truth_model("door_spring", cfg)   # e = -(k alpha + d alpha_dot + tau_c tanh(alpha_dot / 0.05)) / I
     ocp = dm.build_ocp(cfg, _body(rng), door, model)
     f = _ocp_dynamics(ocp)
     x, u = rng.normal(size=dm.NX), 10.0 * rng.normal(size=dm.NU)
     p0 = _parameters(ocp, {"K": np.zeros(3)})
     p1 = _parameters(ocp, {"K": k_true})
     diff = np.array(f(x, u, p1) - f(x, u, p0)).reshape(-1)
-    stiffness, damping, _ = task_passive_coefficients("door_spring")
-    want = (-stiffness * x[12] - damping * x[13]) / 2.81808
-    assert stiffness == 20.0 and damping == 1.0
+    stiffness, damping, tau_c = task_passive_coefficients("door_spring")
+    want = (-stiffness * x[12] - damping * x[13] - tau_c * np.tanh(x[13] / 0.05)) / 2.81808
+    assert stiffness == 20.0 and damping == 1.0 and tau_c == 1.5   # the hinge's own friction (door_free)
     np.testing.assert_allclose(diff[:13], 0.0, atol=1e-12)
     assert diff[13] == pytest.approx(want, rel=1e-10)
 
 
 def test_ground_truth_friction_torque_is_the_box_on_the_floor():
     _, _, tau_c = task_passive_coefficients("door_friction_5p35kg")
-    assert tau_c == pytest.approx(0.4 * 5.35 * 9.81 * 0.60, rel=1e-12)
+    assert tau_c == pytest.approx(0.4 * 5.35 * 9.81 * 0.60 + 1.5, rel=1e-12)   # box + the hinge's own
     feats = DoorPassiveFeatures(0.05).numpy(np.array([[0.3, 1.0], [0.1, -1.0]]))
     np.testing.assert_allclose(feats, [[0.3, 1.0, np.tanh(20.0)], [0.1, -1.0, -np.tanh(20.0)]])
 
