@@ -18,6 +18,8 @@ A task file holds
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,6 +57,14 @@ class Task:
         rate = self.config.table("plant").positive("rate_hz")
         overrides = _deep_merge(overrides, {"physics": {"timestep": 1.0 / rate}})
         return scenes.scene_config(self.scene, **overrides)
+
+    def fingerprint(self) -> str:
+        """A hash (hex) of everything the task's physics is made of: the resolved task table
+        and its scene config. Collected task data carries it, so data of a task whose config
+        changed since is recollected (robot_stack.scenarios.b1_z1_load.controllers.trained_model)."""
+        blob = json.dumps({"task": self.config.to_dict(), "scene": self.scene_config().to_dict()},
+                          sort_keys=True, default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     def disturbance_tables(self) -> list[Config]:
         items = self.config.get("disturbances", [])

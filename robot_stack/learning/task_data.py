@@ -14,10 +14,13 @@ File format (`.npz`, one file per task; written by `save`, read by `load`):
     input_names     d strings                names of the z columns (e.g. "load_z")
     output_names    n_e strings              names of the y columns (e.g. "load_acc_z")
     train_mask      bool (N,), optional      a user-given training split (True = train)
+    meta_json       str, optional            `meta` as JSON (who collected it, how: scenario,
+                                             controller, seed, the task's fingerprint)
 """
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -103,6 +106,8 @@ class TaskData:
                       input_names=np.array(self.input_names), output_names=np.array(self.output_names))
         if self.train_mask is not None:
             arrays["train_mask"] = self.train_mask
+        if self.meta:
+            arrays["meta_json"] = np.array(json.dumps(self.meta, sort_keys=True, default=str))
         with open(path, "wb") as f:
             np.savez(f, **arrays)
 
@@ -122,10 +127,14 @@ class TaskData:
         for key in ("name", "z", "y"):
             if key not in data:
                 raise ValueError(f"{path}: missing field {key!r}")
+        try:
+            meta = json.loads(str(data["meta_json"])) if "meta_json" in data else {}
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: field 'meta_json' is not JSON ({exc})") from exc
         return cls(z=data["z"], y=data["y"], name=str(data["name"]), t=data.get("t"),
                    input_names=[str(s) for s in data.get("input_names", [])] or None,
                    output_names=[str(s) for s in data.get("output_names", [])] or None,
-                   train_mask=data.get("train_mask"))
+                   train_mask=data.get("train_mask"), meta=meta if isinstance(meta, dict) else {})
 
 
 def check_tasks(tasks: Sequence[TaskData], argument: str = "tasks") -> list[TaskData]:

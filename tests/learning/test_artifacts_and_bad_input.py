@@ -121,3 +121,15 @@ def test_train_command_writes_a_loadable_model(tmp_path):
     res = subprocess.run([sys.executable, "-m", "robot_stack", "train", str(cfg)], capture_output=True,
                          text=True, timeout=60)
     assert res.returncode == 2 and "model.method" in res.stderr
+
+
+def test_task_data_meta_round_trips_and_files_without_it_read_as_empty(tmp_path):
+    rng = np.random.default_rng(1)
+    t = TaskData(z=rng.normal(size=(5, 1)), y=rng.normal(size=(5, 1)), name="a",
+                 meta={"scenario": "b1_z1_door", "seed": 3, "task_fingerprint": "00ff"})
+    t.save(tmp_path / "a.npz")
+    assert TaskData.load(tmp_path / "a.npz").meta == {"scenario": "b1_z1_door", "seed": 3, "task_fingerprint": "00ff"}
+    TaskData(z=t.z, y=t.y, name="b").save(tmp_path / "b.npz")
+    with np.load(tmp_path / "b.npz") as f:
+        assert "meta_json" not in f.files
+    assert TaskData.load(tmp_path / "b.npz").meta == {}

@@ -107,3 +107,47 @@ def test_the_multitask_search_options_reach_the_fit_and_the_key(tmp_path: Path):
     assert sum("training on" in s for s in said) == 1
     trained_model("multitask", cfg(1e3), tmp_path, lambda names: None, said.append)  # other options: retrained
     assert sum("training on" in s for s in said) == 2
+
+
+def test_task_data_of_a_changed_task_config_is_collected_again(tmp_path: Path):
+    """A data file records the fingerprint of the task it was collected from; when the task's
+    config (or its scene's) changes, trained_model collects it again and retrains. Files
+    without a fingerprint (older collections, synthetic data) are used as they are."""
+    from robot_stack.config import Config
+    from robot_stack.scenarios.b1_z1_load.controllers import stale_task_data, trained_model
+    from sim_bridge.tasks import load_task
+
+    cfg = Config.from_dict({"models_dir": "models", "tasks_dir": "tasks", "training_tasks": ["door_free"],
+                            "training": {"n_frequencies": 1, "singletask_task": "door_free", "nn_features": 2,
+                                         "nn_iter": 5}})
+    tasks_dir = tmp_path / "tasks"
+    tasks_dir.mkdir()
+    now = load_task("door_free").fingerprint()
+    assert now == load_task("door_free").fingerprint()                       # deterministic
+    assert now != load_task("door_free", scene_overrides={"door": {"hinge_friction_torque": 0.0}}).fingerprint()
+
+    def write(fingerprint: str | None, shift: float) -> None:
+        t = _tasks(shift)[0]
+        t.name = "door_free"
+        if fingerprint is not None:
+            t.meta["task_fingerprint"] = fingerprint
+        t.save(tasks_dir / "door_free.npz")
+
+    collected, said = [], []
+
+    def collect(names):
+        collected.append(list(names))
+        write(now, 2.0)   # what a collection of the current task writes
+
+    write(None, 0.0)      # no fingerprint: current
+    assert stale_task_data(tasks_dir, ["door_free"]) == []
+    trained_model("offset", cfg, tmp_path, collect, said.append)
+    write(now, 0.0)
+    assert stale_task_data(tasks_dir, ["door_free"]) == []
+    trained_model("offset", cfg, tmp_path, collect, said.append)
+    assert collected == []
+    write("0123456789abcdef", 0.0)   # collected from an older config of the task
+    assert stale_task_data(tasks_dir, ["door_free"]) == ["door_free"]
+    model = trained_model("offset", cfg, tmp_path, collect, said.append)
+    assert collected == [["door_free"]] and any("older config" in s for s in said)
+    assert sum("training on" in s for s in said) == 2          # retrained on the new data

@@ -93,6 +93,7 @@ def save_plots(result, folder: str, title: str) -> list[str]:
 def collect_tasks(cfg, tasks: list[str], out_dir: Path, seed: int, say) -> list[str]:
     """Run `tasks` under the nominal MPC on the [collect] reference; write <out_dir>/<task>.npz each."""
     from robot_stack.learning import TaskData
+    from sim_bridge.tasks import load_task
     from robot_stack.scenarios.b1_z1_door.closed_loop import reference_points, run_loop
     from robot_stack.scenarios.b1_z1_door.controllers import INPUT_NAMES, OUTPUT_NAMES, nominal_model
 
@@ -108,7 +109,8 @@ def collect_tasks(cfg, tasks: list[str], out_dir: Path, seed: int, say) -> list[
         keep = r.t >= cfg.table("closed_loop").number("settle_s", min=0.0)
         data = TaskData(z=r.z[keep], y=r.y[keep], name=name, t=r.t[keep], input_names=INPUT_NAMES,
                         output_names=OUTPUT_NAMES,
-                        meta={"scenario": "b1_z1_door", "controller": "nominal", "seed": seed})
+                        meta={"scenario": "b1_z1_door", "controller": "nominal", "seed": seed,
+                              "task_fingerprint": load_task(name).fingerprint()})
         path = out_dir / f"{name}.npz"
         data.save(path)
         files.append(str(path))

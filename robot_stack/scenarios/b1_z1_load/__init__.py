@@ -102,6 +102,7 @@ def save_plots(result, folder: str, title: str) -> list[str]:
 def collect_tasks(cfg, tasks: list[str], out_dir: Path, seed: int, say) -> list[str]:
     """Run `tasks` under the nominal MPC on the [collect] sweep; write <out_dir>/<task>.npz each."""
     from robot_stack.learning import TaskData
+    from sim_bridge.tasks import load_task
     from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop
     from robot_stack.scenarios.b1_z1_load.controllers import INPUT_NAMES, OUTPUT_NAMES, nominal_model
 
@@ -117,7 +118,8 @@ def collect_tasks(cfg, tasks: list[str], out_dir: Path, seed: int, say) -> list[
         r = run_loop(cfg, name, model, k0, False, duration, seed=seed, progress=say)
         keep = r.t >= cfg.table("closed_loop").number("settle_s", min=0.0)
         data = TaskData(z=r.z[keep], y=r.y[keep], name=name, t=r.t[keep], input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
-                        meta={"scenario": "b1_z1_load", "controller": "nominal", "seed": seed})
+                        meta={"scenario": "b1_z1_load", "controller": "nominal", "seed": seed,
+                              "task_fingerprint": load_task(name).fingerprint()})
         path = out_dir / f"{name}.npz"
         data.save(path)
         files.append(str(path))

@@ -85,11 +85,31 @@ def load_task_data(tasks_dir: Path, names: list[str]) -> list[TaskData]:
     return [TaskData.load(tasks_dir / f"{n}.npz") for n in names]
 
 
+def stale_task_data(tasks_dir: Path, names: list[str]) -> list[str]:
+    """The tasks among `names` whose data file in tasks_dir records a task fingerprint
+    (sim_bridge.tasks.Task.fingerprint, written by the scenarios' collection) other than the
+    task's current one. Files without a fingerprint (older collections, synthetic data) count
+    as current."""
+    from sim_bridge.tasks import load_task
+
+    stale = []
+    for n in names:
+        path = tasks_dir / f"{n}.npz"
+        if not path.exists():
+            continue
+        recorded = TaskData.load(path).meta.get("task_fingerprint")
+        if recorded is not None and recorded != load_task(n).fingerprint():
+            stale.append(n)
+    return stale
+
+
 def trained_model(name: str, cfg: Config, root: Path, collect: Callable[[list[str]], list[str]],
                   say: Callable[[str], None], seed: int = 0) -> ErrorModel:
     """The cached artifact models_dir/<name>.json if it was trained on the current task data and
     [training] settings (robot_stack.learning.model_cache), else collect missing task data,
-    train and cache it. A cached model whose task data were deleted is used as it is."""
+    train and cache it. A cached model whose task data were deleted is used as it is. Task data
+    collected from a task whose config has changed since (its `task_fingerprint` differs from
+    the task's now: `stale_task_data`) is collected again, and the model retrained on it."""
     if name not in LEARNED:
         raise ValueError(f"controller {name!r} is not a learned one ({', '.join(LEARNED)})")
     path = root / cfg.string("models_dir") / f"{name}.json"
@@ -101,6 +121,10 @@ def trained_model(name: str, cfg: Config, root: Path, collect: Callable[[list[st
     if missing:
         say(f"{name}: no task data for {missing}; collecting under the nominal controller")
         collect(missing)
+    stale = stale_task_data(tasks_dir, names)
+    if stale:
+        say(f"{name}: task data of {stale} is from an older config of the task; collecting it again")
+        collect(stale)
     tasks = load_task_data(tasks_dir, names)
     tr = cfg.table("training")
     mt_options = tr.table("multitask", {}).to_dict()  # [training.multitask]: fit_multitask's search options
