@@ -7,40 +7,102 @@ After `update(q, v)`:
   joint damping, which the plant applies too; without it the light wrist joints lag).
 - For each point frame (feet, tool point): `J_point[name]` (3, nv) LOCAL_WORLD_ALIGNED linear
   Jacobian (world velocity of the frame origin), `Jdot_v_point[name]` (3,) its classical
-  acceleration at zero joint acceleration (J̇ v), m/s^2. These are views into the stacks
-  `J_points` (3 P, nv) and `Jdot_v_points` (3 P,), rows in `point_frames` order (the QP's
+  acceleration at zero joint acceleration (J̇ v), m/s^2, `pos_point_world[name]`,
+  `vel_point_world[name]` (3,) m, m/s. These are views into the stacks `J_points`
+  (3 P, nv), `Jdot_v_points`, `pos_points`, `vel_points` (3 P,), rows in `point_frames` order (the QP's
   force variables follow the same order, so J_points^T maps all of them at once).
 - For the base frame: `J_base` (6, nv) (linear; angular) world aligned, `Jdot_v_base` (6,),
   `base_vel_world` (6,), `base_pos_world` (3,), `R_base` (3, 3) world <- base.
+- For every joint j (row 0: the universe, zero): `joint_velocity_world[j]` (6,) the spatial
+  velocity [v_o; w] of its body and `joint_drift_world[j]` (6,) its spatial acceleration at
+  zero joint acceleration [a_o; alpha], both in world axes about the world origin
+  (Pinocchio's WORLD convention: the velocity of the body point at the world origin), m/s,
+  rad/s, m/s^2, rad/s^2. With `data.J` (6, nv), the world Jacobian (WORLD) of all joints,
+  they give any body-fixed point's velocity and acceleration without a call per point.
+- `data`: Pinocchio's Data after computeAllTerms at (q, v) (joint placements, world-frame
+  joint Jacobians, joint velocities and accelerations at zero joint acceleration) and
+  updateFramePlacements: what the self-collision rows and the fallback read.
+
+M and h come from Pinocchio. The frame terms come from one CasADi function of (q, v)
+(`frame_terms_function`, built on the model's CasADi transcription and compiled once
+through robot_stack.codegen, cached on disk): one call instead of some 25 Pinocchio
+getters a tick (~10 us against ~130 us of Python calls on this project's machines), the
+same numbers to rounding (tests/wbc compare them with Pinocchio's). With
+`CodegenOptions(codegen=False)` CasADi's virtual machine evaluates it (~30 us).
 """
 
 from __future__ import annotations
 
+import hashlib
+
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+from robot_stack import codegen
+from robot_stack.models.numeric_function import NumericFunction
+
+# (model fingerprint, base frame, point frames) -> the SX Function (building it takes ~1 s)
+_FRAME_TERMS: dict[tuple[str, str, tuple[str, ...]], ca.Function] = {}
+
+
+def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[str]) -> ca.Function:
+    """casadi.Function (q, v) -> (J_points^T (nv, 3P), Jdot_v_points (3P,), pos_points (3P,),
+    vel_points (3P,), J_base^T (nv, 6), Jdot_v_base (6,), base_vel_world (6,), base_pos_world (3,),
+    R_base^T (3, 3)), world aligned (LOCAL_WORLD_ALIGNED), point frames in the given order, then
+    the joints' spatial velocities and accelerations at zero joint acceleration (6, njoints - 1)
+    each, WORLD (joints 1..njoints-1, the universe left out).
+    The matrices come transposed so that CasADi's column-major buffers read row-major.
+    Cached per model (by its serialised content) and frames."""
+    from robot_stack.models.casadi_robot import CasadiRobot
+
+    key = (hashlib.sha256(model.saveToString().encode()).hexdigest(), base_frame, tuple(point_frames))
+    fn = _FRAME_TERMS.get(key)
+    if fn is not None:
+        return fn
+    robot = CasadiRobot(model)
+    q, v = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nv)
+    J = ca.vertcat(*[robot.frame_jacobian(q, f)[0:3, :] for f in point_frames])
+    Jdv = ca.vertcat(*[robot.frame_classical_acceleration_drift(q, v, f)[0:3] for f in point_frames])
+    pos = ca.vertcat(*[robot.frame_placement(q, f)[0] for f in point_frames])
+    vel = ca.vertcat(*[robot.frame_velocity(q, v, f)[0:3] for f in point_frames])
+    p_base, R_base = robot.frame_placement(q, base_frame)
+    joint_frames = [model.getFrameId(model.names[j], pin.FrameType.JOINT) for j in range(1, model.njoints)]
+    joint_vel = ca.horzcat(*[robot.frame_velocity(q, v, f, "WORLD") for f in joint_frames])
+    joint_drift = ca.horzcat(*[robot.frame_acceleration_drift(q, v, f, "WORLD") for f in joint_frames])
+    fn = ca.Function("wbc_frame_terms", [q, v],
+                     [J.T, Jdv, pos, vel, robot.frame_jacobian(q, base_frame).T,
+                      robot.frame_classical_acceleration_drift(q, v, base_frame),
+                      robot.frame_velocity(q, v, base_frame), p_base, R_base.T, joint_vel, joint_drift],
+                     ["q", "v"], ["J_points_T", "Jdot_v_points", "pos_points", "vel_points", "J_base_T",
+                                  "Jdot_v_base", "base_vel", "base_pos", "R_base_T", "joint_velocity",
+                                  "joint_drift"], {"cse": True})
+    _FRAME_TERMS[key] = fn
+    return fn
 
 
 class WbcConfiguration:
     """Model + data with the per-tick terms of the QP (see module docstring)."""
 
-    def __init__(self, model: pin.Model, base_frame: str, point_frames: list[str]) -> None:
+    def __init__(self, model: pin.Model, base_frame: str, point_frames: list[str],
+                 codegen_options: codegen.CodegenOptions | None = None) -> None:
         self.model = model
         self.data = model.createData()
         self.nq, self.nv = model.nq, model.nv
         self.base_frame_id = self._frame_id(base_frame)
         self.point_frame_ids = {name: self._frame_id(name) for name in point_frames}
         self.M = np.zeros((self.nv, self.nv))
-        self._lower = np.tril_indices(self.nv, -1)
+        self._lower = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
         self.h = np.zeros(self.nv)
         self.point_frames = list(point_frames)
         self.J_points = np.zeros((3 * len(point_frames), self.nv))
         self.Jdot_v_points = np.zeros(3 * len(point_frames))
         self.J_point = {name: self.J_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
         self.Jdot_v_point = {name: self.Jdot_v_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
-        self.pos_point_world = {name: np.zeros(3) for name in point_frames}
-        self.vel_point_world = {name: np.zeros(3) for name in point_frames}
+        self.pos_points = np.zeros(3 * len(point_frames))
+        self.vel_points = np.zeros(3 * len(point_frames))
+        self.pos_point_world = {name: self.pos_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
+        self.vel_point_world = {name: self.vel_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
         self.J_base = np.zeros((6, self.nv))
         self.Jdot_v_base = np.zeros(6)
         self.base_vel_world = np.zeros(6)
@@ -49,6 +111,15 @@ class WbcConfiguration:
         self.q = np.zeros(self.nq)
         self.damping = np.asarray(model.damping, dtype=float).copy()
         self.v = np.zeros(self.nv)
+        fn = frame_terms_function(model, base_frame, self.point_frames)
+        options = codegen_options if codegen_options is not None else codegen.CodegenOptions()
+        self._frame_terms = NumericFunction(codegen.load_function(fn, options), copy=False)
+        n_p = 3 * len(point_frames)
+        n_j = model.njoints - 1
+        self._frame_shapes = [(n_p, self.nv), (n_p,), (n_p,), (n_p,), (6, self.nv), (6,), (6,), (3,), (3, 3),
+                              (n_j, 6), (n_j, 6)]
+        self.joint_velocity_world = np.zeros((model.njoints, 6))
+        self.joint_drift_world = np.zeros((model.njoints, 6))
 
     def _frame_id(self, name: str) -> int:
         if not self.model.existFrame(name):
@@ -63,20 +134,9 @@ class WbcConfiguration:
         pin.computeAllTerms(m, d, self.q, self.v)  # M (upper), nle, J, and data.a at zero acceleration
         pin.updateFramePlacements(m, d)
         self.M[:] = d.M                              # upper triangle filled by crba
-        self.M[self._lower] = self.M.T[self._lower]  # mirror it (np.triu + .T costs ~13 us)
+        np.copyto(self.M, self.M.T, where=self._lower)  # mirror it (~4 us; np.triu + .T ~13 us)
         self.h[:] = d.nle + self.damping * self.v
-        for name, fid in self.point_frame_ids.items():
-            self.J_point[name][:] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
-            self.Jdot_v_point[name][:] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
-            self.pos_point_world[name][:] = d.oMf[fid].translation
-            self.vel_point_world[name][:] = pin.getFrameVelocity(m, d, fid, _LWA).linear
-        fid = self.base_frame_id
-        self.J_base[:] = pin.getFrameJacobian(m, d, fid, _LWA)
-        acc = pin.getFrameClassicalAcceleration(m, d, fid, _LWA)
-        self.Jdot_v_base[0:3] = acc.linear
-        self.Jdot_v_base[3:6] = acc.angular
-        vel = pin.getFrameVelocity(m, d, fid, _LWA)
-        self.base_vel_world[0:3] = vel.linear
-        self.base_vel_world[3:6] = vel.angular
-        self.base_pos_world[:] = d.oMf[fid].translation
-        self.R_base[:] = d.oMf[fid].rotation
+        out = [r.reshape(shape) for r, shape in zip(self._frame_terms(self.q, self.v), self._frame_shapes)]
+        self.J_points[:], self.Jdot_v_points[:], self.pos_points[:], self.vel_points[:] = out[0:4]
+        self.J_base[:], self.Jdot_v_base[:], self.base_vel_world[:], self.base_pos_world[:], self.R_base[:] = out[4:9]
+        self.joint_velocity_world[1:], self.joint_drift_world[1:] = out[9:11]

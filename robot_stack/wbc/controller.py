@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from robot_stack.codegen import CodegenOptions
 from robot_stack.config import Config, ConfigError, repo_configs_dir
 from robot_stack.wbc.configuration import WbcConfiguration
 from robot_stack.wbc.constraints import (N_BASE, FloatingBaseDynamics, FrictionPyramids, StanceContacts,
@@ -94,7 +95,8 @@ class WholeBodyController:
         if tuple(self.feet) != FOOT_NAMES:
             raise ConfigError(f"{cfg.source}: key 'frames.feet' must be {list(FOOT_NAMES)} (WholeBodyPlan's order)")
         self.ee_frame = frames.string("end_effector")
-        self.cfg_pin = WbcConfiguration(m, frames.string("base"), self.feet + [self.ee_frame])
+        self.cfg_pin = WbcConfiguration(m, frames.string("base"), self.feet + [self.ee_frame],
+                                        CodegenOptions.from_config(cfg.table("codegen", {})))
         self.layout = QpLayout(m.nv, N_FEET)
         L = self.layout
 

@@ -99,15 +99,20 @@ class WholeBodyPlan:
             return "stamp is not finite"
         if not math.isfinite(self.gripper_q):
             return "gripper_q is not finite"
+        flats = []
         for name, shape in self._SHAPES.items():
             value = getattr(self, name)
             if value is None:
                 continue
             if not isinstance(value, np.ndarray) or value.shape != shape:
                 return f"{name} must have shape {shape}"
-            flat = value.reshape(-1)
-            if not math.isfinite(float(flat @ flat)):  # NaN / inf anywhere (or |x| > 1e154): one BLAS call
-                return f"{name} is not finite"
+            flats.append(value.reshape(-1))
+        flat = np.concatenate(flats)
+        if not math.isfinite(float(flat @ flat)):  # NaN / inf anywhere (or |x| > 1e154): one BLAS call
+            for name, value in zip([n for n in self._SHAPES if getattr(self, n) is not None], flats):
+                if not math.isfinite(float(value @ value)):
+                    return f"{name} is not finite"
+            return "a field is too large (|x| > 1e154)"
         if np.asarray(self.stance).shape != (N_FEET,):
             return f"stance must have shape ({N_FEET},)"
         quat = self.base_quat_xyzw

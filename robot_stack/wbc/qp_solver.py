@@ -73,22 +73,20 @@ class WholeBodyQP:
             qp.settings.max_iter = max_iter
 
     def assemble_cost(self, tasks: list[Task]) -> None:
-        """H and g from the tasks' current A, b, weight (constant tasks' A^T W A cached)."""
-        if self._constant_H is None or self._constant_ids != [id(t) for t in tasks if t.constant]:
-            self._constant_ids = [id(t) for t in tasks if t.constant]
-            self._constant_H = np.zeros((self.n_x, self.n_x))
-            self._AtW = {}
-            for t in tasks:
-                if t.constant:
-                    AtW = (t.A * t.weight[:, None]).T
-                    self._AtW[id(t)] = AtW
-                    self._constant_H += AtW @ t.A
+        """H and g from the tasks' current A, b, weight. The constant tasks' part is cached:
+        their A^T W A in H, and their A^T W stacked side by side, so that their share of g
+        is one product with their stacked b."""
+        ids = [id(t) for t in tasks if t.constant]
+        if self._constant_H is None or self._constant_ids != ids:
+            self._constant_ids = ids
+            constant = [t for t in tasks if t.constant]
+            AtW = [(t.A * t.weight[:, None]).T for t in constant]
+            self._constant_H = sum((a @ t.A for a, t in zip(AtW, constant)), np.zeros((self.n_x, self.n_x)))
+            self._constant_AtW = np.hstack(AtW) if AtW else np.zeros((self.n_x, 0))
         self.H[:] = self._constant_H
-        self.g[:] = 0.0
+        self.g[:] = -(self._constant_AtW @ np.concatenate([t.b for t in tasks if t.constant] or [np.zeros(0)]))
         for t in tasks:
-            if t.constant:
-                self.g -= self._AtW[id(t)] @ t.b
-            elif t.weight.any():
+            if not t.constant and t.weight.any():
                 AtW = (t.A * t.weight[:, None]).T
                 self.H += AtW @ t.A
                 self.g -= AtW @ t.b

@@ -56,9 +56,16 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _cross_list(a: list[float], b: list[float]) -> list[float]:
-    """Cross product of two 3-lists of floats (no numpy overhead)."""
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (m, 3) arrays (np.cross costs ~15 us a call)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products of (m, 3) arrays."""
+    return np.einsum("ij,ij->i", a, b)
 
 
 def _skew(r: np.ndarray) -> np.ndarray:
@@ -106,7 +113,13 @@ class SelfCollisionRows:
         # computeDistances): reading through them is 4x cheaper than indexing it each tick
         self._results = list(self.geometry_data.distanceResults)
         self.distances = np.zeros(len(self.pairs))
-        self._joint_cache: dict[int, tuple] = {}
+        self._joint_arm = np.array([p.joint_arm for p in self.pairs])
+        self._joint_body = np.array([p.joint_body for p in self.pairs])
+        # _support[j, k] = 1 where dof k moves joint j's body (its chain to the root)
+        self._support = np.zeros((model.njoints, model.nv))
+        for j in range(1, model.njoints):
+            for i in model.supports[j][1:]:
+                self._support[j, model.joints[i].idx_v:model.joints[i].idx_v + model.joints[i].nv] = 1.0
 
         self.active_pairs = np.full(max_rows, -1)   # pair index per row, -1 = inactive
         self.row_distance = np.full(max_rows, np.inf)
@@ -117,8 +130,7 @@ class SelfCollisionRows:
 
     def compute_distances(self, cfg: WbcConfiguration) -> np.ndarray:
         """Signed distances (m) of all candidate pairs at cfg's state (placements from cfg.data).
-        Call after every cfg.update: it also resets the per-state joint cache."""
-        self._joint_cache.clear()
+        Call after every cfg.update."""
         pin.updateGeometryPlacements(self.model, cfg.data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
         self.distances[:] = [r.min_distance for r in self._results]
@@ -145,64 +157,50 @@ class SelfCollisionRows:
         acc_local = a.linear + _cross(a.angular, r_local) + _cross(w, v.linear + _cross(w, r_local))
         return J, R @ acc_local
 
-    def _joint_terms(self, cfg: WbcConfiguration, joint: int) -> tuple:
-        """(origin, J_lin, J_ang, a_origin, alpha, omega) of a joint's body, world axes, at zero
-        joint acceleration (cached per update: most rows share the trunk or the gripper)."""
-        cached = self._joint_cache.get(joint)
-        if cached is not None:
-            return cached
-        d = cfg.data
-        oMi = d.oMi[joint]
-        J6 = pin.getJointJacobian(self.model, d, joint, _LWA)
-        R = oMi.rotation
-        v, a = d.v[joint], d.a[joint]
-        w_l = v.angular
-        a_o = R @ (a.linear + np.asarray(_cross_list(w_l.tolist(), v.linear.tolist())))
-        terms = (oMi.translation.copy(), J6[0:3], J6[3:6], a_o.tolist(), (R @ a.angular).tolist(), (R @ w_l).tolist())
-        self._joint_cache[joint] = terms
-        return terms
-
-    def projected_point_terms(self, cfg: WbcConfiguration, joint: int, p_world: np.ndarray,
-                              n_world: np.ndarray) -> tuple[np.ndarray, float]:
-        """(n^T J_p (nv,), n . J̇_p v) for point p_world fixed to joint's body: point_jacobian
-        projected on n, with 3-vector algebra only (the hot path of update)."""
-        origin, J_lin, J_ang, a_o, alpha, w = self._joint_terms(cfg, joint)
-        r = (p_world - origin).tolist()
-        n = n_world.tolist()
-        row = n_world @ J_lin - np.asarray(_cross_list(n, r)) @ J_ang   # v_p = v_o - r x omega
-        # classical acceleration of p: a_o + alpha x r + omega x (omega x r)
-        axr = _cross_list(alpha, r)
-        wxwxr = _cross_list(w, _cross_list(w, r))
-        jdv_n = sum(n[i] * (a_o[i] + axr[i] + wxwxr[i]) for i in range(3))
-        return row, jdv_n
+    def projected_rows(self, cfg: WbcConfiguration, joints: np.ndarray, points: np.ndarray,
+                       normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n_i^T J_p_i (m, nv), n_i . J̇_p_i v (m,)) for m world points p_i fixed to the bodies of
+        `joints` (m,), projected on unit normals n_i (points, normals (m, 3), world): the
+        point_jacobian rows of all points at once, from the world Jacobian and the joints'
+        world motions of cfg (a point's velocity v_o + w x p; its acceleration
+        a_o + alpha x p + w x (v_o + w x p), expanded so that one cross product per point
+        serves both terms)."""
+        J = cfg.data.J   # (6, nv) WORLD: column k moves the body point at the world origin
+        pxn = _cross_rows(points, normals)
+        rows = (normals @ J[0:3] + pxn @ J[3:6]) * self._support[joints]   # n . (v_o + w x p)
+        vel, drift = cfg.joint_velocity_world[joints], cfg.joint_drift_world[joints]
+        w = vel[:, 3:6]
+        jdv = (_dot_rows(normals, drift[:, 0:3] + _cross_rows(w, vel[:, 0:3])) + _dot_rows(pxn, drift[:, 3:6])
+               + _dot_rows(normals, w) * _dot_rows(w, points) - _dot_rows(normals, points) * _dot_rows(w, w))
+        return rows, jdv
 
     def update(self, cfg: WbcConfiguration) -> None:
-        """Refill the rows for the closest pairs within d_influence; others inactive."""
+        """Refill the rows for the closest pairs within d_influence (rows 0.. in order of
+        distance); the others inactive."""
         dist = self.compute_distances(cfg)
         order = np.argsort(dist)[: self.n_rows]
-        L = self.layout
-        for row in range(self.n_rows):
-            k = int(order[row]) if row < len(order) else -1
-            if k < 0 or dist[k] >= self.d_influence:
-                self.active_pairs[row] = -1
-                self.row_distance[row] = np.inf if k < 0 else dist[k]
-                self.row_distance_rate[row] = 0.0
-                self.C[row, :] = 0.0
-                self.l[row] = -QP_INFINITY
-                continue
-            pair = self.pairs[k]
-            p1, p2, n = self.witness(k)
-            c1, jdv1 = self.projected_point_terms(cfg, pair.joint_arm, p1, n)
-            c2, jdv2 = self.projected_point_terms(cfg, pair.joint_body, p2, n)
-            c = c2 - c1
-            d_dot = float(c @ cfg.v)
-            bound = -self.max_approach_speed * (dist[k] - self.d_safe) / (self.d_influence - self.d_safe)
-            self.C[row, :] = 0.0
-            self.C[row, L.a] = c
-            self.l[row] = (bound - d_dot) / self.horizon - (jdv2 - jdv1)
-            self.active_pairs[row] = k
-            self.row_distance[row] = dist[k]
-            self.row_distance_rate[row] = d_dot
+        near = order[dist[order] < self.d_influence]
+        m = near.size
+        self.active_pairs[:] = -1
+        self.active_pairs[:m] = near
+        self.row_distance[:] = np.inf
+        self.row_distance[:order.size] = dist[order]
+        self.row_distance_rate[:] = 0.0
+        self.C[m:, :] = 0.0
+        self.l[m:] = -QP_INFINITY
+        if m == 0:
+            return
+        results = [self._results[k] for k in near.tolist()]
+        normals = np.array([r.normal for r in results])
+        points = np.array([r.getNearestPoint1() for r in results] + [r.getNearestPoint2() for r in results])
+        joints = np.concatenate([self._joint_arm[near], self._joint_body[near]])
+        rows, jdv = self.projected_rows(cfg, joints, points, np.concatenate([normals, normals]))
+        c = rows[m:] - rows[:m]          # n^T (J_p2 - J_p1)
+        d_dot = c @ cfg.v
+        bound = -self.max_approach_speed * (dist[near] - self.d_safe) / (self.d_influence - self.d_safe)
+        self.C[:m, self.layout.a] = c
+        self.l[:m] = (bound - d_dot) / self.horizon - (jdv[m:] - jdv[:m])
+        self.row_distance_rate[:m] = d_dot
 
     def minimum_distance(self) -> float:
         """Smallest candidate-pair distance at the last update (m)."""

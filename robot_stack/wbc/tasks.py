@@ -47,20 +47,19 @@ class BasePoseTask(Task):
         self.weight[3:6] = weight_orientation
         self.kp_position, self.kd_position = kp_position, kd_position
         self.kp_orientation, self.kd_orientation = kp_orientation, kd_orientation
-        self.position_error = np.zeros(3)
-        self.orientation_error_world = np.zeros(3)
+        self._kp = np.repeat([kp_position, kp_orientation], 3)   # per row: linear; angular
+        self._kd = np.repeat([kd_position, kd_orientation], 3)
+        self._pose_error = np.zeros(6)
+        self.position_error = self._pose_error[0:3]            # views: (linear; angular) world
+        self.orientation_error_world = self._pose_error[3:6]
 
     def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
         self.A[:, self.layout.a] = cfg.J_base
         R_ref = pin.Quaternion(plan.base_quat_xyzw).normalized().toRotationMatrix()
         self.position_error[:] = plan.base_pos_world - cfg.base_pos_world
         self.orientation_error_world[:] = pin.log3(R_ref @ cfg.R_base.T)
-        v = cfg.base_vel_world
-        self.b[0:3] = (plan.base_acc_world[0:3] + self.kp_position * self.position_error
-                       + self.kd_position * (plan.base_vel_world[0:3] - v[0:3]))
-        self.b[3:6] = (plan.base_acc_world[3:6] + self.kp_orientation * self.orientation_error_world
-                       + self.kd_orientation * (plan.base_vel_world[3:6] - v[3:6]))
-        self.b -= cfg.Jdot_v_base
+        self.b[:] = (plan.base_acc_world + self._kp * self._pose_error
+                     + self._kd * (plan.base_vel_world - cfg.base_vel_world)) - cfg.Jdot_v_base
 
 
 class JointTask(Task):

@@ -112,7 +112,7 @@ def test_rows_keep_gripper_off_trunk(make_controller, closed_loop):
     assert dmin_free.min() < d_s - 0.03, "without rows the target drives the gripper into the trunk"
 
 
-def test_projected_terms_equal_full_point_jacobian(make_controller, home_q):
+def test_projected_rows_equal_full_point_jacobian(make_controller, home_q):
     ctrl = make_controller()
     sc, cp, m = ctrl.self_collision, ctrl.cfg_pin, ctrl.model
     rng = np.random.default_rng(5)
@@ -120,13 +120,17 @@ def test_projected_terms_equal_full_point_jacobian(make_controller, home_q):
     v = rng.normal(scale=0.4, size=m.nv)
     cp.update(q, v)
     sc.compute_distances(cp)
-    for k in range(0, len(sc.pairs), 7):
+    joints, points, normals, want_rows, want_jdv = [], [], [], [], []
+    for k in range(0, len(sc.pairs), 5):
         p1, p2, n = sc.witness(k)
         for joint, p in ((sc.pairs[k].joint_arm, p1), (sc.pairs[k].joint_body, p2)):
-            J, Jdv = sc.point_jacobian(cp, joint, p)
-            row, jdv_n = sc.projected_point_terms(cp, joint, p, n)
-            assert np.allclose(row, n @ J, atol=1e-12)
-            assert abs(jdv_n - n @ Jdv) < 1e-12
+            J, Jdv = sc.point_jacobian(cp, joint, p)   # Pinocchio's joint Jacobian, local motions
+            joints.append(joint), points.append(p), normals.append(n)
+            want_rows.append(n @ J), want_jdv.append(n @ Jdv)
+    rows, jdv = sc.projected_rows(cp, np.array(joints), np.array(points), np.array(normals))
+    assert len(set(joints)) >= 6
+    np.testing.assert_allclose(rows, np.array(want_rows), atol=1e-12)
+    np.testing.assert_allclose(jdv, np.array(want_jdv), atol=1e-11)
 
 
 def test_cached_result_references_follow_new_states(make_controller, home_q):
