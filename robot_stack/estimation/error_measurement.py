@@ -73,6 +73,8 @@ class ErrorMeasurement:
         self.output_rows = None if output_rows is None else [int(r) for r in output_rows]
         if self.output_rows is not None and len(self.output_rows) != len(self.output_names):
             raise ValueError(f"output_rows has {len(self.output_rows)} rows for {len(self.output_names)} outputs")
+        # (an index array: numpy indexes with it ~3x faster than with the list)
+        self._row_index = None if self.output_rows is None else np.array(self.output_rows, dtype=np.intp)
         self._nominal = self._wrap_nominal(nominal)
 
     @classmethod
@@ -94,12 +96,16 @@ class ErrorMeasurement:
                 raise ValueError(f"nominal CasADi Function {nominal.name()!r} must take (x, u, ...) "
                                  f"and return the acceleration; it has {nominal.n_in()} inputs")
             fn = NumericFunction(nominal)  # numpy buffers, no DM conversions; extra inputs stay 0
+            n_x, n_u = fn.input_size(0), fn.input_size(1)
+
+            def check_size(a: np.ndarray, name: str, i: int, size: int) -> None:
+                if a.size != size:
+                    raise ValueError(f"{name} has {a.size} entries; the nominal Function "
+                                     f"{nominal.name()!r} takes {nominal.size_in(i)}")
 
             def call(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-                for i, (a, name) in enumerate(((x, "x"), (u, "u"))):
-                    if a.size != fn.input_size(i):
-                        raise ValueError(f"{name} has {a.size} entries; the nominal Function "
-                                         f"{nominal.name()!r} takes {nominal.size_in(i)}")
+                check_size(x, "x", 0, n_x)
+                check_size(u, "u", 1, n_u)
                 return fn(x, u)[0]
             return call
         if not callable(nominal):
@@ -116,13 +122,15 @@ class ErrorMeasurement:
 
     def nominal_acceleration(self, x, u) -> np.ndarray:
         """f_n(x, u) (n_e,), the selected rows of the nominal model's output."""
-        x = _finite_vector(x, "x")
-        u = _finite_vector(u, "u")
+        return self._nominal_rows(_finite_vector(x, "x"), _finite_vector(u, "u"))
+
+    def _nominal_rows(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """nominal_acceleration of x, u already checked by _finite_vector."""
         out = self._nominal(x, u)
-        if self.output_rows is not None:
+        if self._row_index is not None:
             if max(self.output_rows) >= out.size:
                 raise ValueError(f"output_rows {self.output_rows} exceed the nominal model's {out.size} outputs")
-            out = out[self.output_rows]
+            out = out[self._row_index]
         if out.size != self.n_outputs:
             raise ValueError(f"the nominal model returned {out.size} values for {self.n_outputs} outputs "
                              f"{self.output_names} (set output_rows)")
@@ -143,7 +151,7 @@ class ErrorMeasurement:
                 raise ValueError("z not given and no locations(x, u) callable set")
             z = self.locations(x, u)
         z = _finite_vector(z, "z", self.input_dim)
-        y = a_hat - self.nominal_acceleration(x, u)
+        y = a_hat - self._nominal_rows(x, u)
         return ErrorSample(t, z, y)
 
     def step(self, t: float, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

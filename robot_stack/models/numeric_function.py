@@ -40,6 +40,7 @@ class NumericFunction:
         self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
         # the buffer must outlive every evaluation: kept on the instance with its evaluator
         self._buffer, self._evaluate = fn.buffer()
+        self._n_set = 0  # inputs [n_set:] are zero (the slots a call may have written come first)
         for i, a in enumerate(self._args):
             self._buffer.set_arg(i, memoryview(a))
         for i, r in enumerate(self._res):
@@ -56,6 +57,7 @@ class NumericFunction:
     def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
         if len(args) > len(self._args):
             raise ValueError(f"Function {self.name!r} takes {len(self._args)} inputs, got {len(args)}")
+        self._n_set = max(self._n_set, len(args))  # (before writing: a bad input raises half-way)
         for i, (slot, value) in enumerate(zip(self._args, args)):
             if isinstance(value, (float, int)):
                 if slot.size != 1:
@@ -66,8 +68,11 @@ class NumericFunction:
             if a.size != slot.size:
                 raise ValueError(f"Function {self.name!r}: input {i} ({self.function.name_in(i)!r}) has "
                                  f"{slot.size} entries, got shape {a.shape}")
-            slot[:] = a.reshape(-1, order="F")
-        for slot in self._args[len(args):]:
+            # a 1-D array is already in column-major order (reshape(order=) costs ~1 us a call)
+            slot[:] = a if a.ndim == 1 else a.reshape(-1, order="F")
+        # omitted trailing inputs are zero: clear only the slots an earlier call set (~1 us each)
+        for slot in self._args[len(args):self._n_set]:
             slot[:] = 0.0
+        self._n_set = len(args)
         self._evaluate()
-        return tuple(r.copy() for r in self._res) if self.copy else tuple(self._res)
+        return tuple([r.copy() for r in self._res]) if self.copy else tuple(self._res)

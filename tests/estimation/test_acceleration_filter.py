@@ -285,3 +285,74 @@ def test_alternating_steps_of_a_tick_grid_reuse_their_discretisation(monkeypatch
         a, b = cached.update(t, p, v), fresh.update(t, p, v)
         np.testing.assert_allclose(a.acceleration, b.acceleration, rtol=1e-12)   # dt differs in its last bits
     assert len(calls) == 2 + 39       # cached: one per step length; fresh: every step after the first
+
+
+def _reference_filter_run(n, q, r_p, r_v, init_v, init_a, readings):
+    """A plain per-channel Kalman filter (3x3 numpy, no batching, no caching) on readings
+    (t, p (n,) or None, v (n,) or None; p None: a rejected reading, predict only): per update
+    the (n, 3) states and (n, 3, 3) covariances."""
+    x, P, t_prev, out = np.zeros((n, 3)), np.zeros((n, 3, 3)), None, []
+    for t, p, v in readings:
+        for i in range(n):
+            if t_prev is None:                                  # the first reading sets p (and v)
+                x[i] = [p[i], 0.0 if v is None else v[i], 0.0]
+                P[i] = np.diag([r_p[i], init_v[i] if v is None else r_v[i], init_a[i]])
+                continue
+            dt = t - t_prev
+            if dt > 0.0:
+                F = transition(dt)
+                x[i] = F @ x[i]
+                P[i] = F @ P[i] @ F.T + process_noise(dt, q[i])
+            if p is None:
+                continue
+            H = np.eye(3)[:1] if v is None else np.eye(3)[:2]
+            R = np.diag([r_p[i]] if v is None else [r_p[i], r_v[i]])
+            z = np.array([p[i]] if v is None else [p[i], v[i]])
+            K = P[i] @ H.T @ np.linalg.inv(H @ P[i] @ H.T + R)
+            x[i] = x[i] + K @ (z - H @ x[i])
+            A = np.eye(3) - K @ H
+            P[i] = A @ P[i] @ A.T + K @ R @ K.T                 # Joseph form
+        t_prev = t
+        out.append((x.copy(), P.copy()))
+    return out
+
+
+@pytest.mark.parametrize("measure_velocity", [True, False])
+def test_equals_a_per_channel_reference_filter_on_a_400_hz_tick_grid(measure_velocity):
+    """400 Hz on a 1 ms grid (steps 2, 3, 2, 3 ... ms, stamps k * 1e-3 s as the plant's, so the
+    cached F, Q serve steps that differ in their last bits), 3 channels with their own q and
+    variances, a noisy motion of each; with a velocity filter, the velocity on 4 of 5 readings
+    (position only on the rest); every 37th reading NaN (on_invalid = "skip": predict only).
+    After every update the state and covariance equal `_reference_filter_run`'s to 1e-12 of their
+    scale: each state column's largest magnitude, sqrt(P_ii P_jj) for P_ij (the filter writes the
+    products out on floats; the reference is numpy's matrix products: the two round differently)."""
+    n = 3
+    q, r_p, init_v, init_a = [10.0, 3.0, 40.0], [1e-6, 4e-6, 1e-5], [1.0, 2.0, 0.5], [100.0, 10.0, 50.0]
+    r_v = [1e-4, 4e-4, 2e-3] if measure_velocity else None
+    flt = ConstantAccelerationFilter(n, q, r_p, r_v, init_v, init_a, on_invalid="skip")
+    rng = np.random.default_rng(17)
+    amplitude, omega, phase = np.array([0.05, 0.02, 0.3]), np.array([6.0, 12.0, 3.0]), rng.uniform(0, 6, n)
+    readings, tick_ms = [], 0
+    for k in range(400):
+        tick_ms += 0 if k == 0 else (2 if k % 2 else 3)
+        t = tick_ms * 1e-3
+        p = amplitude * np.sin(omega * t + phase) + np.sqrt(r_p) * rng.standard_normal(n)
+        v = amplitude * omega * np.cos(omega * t + phase) + 0.01 * rng.standard_normal(n)
+        if k and k % 37 == 0:
+            p = p.copy()
+            p[1] = np.nan
+            readings.append((t, None, None, p, v if measure_velocity else None))
+        else:
+            with_v = measure_velocity and k % 5 != 4
+            readings.append((t, p, v if with_v else None, p, v if with_v else None))
+    reference = _reference_filter_run(n, q, r_p, r_v, init_v, init_a, [r[:3] for r in readings])
+    for (t, _, _, p, v), (x_ref, P_ref) in zip(readings, reference):
+        est = flt.update(t, p, v)
+        x_scale = np.abs(x_ref).max(axis=0)                        # (3,): p, v, a
+        P_scale = np.sqrt(np.einsum("nii,njj->nij", P_ref, P_ref))
+        assert np.all(np.abs(flt.state - x_ref) <= 1e-12 * x_scale), (t, flt.state - x_ref)
+        assert np.all(np.abs(flt.covariance - P_ref) <= 1e-12 * P_scale), (t, flt.covariance - P_ref)
+        np.testing.assert_array_equal(est.acceleration, flt.state[:, 2])
+        np.testing.assert_array_equal(est.acceleration_var, flt.covariance[:, 2, 2])
+    assert flt.rejected == len(readings) // 37 and est.stamp == readings[-1][0]
+    assert np.abs(x_ref[:, 2]).max() > 0.5                         # the motion does accelerate (m/s^2)

@@ -55,3 +55,19 @@ def test_wrong_sizes_and_sparse_functions_are_rejected():
         NumericFunction(sparse)
     with pytest.raises(TypeError):
         NumericFunction(lambda v: v)
+
+
+def test_omitted_inputs_are_zero_after_longer_and_failed_calls():
+    """Only the slots an earlier call wrote are cleared for omitted inputs: also those a call
+    wrote before it raised on a later input."""
+    g = _function()
+    fn = NumericFunction(g)
+    x, f = np.array([0.3, -1.2]), np.array([0.5, 2.0, -0.7])
+    want = [np.array(o).reshape(-1, order="F") for o in g(x, np.zeros(3), np.zeros((2, 2)))]
+    fn(x, f, np.ones((2, 2)))
+    for a, b in zip(fn(x), want):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="input 2"):
+        fn(x, f, np.zeros(3))  # f written, then m rejected
+    for a, b in zip(fn(x), want):
+        np.testing.assert_array_equal(a, b)

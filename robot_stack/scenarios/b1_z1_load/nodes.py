@@ -120,21 +120,24 @@ class B1Z1EstimatorNode:
         if msg is None or msg.stamp_s <= self._last_stamp:
             return {}
         ts = float(msg.stamp_s)
-        obj_q, obj_v = np.array(msg["object_q"]), np.array(msg["object_v"])
-        if not np.isfinite(np.concatenate([msg[k] for k in _CHECKED_KEYS])).all():
+        data = msg.data  # the field dict itself (msg[k] is a Python call per field; this runs at 400 Hz)
+        obj_q, obj_v = np.array(data["object_q"]), np.array(data["object_v"])
+        if not np.isfinite(np.concatenate([data[k] for k in _CHECKED_KEYS])).all():
             self.rejected += 1   # a reading with NaN / inf: skipped, the filters keep their state
             return {}
         self._last_stamp = ts
         acc = self.filter.update(ts, obj_q, obj_v).acceleration
         if self.estimator is not None:
-            est = self.estimator.step(ts, {k: np.array(msg[k]) for k in _SENSOR_KEYS})
+            est = self.estimator.step(ts, {k: np.array(data[k]) for k in _SENSOR_KEYS})
             q, v = est["q"], est["v"]
         else:
-            q, v = np.array(msg["q_pin"]), np.array(msg["v_pin"])
+            q, v = np.array(data["q_pin"]), np.array(data["v_pin"])
         plan = inputs.get("plan")
-        u_obj = self.obj.applied_input(None if plan is None else np.asarray(plan["u"]),
-                                       0.0 if plan is None else float(plan["t0"][0]),
-                                       1.0 if plan is None else float(plan["dt"][0]), ts, self.rest)
+        if plan is None:
+            u_obj = self.obj.applied_input(None, 0.0, 1.0, ts, self.rest)
+        else:
+            p = plan.data
+            u_obj = self.obj.applied_input(np.asarray(p["u"]), float(p["t0"][0]), float(p["dt"][0]), ts, self.rest)
         sample = self.meas.measure(ts, self.obj.acceleration_of_interest(acc), np.concatenate([obj_q, obj_v]), u_obj)
         self._y = float(sample.y[0])
         return {"estimate": {"q": q, "v": v, "object_q": obj_q, "object_v": obj_v, "object_acc": acc,
