@@ -90,6 +90,20 @@ class _Kinematics:
     inertia: list[InertiaAboutOrigin | None]  # body inertia about the world origin
 
 
+@dataclass
+class FrameMotion:
+    """One frame's kinematics at (q, v) (see CasadiRobot.frame_motions): world translation (3, 1)
+    and rotation (3, 3), Jacobian (6, nv), velocity (6, 1), spatial and classical acceleration
+    at zero joint acceleration (6, 1), the last four in the reference asked for."""
+
+    translation: ca.SX
+    rotation: ca.SX
+    jacobian: ca.SX
+    velocity: ca.SX
+    drift: ca.SX
+    classical_drift: ca.SX
+
+
 class CasadiRobot:
     """Symbolic (CasADi SX) kinematics and dynamics of one Pinocchio model."""
 
@@ -301,8 +315,27 @@ class CasadiRobot:
         acc = self._express(k.acceleration[joint], p, R, reference)
         if not classical:
             return acc
-        vel = self._express(k.velocity[joint], p, R, reference)
-        return ca.vertcat(acc[0:3] + cross(vel[3:6], vel[0:3]), acc[3:6])
+        return _classical(acc, self._express(k.velocity[joint], p, R, reference))
+
+    def frame_motions(self, q: Any, v: Any, frames: Sequence[str | int],
+                      reference: Any = "LOCAL_WORLD_ALIGNED") -> list[FrameMotion]:
+        """Placement, Jacobian, velocity and acceleration drifts of several frames from one
+        forward pass (SX inputs; the per-frame methods build one pass each, which for tens of
+        frames takes seconds): the same expressions as frame_placement, frame_jacobian,
+        frame_velocity, frame_acceleration_drift and frame_classical_acceleration_drift."""
+        reference = self._reference(reference)
+        q, v = self._column(q, self.nq, "q"), self._column(v, self.nv, "v")
+        k = self._kinematics(q, v, ca.SX.zeros(self.nv, 1), gravity=False)
+        out = []
+        for frame in frames:
+            fid = self.frame_id(frame)
+            joint = self._frames[fid][2]
+            p, R = self._frame_pose(k, fid)
+            vel = self._express(k.velocity[joint], p, R, reference)
+            drift = self._express(k.acceleration[joint], p, R, reference)
+            out.append(FrameMotion(p, R, self._express(self._frame_jacobian_world(k, fid), p, R, reference), vel,
+                                   drift, _classical(drift, vel)))
+        return out
 
     def frame_acceleration_drift(self, q: Any, v: Any, frame: str | int,
                                  reference: Any = "LOCAL_WORLD_ALIGNED") -> ca.SX:
@@ -611,6 +644,12 @@ class CasadiRobot:
         f = ca.Function(label, symbols, result, list(inputs), list(outputs), {"cse": True})
         self._function_cache[key] = f
         return f
+
+
+def _classical(acc: ca.SX, vel: ca.SX) -> ca.SX:
+    """Classical acceleration [a + w x v; alpha] of a spatial one (6, 1) and the velocity (6, 1)
+    in the same reference."""
+    return ca.vertcat(acc[0:3] + cross(vel[3:6], vel[0:3]), acc[3:6])
 
 
 def _compose_constant(R1: np.ndarray, p1: np.ndarray, R2: ca.SX, p2: ca.SX) -> tuple[ca.SX, ca.SX]:

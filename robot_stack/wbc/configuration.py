@@ -62,18 +62,19 @@ def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[s
         return fn
     robot = CasadiRobot(model)
     q, v = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nv)
-    J = ca.vertcat(*[robot.frame_jacobian(q, f)[0:3, :] for f in point_frames])
-    Jdv = ca.vertcat(*[robot.frame_classical_acceleration_drift(q, v, f)[0:3] for f in point_frames])
-    pos = ca.vertcat(*[robot.frame_placement(q, f)[0] for f in point_frames])
-    vel = ca.vertcat(*[robot.frame_velocity(q, v, f)[0:3] for f in point_frames])
-    p_base, R_base = robot.frame_placement(q, base_frame)
+    points = robot.frame_motions(q, v, point_frames)
+    base = robot.frame_motions(q, v, [base_frame])[0]
+    J = ca.vertcat(*[f.jacobian[0:3, :] for f in points])
+    Jdv = ca.vertcat(*[f.classical_drift[0:3] for f in points])
+    pos = ca.vertcat(*[f.translation for f in points])
+    vel = ca.vertcat(*[f.velocity[0:3] for f in points])
     joint_frames = [model.getFrameId(model.names[j], pin.FrameType.JOINT) for j in range(1, model.njoints)]
-    joint_vel = ca.horzcat(*[robot.frame_velocity(q, v, f, "WORLD") for f in joint_frames])
-    joint_drift = ca.horzcat(*[robot.frame_acceleration_drift(q, v, f, "WORLD") for f in joint_frames])
+    joints = robot.frame_motions(q, v, joint_frames, "WORLD")
+    joint_vel = ca.horzcat(*[f.velocity for f in joints])
+    joint_drift = ca.horzcat(*[f.drift for f in joints])
     fn = ca.Function("wbc_frame_terms", [q, v],
-                     [J.T, Jdv, pos, vel, robot.frame_jacobian(q, base_frame).T,
-                      robot.frame_classical_acceleration_drift(q, v, base_frame),
-                      robot.frame_velocity(q, v, base_frame), p_base, R_base.T, joint_vel, joint_drift],
+                     [J.T, Jdv, pos, vel, base.jacobian.T, base.classical_drift, base.velocity, base.translation,
+                      base.rotation.T, joint_vel, joint_drift],
                      ["q", "v"], ["J_points_T", "Jdot_v_points", "pos_points", "vel_points", "J_base_T",
                                   "Jdot_v_base", "base_vel", "base_pos", "R_base_T", "joint_velocity",
                                   "joint_drift"], {"cse": True})

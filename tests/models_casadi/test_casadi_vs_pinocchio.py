@@ -252,3 +252,31 @@ def test_difference(case):
             d = evaluate(f_diff, q0, target)[0]
             assert_close(d, pin.difference(case.model, q0, target))
             assert_close(_same_quaternion_sign(case.model, evaluate(f_int, q0, d, 1.0)[0].ravel(), target), target)
+
+
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_frame_motions_one_pass_equals_pinocchio(case, reference):
+    """frame_motions (all frames from one forward pass) equals Pinocchio's placements,
+    Jacobians, velocities and acceleration drifts."""
+    import casadi as ca
+
+    ref = getattr(pin.ReferenceFrame, reference)
+    model = case.model
+    qs, vs = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nv)
+    motions = case.robot.frame_motions(qs, vs, case.frames, reference)
+    f = ca.Function("motions", [qs, vs], [e for m in motions for e in (m.translation, m.rotation, m.jacobian,
+                                                                       m.velocity, m.drift, m.classical_drift)])
+    data = model.createData()
+    for q, v, _, _ in random_states(model, 14, 4):
+        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        out = evaluate(f, q, v)
+        for i, fid in enumerate(case.frames):
+            p, R, J, vel, drift, classical = out[6 * i:6 * i + 6]
+            assert_close(p.reshape(-1), data.oMf[fid].translation)
+            assert_close(R, data.oMf[fid].rotation)
+            assert_close(J, pin.getFrameJacobian(model, data, fid, ref))
+            assert_close(vel.reshape(-1), pin.getFrameVelocity(model, data, fid, ref).vector)
+            assert_close(drift.reshape(-1), pin.getFrameAcceleration(model, data, fid, ref).vector)
+            assert_close(classical.reshape(-1), pin.getFrameClassicalAcceleration(model, data, fid, ref).vector)
