@@ -256,5 +256,8 @@ class LoadWbcNode:
 
     def scalars(self) -> dict[str, float]:
         st = self.wbc.status
+        sc = self.wbc.self_collision
         return {"solve_ms": 1e3 * st.timings.solve, "wbc_ms": 1e3 * st.timings.total,
+                "build_ms": 1e3 * st.timings.build, "qp_iterations": float(st.qp_iterations),
+                "collision_rows": float(np.sum(sc.active_pairs >= 0)) if sc is not None else 0.0,
                 "qp": float(st.mode == "qp"), "fallback_ticks": float(self.wbc.fallback_ticks)}
