@@ -18,7 +18,10 @@ After `update(q, v)`:
   zero joint acceleration [a_o; alpha], both in world axes about the world origin
   (Pinocchio's WORLD convention: the velocity of the body point at the world origin), m/s,
   rad/s, m/s^2, rad/s^2. With `data.J` (6, nv), the world Jacobian (WORLD) of all joints,
-  they give any body-fixed point's velocity and acceleration without a call per point.
+  they give any body-fixed point's velocity and acceleration without a call per point:
+  `joint_point_acc_offset[j]` (3,) and `joint_point_acc_gain[j]` (3, 3) are the affine map
+  a_p = offset + gain p of the classical acceleration (zero joint acceleration) of the body
+  point at world position p: offset = a_o + w x v_o, gain = [alpha]x + w w^T - |w|^2 I.
 - `data`: Pinocchio's Data after computeAllTerms at (q, v) (joint placements, world-frame
   joint Jacobians, joint velocities and accelerations at zero joint acceleration) and
   updateFramePlacements: what the self-collision rows and the fallback read.
@@ -55,6 +58,7 @@ def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[s
     The matrices come transposed so that CasADi's column-major buffers read row-major.
     Cached per model (by its serialised content) and frames."""
     from robot_stack.models.casadi_robot import CasadiRobot
+    from robot_stack.models.casadi_spatial import skew
 
     key = (hashlib.sha256(model.saveToString().encode()).hexdigest(), base_frame, tuple(point_frames))
     fn = _FRAME_TERMS.get(key)
@@ -72,12 +76,17 @@ def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[s
     joints = robot.frame_motions(q, v, joint_frames, "WORLD")
     joint_vel = ca.horzcat(*[f.velocity for f in joints])
     joint_drift = ca.horzcat(*[f.drift for f in joints])
+    offsets, gains = [], []
+    for f in joints:
+        v_o, w, a_o, alpha = f.velocity[0:3], f.velocity[3:6], f.drift[0:3], f.drift[3:6]
+        offsets.append(a_o + ca.cross(w, v_o))
+        gains.append((skew(alpha) + ca.mtimes(w, w.T) - ca.dot(w, w) * ca.SX.eye(3)).T)   # transposed: row-major
     fn = ca.Function("wbc_frame_terms", [q, v],
                      [J.T, Jdv, pos, vel, base.jacobian.T, base.classical_drift, base.velocity, base.translation,
-                      base.rotation.T, joint_vel, joint_drift],
+                      base.rotation.T, joint_vel, joint_drift, ca.horzcat(*offsets), ca.horzcat(*gains)],
                      ["q", "v"], ["J_points_T", "Jdot_v_points", "pos_points", "vel_points", "J_base_T",
                                   "Jdot_v_base", "base_vel", "base_pos", "R_base_T", "joint_velocity",
-                                  "joint_drift"], {"cse": True})
+                                  "joint_drift", "joint_point_acc_offset", "joint_point_acc_gain"], {"cse": True})
     _FRAME_TERMS[key] = fn
     return fn
 
@@ -118,9 +127,11 @@ class WbcConfiguration:
         n_p = 3 * len(point_frames)
         n_j = model.njoints - 1
         self._frame_shapes = [(n_p, self.nv), (n_p,), (n_p,), (n_p,), (6, self.nv), (6,), (6,), (3,), (3, 3),
-                              (n_j, 6), (n_j, 6)]
+                              (n_j, 6), (n_j, 6), (n_j, 3), (n_j, 3, 3)]
         self.joint_velocity_world = np.zeros((model.njoints, 6))
         self.joint_drift_world = np.zeros((model.njoints, 6))
+        self.joint_point_acc_offset = np.zeros((model.njoints, 3))
+        self.joint_point_acc_gain = np.zeros((model.njoints, 3, 3))
 
     def _frame_id(self, name: str) -> int:
         if not self.model.existFrame(name):
@@ -140,4 +151,5 @@ class WbcConfiguration:
         out = [r.reshape(shape) for r, shape in zip(self._frame_terms(self.q, self.v), self._frame_shapes)]
         self.J_points[:], self.Jdot_v_points[:], self.pos_points[:], self.vel_points[:] = out[0:4]
         self.J_base[:], self.Jdot_v_base[:], self.base_vel_world[:], self.base_pos_world[:], self.R_base[:] = out[4:9]
-        self.joint_velocity_world[1:], self.joint_drift_world[1:] = out[9:11]
+        (self.joint_velocity_world[1:], self.joint_drift_world[1:], self.joint_point_acc_offset[1:],
+         self.joint_point_acc_gain[1:]) = out[9:13]

@@ -57,15 +57,10 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (m, 3) arrays (np.cross costs ~15 us a call)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
-
-
-def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot products of (m, 3) arrays."""
-    return np.einsum("ij,ij->i", a, b)
+    """Row-wise cross products of (m, 3) arrays: with each row repeated (a, a), the components
+    i+1 and i+2 are the slices 1:4 and 2:5 (~3x cheaper than np.cross or per-column ufuncs)."""
+    a2, b2 = np.concatenate((a, a), axis=1), np.concatenate((b, b), axis=1)
+    return a2[:, 1:4] * b2[:, 2:5] - a2[:, 2:5] * b2[:, 1:4]
 
 
 def _skew(r: np.ndarray) -> np.ndarray:
@@ -161,18 +156,14 @@ class SelfCollisionRows:
                        normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n_i^T J_p_i (m, nv), n_i . J̇_p_i v (m,)) for m world points p_i fixed to the bodies of
         `joints` (m,), projected on unit normals n_i (points, normals (m, 3), world): the
-        point_jacobian rows of all points at once, from the world Jacobian and the joints'
-        world motions of cfg (a point's velocity v_o + w x p; its acceleration
-        a_o + alpha x p + w x (v_o + w x p), expanded so that one cross product per point
-        serves both terms)."""
+        point_jacobian rows of all points at once, from the world Jacobian (a point's velocity
+        v_o + w x p: n . v_p = [n, p x n] . [v_o, w]) and the joints' affine point-acceleration
+        maps of cfg."""
         J = cfg.data.J   # (6, nv) WORLD: column k moves the body point at the world origin
-        pxn = _cross_rows(points, normals)
-        rows = (normals @ J[0:3] + pxn @ J[3:6]) * self._support[joints]   # n . (v_o + w x p)
-        vel, drift = cfg.joint_velocity_world[joints], cfg.joint_drift_world[joints]
-        w = vel[:, 3:6]
-        jdv = (_dot_rows(normals, drift[:, 0:3] + _cross_rows(w, vel[:, 0:3])) + _dot_rows(pxn, drift[:, 3:6])
-               + _dot_rows(normals, w) * _dot_rows(w, points) - _dot_rows(normals, points) * _dot_rows(w, w))
-        return rows, jdv
+        rows = (normals @ J[0:3] + _cross_rows(points, normals) @ J[3:6]) * self._support[joints]
+        # classical acceleration of each point: offset + gain p (WbcConfiguration)
+        acc = cfg.joint_point_acc_offset[joints] + (cfg.joint_point_acc_gain[joints] @ points[:, :, None])[:, :, 0]
+        return rows, (normals * acc).sum(axis=1)
 
     def update(self, cfg: WbcConfiguration) -> None:
         """Refill the rows for the closest pairs within d_influence (rows 0.. in order of

@@ -78,3 +78,22 @@ def test_joint_motions_match_pinocchio_world_convention():
                                    atol=1e-12)
         np.testing.assert_allclose(cfg.joint_drift_world[j], np.concatenate([acc.linear, acc.angular]), atol=1e-10)
     np.testing.assert_allclose(cfg.data.J, d.J, atol=1e-12)   # the world Jacobian the rows use
+
+
+def test_point_acceleration_map_equals_pinocchio_classical_acceleration():
+    model = robot("b1_z1")
+    cfg = WbcConfiguration(model, "base", POINTS)
+    rng = np.random.default_rng(9)
+    q, v = _random_state(model, rng)
+    cfg.update(q, v)
+    d = model.createData()
+    pin.forwardKinematics(model, d, q, v, np.zeros(model.nv))
+    for j in range(1, model.njoints):
+        r_local = rng.normal(size=3) * 0.2          # a point fixed to joint j's body
+        p = d.oMi[j].act(r_local)
+        # Pinocchio: classical acceleration of the point = that of a frame placed there
+        local = pin.SE3(np.eye(3), r_local)
+        vel, acc = local.actInv(d.v[j]), local.actInv(d.a[j])
+        want = d.oMi[j].rotation @ (acc.linear + np.cross(vel.angular, vel.linear))
+        got = cfg.joint_point_acc_offset[j] + cfg.joint_point_acc_gain[j] @ p
+        np.testing.assert_allclose(got, want, atol=1e-10)
