@@ -53,8 +53,9 @@ def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[s
     """casadi.Function (q, v) -> (J_points^T (nv, 3P), Jdot_v_points (3P,), pos_points (3P,),
     vel_points (3P,), J_base^T (nv, 6), Jdot_v_base (6,), base_vel_world (6,), base_pos_world (3,),
     R_base^T (3, 3)), world aligned (LOCAL_WORLD_ALIGNED), point frames in the given order, then
-    the joints' spatial velocities and accelerations at zero joint acceleration (6, njoints - 1)
-    each, WORLD (joints 1..njoints-1, the universe left out).
+    the joints' spatial velocities and accelerations at zero joint acceleration (6, njoints)
+    each, WORLD, and their point-acceleration maps (3, njoints), (3, 3 njoints) (column block 0:
+    the universe, zero).
     The matrices come transposed so that CasADi's column-major buffers read row-major.
     Cached per model (by its serialised content) and frames."""
     from robot_stack.models.casadi_robot import CasadiRobot
@@ -74,9 +75,9 @@ def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[s
     vel = ca.vertcat(*[f.velocity[0:3] for f in points])
     joint_frames = [model.getFrameId(model.names[j], pin.FrameType.JOINT) for j in range(1, model.njoints)]
     joints = robot.frame_motions(q, v, joint_frames, "WORLD")
-    joint_vel = ca.horzcat(*[f.velocity for f in joints])
-    joint_drift = ca.horzcat(*[f.drift for f in joints])
-    offsets, gains = [], []
+    joint_vel = ca.horzcat(ca.SX.zeros(6, 1), *[f.velocity for f in joints])      # column 0: the universe
+    joint_drift = ca.horzcat(ca.SX.zeros(6, 1), *[f.drift for f in joints])
+    offsets, gains = [ca.SX.zeros(3, 1)], [ca.SX.zeros(3, 3)]
     for f in joints:
         v_o, w, a_o, alpha = f.velocity[0:3], f.velocity[3:6], f.drift[0:3], f.drift[3:6]
         offsets.append(a_o + ca.cross(w, v_o))
@@ -105,33 +106,25 @@ class WbcConfiguration:
         self._lower = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
         self.h = np.zeros(self.nv)
         self.point_frames = list(point_frames)
-        self.J_points = np.zeros((3 * len(point_frames), self.nv))
-        self.Jdot_v_points = np.zeros(3 * len(point_frames))
-        self.J_point = {name: self.J_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
-        self.Jdot_v_point = {name: self.Jdot_v_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
-        self.pos_points = np.zeros(3 * len(point_frames))
-        self.vel_points = np.zeros(3 * len(point_frames))
-        self.pos_point_world = {name: self.pos_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
-        self.vel_point_world = {name: self.vel_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
-        self.J_base = np.zeros((6, self.nv))
-        self.Jdot_v_base = np.zeros(6)
-        self.base_vel_world = np.zeros(6)
-        self.base_pos_world = np.zeros(3)
-        self.R_base = np.eye(3)
         self.q = np.zeros(self.nq)
         self.damping = np.asarray(model.damping, dtype=float).copy()
         self.v = np.zeros(self.nv)
         fn = frame_terms_function(model, base_frame, self.point_frames)
         options = codegen_options if codegen_options is not None else codegen.CodegenOptions()
         self._frame_terms = NumericFunction(codegen.load_function(fn, options), copy=False)
-        n_p = 3 * len(point_frames)
-        n_j = model.njoints - 1
-        self._frame_shapes = [(n_p, self.nv), (n_p,), (n_p,), (n_p,), (6, self.nv), (6,), (6,), (3,), (3, 3),
-                              (n_j, 6), (n_j, 6), (n_j, 3), (n_j, 3, 3)]
-        self.joint_velocity_world = np.zeros((model.njoints, 6))
-        self.joint_drift_world = np.zeros((model.njoints, 6))
-        self.joint_point_acc_offset = np.zeros((model.njoints, 3))
-        self.joint_point_acc_gain = np.zeros((model.njoints, 3, 3))
+        # The frame terms are views of the function's result buffers (written in place by every
+        # call: no copies a tick), shaped as documented (column-major outputs read row-major).
+        n_p, n_j = 3 * len(point_frames), model.njoints
+        shapes = [(n_p, self.nv), (n_p,), (n_p,), (n_p,), (6, self.nv), (6,), (6,), (3,), (3, 3),
+                  (n_j, 6), (n_j, 6), (n_j, 3), (n_j, 3, 3)]
+        buffers = self._frame_terms(self.q, self.v)
+        (self.J_points, self.Jdot_v_points, self.pos_points, self.vel_points, self.J_base, self.Jdot_v_base,
+         self.base_vel_world, self.base_pos_world, self.R_base, self.joint_velocity_world, self.joint_drift_world,
+         self.joint_point_acc_offset, self.joint_point_acc_gain) = [b.reshape(sh) for b, sh in zip(buffers, shapes)]
+        self.J_point = {name: self.J_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
+        self.Jdot_v_point = {name: self.Jdot_v_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
+        self.pos_point_world = {name: self.pos_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
+        self.vel_point_world = {name: self.vel_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
 
     def _frame_id(self, name: str) -> int:
         if not self.model.existFrame(name):
@@ -148,8 +141,4 @@ class WbcConfiguration:
         self.M[:] = d.M                              # upper triangle filled by crba
         np.copyto(self.M, self.M.T, where=self._lower)  # mirror it (~4 us; np.triu + .T ~13 us)
         self.h[:] = d.nle + self.damping * self.v
-        out = [r.reshape(shape) for r, shape in zip(self._frame_terms(self.q, self.v), self._frame_shapes)]
-        self.J_points[:], self.Jdot_v_points[:], self.pos_points[:], self.vel_points[:] = out[0:4]
-        self.J_base[:], self.Jdot_v_base[:], self.base_vel_world[:], self.base_pos_world[:], self.R_base[:] = out[4:9]
-        (self.joint_velocity_world[1:], self.joint_drift_world[1:], self.joint_point_acc_offset[1:],
-         self.joint_point_acc_gain[1:]) = out[9:13]
+        self._frame_terms(self.q, self.v)           # refills J_points ... joint_point_acc_gain in place
