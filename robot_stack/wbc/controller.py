@@ -236,7 +236,7 @@ class WholeBodyController:
         arr = np.asarray(x, dtype=float)
         if arr.shape != (n,):
             raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             raise ValueError(f"{name} must be finite")
         return arr
 

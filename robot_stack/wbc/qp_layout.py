@@ -15,6 +15,7 @@ inequality rows and the QP stays at 40 variables instead of 59 (FIELD-NOTES: 0.1
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 #: proxsuite's "no bound" value for l / u.
 QP_INFINITY = 1e20
@@ -22,25 +23,26 @@ QP_INFINITY = 1e20
 
 @dataclass(frozen=True)
 class QpLayout:
-    """Index map of x for nv generalized velocities and n_feet point contacts."""
+    """Index map of x for nv generalized velocities and n_feet point contacts (the slices are
+    computed once: the QP's builders read them several times a tick)."""
 
     nv: int
     n_feet: int
 
-    @property
+    @cached_property
     def n_x(self) -> int:
         return self.nv + 3 * self.n_feet + 3
 
-    @property
+    @cached_property
     def n_forces(self) -> int:
         """Number of force variables x[nv:] (feet, then the end effector)."""
         return 3 * self.n_feet + 3
 
-    @property
+    @cached_property
     def a(self) -> slice:
         return slice(0, self.nv)
 
-    @property
+    @cached_property
     def forces(self) -> slice:
         """All foot forces (3 n_feet,), foot after foot."""
         return slice(self.nv, self.nv + 3 * self.n_feet)
@@ -50,7 +52,7 @@ class QpLayout:
             raise ValueError(f"foot index {i} out of range 0..{self.n_feet - 1}")
         return slice(self.nv + 3 * i, self.nv + 3 * i + 3)
 
-    @property
+    @cached_property
     def ee_force(self) -> slice:
         start = self.nv + 3 * self.n_feet
         return slice(start, start + 3)

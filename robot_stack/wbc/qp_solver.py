@@ -110,7 +110,7 @@ class WholeBodyQP:
         qp.solve()
         status = qp.results.info.status
         x = qp.results.x
-        finite = bool(np.all(np.isfinite(x)))
+        finite = bool(np.isfinite(x).all())
         viol = self.violation(x) if finite else float("inf")
         ok = status in _SOLVED and viol <= self.feasibility_tolerance
         if ok:
