@@ -170,25 +170,27 @@ class SelfCollisionRows:
         distance); the others inactive."""
         dist = self.compute_distances(cfg)
         order = np.argsort(dist)[: self.n_rows]
-        near = order[dist[order] < self.d_influence]
-        m = near.size
+        d_order = dist[order]
+        m = int(np.searchsorted(d_order, self.d_influence))   # rows closer than d_influence (sorted)
+        near = order[:m]
         self.active_pairs[:] = -1
         self.active_pairs[:m] = near
-        self.row_distance[:] = np.inf
-        self.row_distance[:order.size] = dist[order]
-        self.row_distance_rate[:] = 0.0
+        self.row_distance[order.size:] = np.inf
+        self.row_distance[:order.size] = d_order
+        self.row_distance_rate[m:] = 0.0
         self.C[m:, :] = 0.0
         self.l[m:] = -QP_INFINITY
         if m == 0:
             return
-        results = [self._results[k] for k in near.tolist()]
-        normals = np.array([r.normal for r in results])
-        points = np.array([r.getNearestPoint1() for r in results] + [r.getNearestPoint2() for r in results])
-        joints = np.concatenate([self._joint_arm[near], self._joint_body[near]])
-        rows, jdv = self.projected_rows(cfg, joints, points, np.concatenate([normals, normals]))
+        # witness points and normal of each row: (m, 3, 3) = (p_arm, p_body, n) per row
+        w = np.array([(r.getNearestPoint1(), r.getNearestPoint2(), r.normal)
+                      for r in (self._results[k] for k in near.tolist())])
+        normals = w[:, 2]
+        rows, jdv = self.projected_rows(cfg, np.concatenate((self._joint_arm[near], self._joint_body[near])),
+                                        np.concatenate((w[:, 0], w[:, 1])), np.concatenate((normals, normals)))
         c = rows[m:] - rows[:m]          # n^T (J_p2 - J_p1)
         d_dot = c @ cfg.v
-        bound = -self.max_approach_speed * (dist[near] - self.d_safe) / (self.d_influence - self.d_safe)
+        bound = -self.max_approach_speed * (d_order[:m] - self.d_safe) / (self.d_influence - self.d_safe)
         self.C[:m, self.layout.a] = c
         self.l[:m] = (bound - d_dot) / self.horizon - (jdv[m:] - jdv[:m])
         self.row_distance_rate[:m] = d_dot
