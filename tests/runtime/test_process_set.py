@@ -186,7 +186,9 @@ def test_with_on_failure_continue_dependents_take_their_fallback(tmp_path):
     t_end = fallback["wall_time"][-1]
     assert np.all(fallback["value"][fallback["wall_time"] > t_end - 0.5] == 1.0)
     early = fallback["value"][(fallback["wall_time"] > 0.2) & (fallback["wall_time"] < 0.6)]
-    assert early.size > 100 and np.mean(early) < 0.05  # while the planner lived, plans were fresh
+    # while the planner lived, plans were fresh (mostly: a loaded machine, e.g. the whole suite
+    # on 2 cores, delays a few early plans; 0.05 failed once there)
+    assert early.size > 100 and np.mean(early) < 0.2 and np.mean(early[-50:]) < 0.1
     late = theta["value"][theta["wall_time"] > t_end - 0.5]
     assert late.size > 100 and np.max(np.abs(late)) < 0.1  # still balanced without plans
 
