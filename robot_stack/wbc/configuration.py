@@ -45,7 +45,7 @@ import pinocchio as pin
 from robot_stack import codegen
 from robot_stack.models.numeric_function import NumericFunction
 
-# (model fingerprint, base frame, point frames) -> the SX Function (building it takes ~1 s)
+# (model fingerprint, base frame, point frames) -> the SX Function (building it takes ~0.3 s)
 _FRAME_TERMS: dict[tuple[str, str, tuple[str, ...]], ca.Function] = {}
 
 
