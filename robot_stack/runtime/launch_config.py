@@ -31,7 +31,7 @@ Schema (TOML; every key is validated before any process starts):
                   MPC step gets its messages through while the MPC runs above the base),
                   cpus = [core, ...] (optional), stamp_from = "port" (optional),
                   inputs.PORT = { topic = "...", max_age_s = ..., record_arrival = false,
-                                  wait_s = 0.0, wait_age_s = ... },
+                                  wait_s = 0.0, wait_age_s = ..., wait_poll_s = 0.0 },
                   outputs.PORT = "topic",
                   params = { ... } (the node's own table; file paths relative to configs/),
                   budget = { min_rate_hz, compute_p99_ms, latency_p99_ms = { TOPIC = ms },
@@ -52,7 +52,12 @@ meanwhile: the input's subscription callback wakes it
 when a sample arrives. So a node ticking early in the period starts as soon as this period's
 data is in (a chain plant -> estimator -> controller runs at the speed of its messages, not of
 fixed phases), and a late sample costs at most wait_s before the tick runs on what it has. Its
-compute time is counted from the end of the wait.
+compute time is counted from the end of the wait. With wait_poll_s > 0 (< wait_s) the input
+has no callback: Zenoh keeps its newest sample (a ring channel, no Python on Zenoh's thread)
+and a waiting tick looks for it every wait_poll_s. On this project's VM a Python callback
+costs the receiving process ~90 us a message more than a polled channel (load README); the
+price is up to wait_poll_s of extra wait, and its arrival time (record_arrival) is the poll's
+that found it.
 
 Nodes are listed in file order; that order breaks ties between nodes due at the same
 instant in lockstep (so a plant at t publishes before its estimator at t reads).
@@ -80,6 +85,7 @@ class InputSpec:
     record_arrival: bool = False
     wait_s: float = 0.0
     wait_age_s: float = 0.0
+    wait_poll_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -256,8 +262,12 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}.wait_s' must be < the period "
                                   f"{1.0 / rate_hz} s")
             wait_age_s = it.positive("wait_age_s") if wait_s > 0 else it.number("wait_age_s", 0.0, min=0.0)
+            wait_poll_s = it.number("wait_poll_s", 0.0, min=0.0)
+            if wait_poll_s > 0 and not wait_poll_s < wait_s:
+                raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}.wait_poll_s' must be < its "
+                                  f"wait_s ({wait_s} s)")
             inputs[port] = InputSpec(port, it.string("topic"), it.positive("max_age_s"), record_arrival,
-                                     wait_s, wait_age_s)
+                                     wait_s, wait_age_s, wait_poll_s)
         for port in cls.INPUTS:
             if port not in inputs:
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}' is missing "

@@ -31,7 +31,7 @@ import traceback
 from typing import Callable
 
 from robot_stack.config import Config
-from robot_stack.runtime.launch_config import LaunchSpec, NodeSpec
+from robot_stack.runtime.launch_config import InputSpec, LaunchSpec, NodeSpec
 from robot_stack.runtime.node import build_node, load_node_class
 from robot_stack.runtime.node_runner import NodeRunner
 from robot_stack.runtime.realtime_clock import set_affinity, set_realtime_policy, sleep_until
@@ -128,9 +128,8 @@ def main(argv: list[str]) -> int:
         # Inputs a real-time tick may wait for, or whose arrival is recorded, are taken by a
         # callback that stamps the arrival and wakes a waiting tick (`arrived`).
         arrived = threading.Condition()
-        subs = [(port, ArrivalStampedInput(session, keys.data(inp.topic), arrived)
-                 if realtime and (inp.record_arrival or inp.wait_s > 0)
-                 else LatestInput(session, keys.data(inp.topic))) for port, inp in ns.inputs.items()]
+        subs = [(port, subscription(session, keys.data(inp.topic), inp, realtime, arrived))
+                for port, inp in ns.inputs.items()]
         hb_pub = session.declare_publisher(keys.heartbeat(name))
         tel_pub = telemetry_publisher(session, keys.telemetry(name))
         ctl = queue.SimpleQueue()
@@ -197,6 +196,17 @@ def main(argv: list[str]) -> int:
     return code
 
 
+def subscription(session, key: str, inp: InputSpec, realtime: bool, arrived: threading.Condition):
+    """The input's subscription: a callback that stamps arrivals and wakes a waiting tick
+    (ArrivalStampedInput) for inputs a real-time tick waits for or whose arrival is recorded,
+    unless the wait polls (PolledInput); else the newest sample, read at the tick (LatestInput)."""
+    if realtime and inp.wait_s > 0 and inp.wait_poll_s > 0:
+        return PolledInput(session, key)
+    if realtime and (inp.record_arrival or inp.wait_s > 0):
+        return ArrivalStampedInput(session, key, arrived)
+    return LatestInput(session, key)
+
+
 class LatestInput:
     """The newest sample of a subscription (a RingChannel(1)), read by the control loop when it ticks."""
 
@@ -209,6 +219,16 @@ class LatestInput:
         """(payload, arrival time) of the newest unread sample, arrival NaN (unknown); None if none."""
         sample = self._sub.try_recv()
         return None if sample is None else (sample.payload.to_bytes(), math.nan)
+
+
+class PolledInput(LatestInput):
+    """LatestInput whose take stamps the sample with the time it was taken (time.monotonic):
+    a waiting tick polls it (inputs.PORT.wait_poll_s), so that no Python runs on Zenoh's
+    receiving thread; the arrival errs late by up to the poll interval."""
+
+    def take(self) -> tuple[bytes, float] | None:
+        sample = self._sub.try_recv()
+        return None if sample is None else (sample.payload.to_bytes(), time.monotonic())
 
 
 class ArrivalStampedInput:
@@ -277,7 +297,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         return ns.tick_ns(k) * 1e-9
 
     spin = spec.spin_s
-    waits = [(port, inp.wait_s, inp.wait_age_s) for port, inp in ns.inputs.items() if inp.wait_s > 0]
+    waits = [(port, inp.wait_s, inp.wait_age_s, inp.wait_poll_s) for port, inp in ns.inputs.items() if inp.wait_s > 0]
     hb_period = spec.heartbeat_period_s
     tel_period = spec.telemetry_period_s
     k = 0
@@ -346,24 +366,30 @@ def take_inputs(subs: list, runner: NodeRunner) -> None:
             runner.offer(port, *item)
 
 
-def wait_for_fresh_inputs(waits: list[tuple[str, float, float]], subs: list, runner: NodeRunner,
+def wait_for_fresh_inputs(waits: list[tuple[str, float, float, float]], subs: list, runner: NodeRunner,
                           scheduled: float, arrived: threading.Condition) -> None:
-    """Until every (port, wait_s, wait_age_s) has a sample at most wait_age_s old at the tick's
-    `scheduled` time (time.monotonic), or wait_s after it has passed: sleep on `arrived`
-    (notified by the waited inputs' callbacks, so the tick starts as soon as its data is in,
-    without spinning) and take what arrived. Both are measured from the schedule, not from the
-    wake-up: a tick that starts late takes the sample an on-time tick would have taken and
+    """Until every (port, wait_s, wait_age_s, wait_poll_s) has a sample at most wait_age_s old
+    at the tick's `scheduled` time (time.monotonic), or wait_s after it has passed: sleep on
+    `arrived` (notified by the waited inputs' callbacks, so the tick starts as soon as its data
+    is in, without spinning), or, while a polled input (wait_poll_s > 0) is pending, for its
+    poll interval, and take what arrived. Both bounds are measured from the schedule, not from
+    the wake-up: a tick that starts late takes the sample an on-time tick would have taken and
     waits less, so one late tick does not make the next wait for the next sample (a lag that
     would sustain itself)."""
     while True:
         now = time.monotonic()
-        pending = [scheduled + wait_s - now for port, wait_s, age_s in waits
+        pending = [(scheduled + wait_s - now, poll_s) for port, wait_s, age_s, poll_s in waits
                    if now < scheduled + wait_s and runner.wall_age(port, scheduled) > age_s]
         if not pending:
             return
-        with arrived:
-            if not any(sub.has_new() for _, sub in subs if hasattr(sub, "has_new")):
-                arrived.wait(max(pending))
+        timeout = max(left for left, _ in pending)
+        polls = [poll_s for _, poll_s in pending if poll_s > 0]
+        if polls:
+            time.sleep(min(timeout, min(polls)))
+        else:
+            with arrived:
+                if not any(sub.has_new() for _, sub in subs if hasattr(sub, "has_new")):
+                    arrived.wait(timeout)
         take_inputs(subs, runner)
 
 

@@ -53,7 +53,7 @@ def test_the_wait_sleeps_until_a_fresh_sample_arrives_then_ends():
     timer = threading.Timer(0.05, lambda: (delivered.append(time.monotonic()), sub.deliver()))
     wake = time.monotonic()
     timer.start()
-    wait_for_fresh_inputs([("x", 10.0, 0.5)], [("x", sub)], runner, wake, arrived)
+    wait_for_fresh_inputs([("x", 10.0, 0.5, 0.0)], [("x", sub)], runner, wake, arrived)
     done = time.monotonic()
     timer.join()
     assert delivered and done >= delivered[0]          # it did not end before the sample came
@@ -66,7 +66,7 @@ def test_an_old_sample_does_not_end_the_wait_and_the_wait_is_bounded():
     runner, sub = _Runner(), _Sub(arrived)
     runner.stamp = time.monotonic() - 1.0   # a sample 1 s old: older than wait_age_s
     wake = time.monotonic()
-    wait_for_fresh_inputs([("x", 0.02, 0.5)], [("x", sub)], runner, wake, arrived)
+    wait_for_fresh_inputs([("x", 0.02, 0.5, 0.0)], [("x", sub)], runner, wake, arrived)
     assert time.monotonic() >= wake + 0.02 and runner.stamp < wake   # waited the whole bound, in vain
 
 
@@ -75,7 +75,7 @@ def test_a_sample_already_in_ends_the_wait_at_once():
     runner, sub = _Runner(), _Sub(arrived)
     sub.deliver()                             # arrived before the tick, not yet taken
     wake = time.monotonic()
-    wait_for_fresh_inputs([("x", 10.0, 0.5)], [("x", sub)], runner, wake, arrived)
+    wait_for_fresh_inputs([("x", 10.0, 0.5, 0.0)], [("x", sub)], runner, wake, arrived)
     assert time.monotonic() < wake + 1.0 and sub.takes == 1
 
 
@@ -83,7 +83,7 @@ def test_no_wait_configured_means_fresh_enough_returns_at_once():
     arrived = threading.Condition()
     runner, sub = _Runner(), _Sub(arrived)
     runner.stamp = time.monotonic()
-    wait_for_fresh_inputs([("x", 10.0, 0.5)], [("x", sub)], runner, time.monotonic(), arrived)
+    wait_for_fresh_inputs([("x", 10.0, 0.5, 0.0)], [("x", sub)], runner, time.monotonic(), arrived)
     assert sub.takes == 0
 
 
@@ -96,10 +96,10 @@ def test_a_late_tick_takes_the_sample_an_on_time_tick_would_take_and_waits_less(
     now = time.monotonic()
     scheduled = now - 0.3
     runner.stamp = scheduled - 0.2       # 0.5 s old now, 0.2 s old at the schedule
-    wait_for_fresh_inputs([("x", 10.0, 0.25)], [("x", sub)], runner, scheduled, arrived)
+    wait_for_fresh_inputs([("x", 10.0, 0.25, 0.0)], [("x", sub)], runner, scheduled, arrived)
     assert time.monotonic() < now + 1.0 and sub.takes == 0
     runner.stamp = -math.inf             # nothing fresh, but the 0.1 s bound ended 0.2 s ago
-    wait_for_fresh_inputs([("x", 0.1, 0.25)], [("x", sub)], runner, scheduled, arrived)
+    wait_for_fresh_inputs([("x", 0.1, 0.25, 0.0)], [("x", sub)], runner, scheduled, arrived)
     assert time.monotonic() < now + 1.0 and sub.takes == 0
 
 
@@ -122,3 +122,49 @@ def test_wait_keys_parse_and_default_to_no_wait():
 def test_bad_wait_keys_name_the_key(bad):
     with pytest.raises(ConfigError, match="nodes.dst.inputs.count.wait"):
         _spec(**bad)
+
+
+class _PolledSub:
+    """A polled subscription (PolledInput): no callback, no notification; the sample becomes
+    visible to take() once `deliver()` ran."""
+
+    def __init__(self) -> None:
+        self.item, self.takes = None, 0
+
+    def deliver(self) -> None:
+        self.item = (time.monotonic(), time.monotonic())
+
+    def take(self):
+        self.takes += 1
+        item, self.item = self.item, None
+        return item
+
+
+def test_a_polled_wait_finds_the_sample_without_a_notification():
+    arrived = threading.Condition()   # never notified
+    runner, sub = _Runner(), _PolledSub()
+    delivered = []
+    timer = threading.Timer(0.05, lambda: (delivered.append(time.monotonic()), sub.deliver()))
+    wake = time.monotonic()
+    timer.start()
+    wait_for_fresh_inputs([("x", 10.0, 0.5, 0.002)], [("x", sub)], runner, wake, arrived)
+    done = time.monotonic()
+    timer.join()
+    assert delivered and done >= delivered[0] and math.isfinite(runner.stamp)
+    assert done < wake + 5.0            # found by a poll, not at the 10 s bound
+    assert sub.takes >= 2               # it looked more than once
+
+
+def test_a_polled_wait_is_bounded():
+    arrived = threading.Condition()
+    runner, sub = _Runner(), _PolledSub()
+    wake = time.monotonic()
+    wait_for_fresh_inputs([("x", 0.02, 0.5, 0.005)], [("x", sub)], runner, wake, arrived)
+    assert time.monotonic() >= wake + 0.02 and not math.isfinite(runner.stamp)
+
+
+def test_wait_poll_parses_and_must_be_shorter_than_the_wait():
+    assert _spec(wait_s=0.001, wait_age_s=0.002).node("dst").inputs["count"].wait_poll_s == 0.0
+    assert _spec(wait_s=0.001, wait_age_s=0.002, wait_poll_s=5e-5).node("dst").inputs["count"].wait_poll_s == 5e-5
+    with pytest.raises(ConfigError, match="wait_poll_s"):
+        _spec(wait_s=0.0005, wait_age_s=0.001, wait_poll_s=0.001)
