@@ -67,8 +67,7 @@ def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[s
         return fn
     robot = CasadiRobot(model)
     q, v = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nv)
-    points = robot.frame_motions(q, v, point_frames)
-    base = robot.frame_motions(q, v, [base_frame])[0]
+    *points, base = robot.frame_motions(q, v, [*point_frames, base_frame])
     J = ca.vertcat(*[f.jacobian[0:3, :] for f in points])
     Jdv = ca.vertcat(*[f.classical_drift[0:3] for f in points])
     pos = ca.vertcat(*[f.translation for f in points])
@@ -100,8 +99,8 @@ class WbcConfiguration:
         self.model = model
         self.data = model.createData()
         self.nq, self.nv = model.nq, model.nv
-        self.base_frame_id = self._frame_id(base_frame)
-        self.point_frame_ids = {name: self._frame_id(name) for name in point_frames}
+        for name in [base_frame, *point_frames]:
+            self._check_frame(name)
         self.M = np.zeros((self.nv, self.nv))
         self._lower = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
         self.h = np.zeros(self.nv)
@@ -126,10 +125,9 @@ class WbcConfiguration:
         self.pos_point_world = {name: self.pos_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
         self.vel_point_world = {name: self.vel_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
 
-    def _frame_id(self, name: str) -> int:
+    def _check_frame(self, name: str) -> None:
         if not self.model.existFrame(name):
             raise ValueError(f"the model {self.model.name!r} has no frame {name!r}")
-        return self.model.getFrameId(name)
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
         """Run Pinocchio at (q, v) and fill every buffer (q: (nq,), v: (nv,), Pinocchio convention)."""
