@@ -311,6 +311,8 @@ class ProcessSet:
         finally:
             for s, h in old_handlers.items():
                 signal.signal(s, h)
+            if fifo:
+                set_normal_policy()  # before waiting for any child (see _stop_all)
             for p in self.procs.values():
                 if p.poll() is None:
                     p.kill()
@@ -322,8 +324,6 @@ class ProcessSet:
                     summaries.setdefault(n, {}).update(c)
                 self.recorder.close(summaries)
             session.close()
-            if fifo:
-                set_normal_policy()
             shutil.rmtree(run_dir, ignore_errors=True)
         if self.signal is not None:
             code = EXIT_SIGINT if self.signal == signal.SIGINT else EXIT_SIGTERM
@@ -397,8 +397,14 @@ class ProcessSet:
                     return
 
     def _stop_all(self) -> None:
-        """ctl/stop, then SIGTERM, then SIGKILL; keeps draining so the final telemetry is recorded."""
+        """ctl/stop, then SIGTERM, then SIGKILL; keeps draining so the final telemetry is recorded.
+
+        The launcher leaves SCHED_FIFO first: a node's last exiting thread may sit at a lower
+        FIFO priority on the launcher's core (Zenoh's SHM watchdog runs at FIFO 1), and the
+        launcher polling waitpid above it starved it for minutes (seen 2026-12-17, Linux 6.18:
+        the launcher at 100 % of core 0, the WBC's exit stuck in exit_mmap)."""
         self.stopping = True
+        set_normal_policy()
         self.ctl_pub["stop"].put(b"stop")
         deadline = time.monotonic() + self.spec.stop_timeout_s
         terminated = False

@@ -6,6 +6,7 @@ import pytest
 from robot_stack.config import ConfigError
 from robot_stack.runtime.node_process import ns_priority, transport_priority
 from .launch_tables import spec_with_nodes
+from .process_set import DEMO
 
 
 def _spec(priority=None, transport=None):
@@ -64,3 +65,31 @@ def test_the_watchdog_stays_below_every_transport_priority():
 
     assert watchdog_priority(_spec(transport=52)) == 49  # above the base: the base still rules
     assert watchdog_priority(_spec(transport=30)) == 29
+
+
+def test_the_launcher_leaves_sched_fifo_before_it_waits_for_the_nodes_to_exit(monkeypatch):
+    """A launcher polling waitpid at SCHED_FIFO starved a node's exiting thread of its core."""
+    import os
+
+    from robot_stack.runtime import launcher as launcher_module
+    from robot_stack.runtime.launch_config import load_launch_config
+    from robot_stack.runtime.realtime_clock import set_normal_policy, set_realtime_policy
+
+    if set_realtime_policy("fifo", 1) is not None:
+        pytest.skip("SCHED_FIFO not permitted here")
+    set_normal_policy()
+    seen = {"watching": set(), "stopping": set()}
+    drain = launcher_module.ProcessSet._drain
+
+    def recording_drain(self):
+        if self.started:
+            seen["stopping" if self.stopping else "watching"].add(os.sched_getscheduler(0))
+        return drain(self)
+
+    monkeypatch.setattr(launcher_module.ProcessSet, "_drain", recording_drain)
+    spec = load_launch_config(DEMO)
+    result = launcher_module.launch(spec, "realtime", 0.5, announce=lambda line: None)
+    assert result.exit_code == 0
+    assert seen["watching"] == {os.SCHED_FIFO}  # the watch loop ran at FIFO, so the check means something
+    assert seen["stopping"] == {os.SCHED_OTHER}
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
