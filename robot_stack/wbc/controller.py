@@ -213,6 +213,22 @@ class WholeBodyController:
         self._q_good: np.ndarray | None = None
         self._in_fallback = False
 
+    def warm_up(self, q: np.ndarray, ticks: int) -> None:
+        """Solve the QP that holds configuration q (Pinocchio) still `ticks` times, warm and
+        once cold, then forget all of it (reset(), fresh QP objects): the first ticks of a
+        real-time run then find the code, the solver's memory and the caches in place (on the
+        2-core VM the first QP tick took ~4 ms of CPU and the next few 1-2 ms, against
+        ~0.8 ms later). What the controller computes afterwards is what a new one would."""
+        if ticks < 1:
+            return
+        plan = self.hold_plan(0.0, q)
+        v = np.zeros(self.model.nv)
+        for _ in range(ticks):
+            self.step(0.0, q, v, plan)
+        self.qp.solve_cold()
+        self.qp.reset()
+        self.reset()
+
     @property
     def fallback_ticks(self) -> int:
         """Total ticks spent in fallback."""

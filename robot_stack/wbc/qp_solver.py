@@ -50,12 +50,25 @@ class WholeBodyQP:
         self.u = np.zeros(n_in)
         self.x = np.zeros(n_x)
         self.feasibility_tolerance = feasibility_tolerance
-        self._warm = self._new_qp(eps_abs, max_iter, _pq.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
-        self._cold = self._new_qp(eps_abs, max_iter, _pq.InitialGuess.NO_INITIAL_GUESS)
-        self._warm_ready = False
+        self.eps_abs, self.max_iter = eps_abs, max_iter
         self._constant_H: np.ndarray | None = None
         self._constant_ids: list[int] = []
+        self.reset()
+
+    def reset(self) -> None:
+        """Fresh proxsuite QP objects (no warm start from earlier solves) and x = 0: the next
+        solve is the one a new WholeBodyQP would make."""
+        self._warm = self._new_qp(self.eps_abs, self.max_iter, _pq.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+        self._cold = self._new_qp(self.eps_abs, self.max_iter, _pq.InitialGuess.NO_INITIAL_GUESS)
+        self._warm_ready = False
         self._cold_ready = False
+        self.x[:] = 0.0
+
+    def solve_cold(self) -> SolveResult:
+        """One solve of the current problem by the cold QP object alone (x in self.x if ok)."""
+        status, iters, viol, ok = self._run(self._cold, not self._cold_ready)
+        self._cold_ready = True
+        return SolveResult(ok=ok, status=status, iterations=iters, cold_restart=True, max_violation=viol)
 
     def _new_qp(self, eps_abs: float, max_iter: int, guess):
         qp = _pq.dense.QP(self.n_x, self.n_eq, self.n_in)
@@ -68,6 +81,7 @@ class WholeBodyQP:
 
     def configure(self, eps_abs: float, max_iter: int) -> None:
         """Change the solver tolerance / iteration cap of both QP objects."""
+        self.eps_abs, self.max_iter = eps_abs, max_iter
         for qp in (self._warm, self._cold):
             qp.settings.eps_abs = eps_abs
             qp.settings.max_iter = max_iter
@@ -121,10 +135,8 @@ class WholeBodyQP:
         """Warm solve; on a bad status or a constraint violation, a cold solve. x in self.x."""
         status, iters, viol, ok = self._run(self._warm, not self._warm_ready)
         self._warm_ready = True
-        cold = False
-        if not ok:
-            cold = True
-            status, iters_cold, viol, ok = self._run(self._cold, not self._cold_ready)
-            self._cold_ready = True
-            iters += iters_cold
-        return SolveResult(ok=ok, status=status, iterations=iters, cold_restart=cold, max_violation=viol)
+        if ok:
+            return SolveResult(ok=ok, status=status, iterations=iters, cold_restart=False, max_violation=viol)
+        cold = self.solve_cold()
+        cold.iterations += iters
+        return cold

@@ -26,7 +26,8 @@ scenario `--set KEY=VALUE` strings).
   node is ready, the OCP is solved to convergence at the start posture (a warm first tick). Fallback:
   no fresh estimate -> no plan this tick (the WBC's plan goes stale -> its fallback).
 - `LoadWbcNode`: the plan interpolated at the tick time as a WholeBodyPlan, the proxsuite
-  QP's torques. Fallbacks: no fresh plan -> the WBC's posture hold (counted by the
+  QP's torques. Before the node is ready, `warm_up_ticks` (param, default 20) QP solves at
+  the start posture, then forgotten (the first real-time ticks were 2-5x slower). Fallbacks: no fresh plan -> the WBC's posture hold (counted by the
   WBC); no fresh estimate -> nothing published (the plant zeroes the torques once the
   command is older than its max_age).
 
@@ -232,8 +233,11 @@ class LoadWbcNode:
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
         cfg, self.error_model, _, _ = node_controller(params, self.SCENARIO_CONFIG, self.CONTROLLER_MODEL)
         self.wbc = cl.make_wbc(cfg)
-        self.arm_q0 = self.wbc.hold_plan(0.0, self.start_configuration(cfg)).arm_q.copy()
+        q0 = self.start_configuration(cfg)
+        self.arm_q0 = self.wbc.hold_plan(0.0, q0).arm_q.copy()
         self.obj = self.OBJECT(cfg)
+        # QP solves at the start posture before the run, then forgotten (WholeBodyController.warm_up)
+        self.wbc.warm_up(q0, params.integer("warm_up_ticks", 20, min=0))
 
     start_configuration = staticmethod(LoadMpcNode.start_configuration)
 
