@@ -107,13 +107,15 @@ class WholeBodyQP:
 
     def violation(self, x: np.ndarray) -> float:
         """Largest equality or inequality violation of x."""
-        v_eq = float(np.max(np.abs(self.A @ x - self.b))) if self.n_eq else 0.0
+        v = 0.0
+        if self.n_eq:
+            r = self.A @ x
+            r -= self.b
+            v = max(v, float(r.max()), -float(r.min()))
         if self.n_in:
             Cx = self.C @ x
-            v_in = float(max(np.max(self.l - Cx), np.max(Cx - self.u), 0.0))
-        else:
-            v_in = 0.0
-        return max(v_eq, v_in)
+            v = max(v, float((self.l - Cx).max()), float((Cx - self.u).max()))
+        return v
 
     def _run(self, qp, first: bool) -> tuple[str, int, float, bool]:
         """(status name, iterations, max violation, ok) of one init-or-update + solve."""
