@@ -109,6 +109,8 @@ def inspect_recording(path: str | Path) -> dict:
         lateness = data.scalars.get(f"{base}/timing/lateness_ms", {}).get("value", np.zeros(0))
         period = data.scalars.get(f"{base}/timing/period_ms", {}).get("value", np.zeros(0))
         cpu = data.scalars.get(f"{base}/timing/cpu_ms", {}).get("value", np.zeros(0))
+        loop_cpu = data.scalars.get(f"{base}/timing/loop_cpu_ms", {}).get("value", np.zeros(0))
+        loop_cpu = loop_cpu[np.isfinite(loop_cpu)]
         inputs = []
         for port, topic in info.get("inputs", {p: i["topic"] for p, i in ns["inputs"].items()}).items():
             lat = data.scalars.get(f"{base}/inputs/{topic}/latency_ms", {}).get("value", np.zeros(0))
@@ -173,6 +175,10 @@ def inspect_recording(path: str | Path) -> dict:
             "period_ms": {"p50": _pct(period, 50), "p99": _pct(period, 99)},
             # the node thread's own CPU time per tick (compute_ms minus preemption); absent in old recordings
             "cpu_ms": ({"p50": _pct(cpu, 50), "p99": _pct(cpu, 99), "max": float(cpu.max())} if cpu.size else None),
+            # the thread's CPU over its whole loop per tick (inputs, waits, telemetry too) and the
+            # share of one core that is (mean / period); absent in lockstep and old recordings
+            "loop_cpu_ms": ({"p50": _pct(loop_cpu, 50), "p99": _pct(loop_cpu, 99),
+                             "core_share": float(loop_cpu.mean() * ns["rate_hz"] * 1e-3)} if loop_cpu.size else None),
             "lateness_ms": {"p50": _pct(lateness, 50), "p99": _pct(lateness, 99),
                             "max": float(lateness.max()) if lateness.size else math.nan},
             "deadline_misses": misses, "deadline_miss_fraction": miss_fraction,
@@ -207,6 +213,10 @@ def format_report(report: dict) -> str:
         if cpu:
             lines.append(f"    own CPU time per tick p50 {cpu['p50']:.3f} ms  p99 {cpu['p99']:.3f} ms  "
                          f"max {cpu['max']:.3f} ms  (compute minus preemption)")
+        loop = n.get("loop_cpu_ms")
+        if loop:
+            lines.append(f"    control thread's CPU per period p50 {loop['p50']:.3f} ms  p99 {loop['p99']:.3f} ms  "
+                         f"= {100 * loop['core_share']:.1f} % of a core (its loop: inputs, waits, telemetry too)")
         for i in n["inputs"]:
             lat = i["latency_ms"]
             lines.append(f"    input {i['port']:<12} {i['topic']:<24} latency p50 {lat['p50']:.3f} ms  "

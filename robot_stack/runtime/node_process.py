@@ -302,6 +302,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
     tel_period = spec.telemetry_period_s
     k = 0
     prev_wake = None
+    prev_cpu_end = math.nan   # the thread's CPU clock at the previous tick's end
     next_hb = 0.0
     next_ship = t0 + tel_period
     while time.monotonic() < t0 + offset - hb_period and not stop.requested:  # beat until the start
@@ -346,7 +347,8 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         end, cpu_end = time.monotonic(), time.thread_time()
         miss = late_start or end > t0 + tick_time(k + 1)
         batch = runner.record(t, wake - t0, end - start, period if prev_wake is None else wake - prev_wake,
-                              wake - scheduled, miss, cpu_end - cpu_start)
+                              wake - scheduled, miss, cpu_end - cpu_start, cpu_end - prev_cpu_end)
+        prev_cpu_end = cpu_end
         if batch is not None or end >= next_ship or runner.events:
             ship(batch if batch is not None else runner.take_batch())
             next_ship = end + tel_period

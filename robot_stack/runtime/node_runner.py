@@ -4,7 +4,7 @@ The runner owns no clock and no transport. The caller hands it payloads as they
 arrive (`offer`), calls `tick(t, now_s)` at the tick time, publishes what it returns,
 then `record(...)` the tick's timing. Columns it records per tick:
 
-    t_s, wall_s, compute_ms, period_ms, lateness_ms, deadline_miss, cpu_ms,
+    t_s, wall_s, compute_ms, period_ms, lateness_ms, deadline_miss, cpu_ms, loop_cpu_ms,
     in/<topic>/age_ms, in/<topic>/fresh, in/<topic>/stale,  scalar/<name>
     in/<topic>/arrival_ms   (inputs with record_arrival: arrival - source wall stamp of a
                              message at the tick that first uses it, NaN otherwise)
@@ -24,8 +24,11 @@ from robot_stack.runtime.messages import (Message, MessageError, UnknownVersion,
 from robot_stack.runtime.telemetry import TelemetryBatch, TelemetryBuffer
 
 # cpu_ms: the CPU time the node's thread itself spent in the tick (compute_ms minus the time
-# it was preempted or stalled off the CPU); NaN where not measured.
-TIMING_COLUMNS = ["t_s", "wall_s", "compute_ms", "period_ms", "lateness_ms", "deadline_miss", "cpu_ms"]
+# it was preempted or stalled off the CPU); loop_cpu_ms: the thread's CPU time over the whole
+# loop since the previous tick's end (its wake-up, taking and waiting for inputs, decoding,
+# the tick, telemetry and heartbeats: what the node costs its core per period; 0.2-0.3 ms
+# above cpu_ms for the 400 Hz nodes on the 2-core VM); NaN where not measured.
+TIMING_COLUMNS = ["t_s", "wall_s", "compute_ms", "period_ms", "lateness_ms", "deadline_miss", "cpu_ms", "loop_cpu_ms"]
 
 
 class NodeRunner:
@@ -175,9 +178,10 @@ class NodeRunner:
         return published
 
     def record(self, t: float, wall_s: float, compute_s: float, period_s: float, lateness_s: float,
-               miss: bool, cpu_s: float = math.nan) -> TelemetryBatch | None:
-        """Append this tick's row (times in s; cpu_s the thread's own CPU time in the tick);
-        returns a batch when the buffer is full (ship it)."""
+               miss: bool, cpu_s: float = math.nan, loop_cpu_s: float = math.nan) -> TelemetryBatch | None:
+        """Append this tick's row (times in s; cpu_s the thread's own CPU time in the tick,
+        loop_cpu_s in the whole loop since the previous tick ended); returns a batch when the
+        buffer is full (ship it)."""
         self.counters["ticks"] += 1
         if miss:
             self.counters["deadline_misses"] += 1
@@ -189,6 +193,7 @@ class NodeRunner:
         row[4] = lateness_s * 1e3
         row[5] = 1.0 if miss else 0.0
         row[6] = cpu_s * 1e3
+        row[7] = loop_cpu_s * 1e3
         for port, i_age, i_fresh, i_stale in self._in_cols:
             row[i_age] = self._ages[port]
             row[i_fresh] = self._fresh[port]

@@ -5,7 +5,7 @@ Entity paths:
     /launch/config                         the resolved launch spec and mode (JSON, static)
     /launch/events                         launcher events (start, node died/hung, stop)
     /nodes/<node>/info                     pid, class, target rate, ports, budgets (JSON, static)
-    /nodes/<node>/timing/{compute_ms, period_ms, lateness_ms, deadline_miss, cpu_ms}
+    /nodes/<node>/timing/{compute_ms, period_ms, lateness_ms, deadline_miss, cpu_ms, loop_cpu_ms}
     /nodes/<node>/inputs/<topic>/{age_ms, latency_ms, stale, rejected}
                                            age every tick; latency = age when a message is first seen;
                                            rejected = malformed/wrong-version messages so far
@@ -81,7 +81,7 @@ class Recorder:
                     columns=rr.Scalars.columns(scalars=values[mask]))
 
             base = f"/nodes/{node}"
-            for name in ("compute_ms", "period_ms", "lateness_ms", "deadline_miss", "cpu_ms"):
+            for name in ("compute_ms", "period_ms", "lateness_ms", "deadline_miss", "cpu_ms", "loop_cpu_ms"):
                 if name in col:
                     send(f"{base}/timing/{name}", col[name])
             for c in columns:

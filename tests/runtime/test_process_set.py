@@ -81,6 +81,12 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
         assert np.count_nonzero(over) <= max(1, int(1e-3 * cpu.size)), (name, cpu[over], wall[over])
         assert cpu.sum() <= 1.01 * wall.sum() + 0.1, name
         assert nodes[name]["cpu_ms"]["p50"] <= nodes[name]["compute_ms"]["p50"] + 0.02
+        # the loop's CPU since the previous tick's end holds the tick's own (one clock, nested
+        # intervals), and the node cannot have used more than its core (the first tick has no
+        # previous end: not measured, not recorded)
+        loop = data0.scalars[f"/nodes/{name}/timing/loop_cpu_ms"]["value"]
+        assert loop.size == cpu.size - 1 and np.all(loop >= cpu[1:])
+        assert 0 < nodes[name]["loop_cpu_ms"]["core_share"] < 1.0
     plan_input = next(i for i in nodes["controller"]["inputs"] if i["topic"] == "cartpole/plan")
     assert 1 <= plan_input["rejected_by_reason"]["rejected_malformed"] <= 4
     assert 1 <= plan_input["rejected_by_reason"]["rejected_version"] <= 4
