@@ -1,8 +1,8 @@
 """`robot-stack demo [--duration S] [--record PATH] [--process-set door|cartpole]`: a process set, live.
 
 door (default, issue 6): B1 + Z1 pulling a door with the multi-task MPC, four processes in
-real time (configs/launch/b1_z1_door.toml): MuJoCo plant 1 kHz, estimator 1 kHz, RTI MPC
-70 Hz, whole-body QP 400 Hz; trains the multi-task model first on a fresh checkout; prints
+real time (configs/launch/b1_z1_door.toml): MuJoCo plant (1 kHz physics, exchanging at
+400 Hz), estimator 400 Hz, RTI MPC 70 Hz, whole-body QP 400 Hz; trains the multi-task model first on a fresh checkout; prints
 the budget report and the door-angle tracking summary.
 cartpole: the runtime's own four-process set (configs/launch/demo.toml: MuJoCo cart-pole
 plant, estimator, 70 Hz planner, 400 Hz QP controller) and its inspect report.
