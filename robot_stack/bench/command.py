@@ -21,6 +21,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "b1_z1_load": ("robot_stack.bench.b1_z1_load", "RTI step of the quadruped load-carrying MPC in its lockstep closed loop"),
     "ballbot": ("robot_stack.bench.ballbot", "the ballbot MPC's RTI step (8-DoF full dynamics, N = 30) in its lockstep closed loop"),
     "wbc": ("robot_stack.bench.wbc", "whole-body QP per-tick cost (Pinocchio, build, solve) in a MuJoCo closed loop, with/without self-collision rows"),
+    "realtime": ("robot_stack.bench.realtime", "launch configs run alternately N times in real time: in how many runs every budget was met"),
 }
 
 

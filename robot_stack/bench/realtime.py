@@ -1,0 +1,128 @@
+"""`robot-stack bench realtime CONFIG [CONFIG ...]`: how often a process set meets its budgets.
+
+One real-time run proves little on a shared machine whose speed swings within minutes. This
+benchmark runs each launch config `--runs` times, alternating between the configs, for
+`--duration` seconds each. Each run is exactly `robot-stack launch CONFIG --duration S
+--record R [--set ...]` in its own process, then `robot-stack inspect R`. It prints one line
+per run: the time, the machine's reference work at the start of the run, the verdict, and
+per node the rate, compute p99 and deadline misses. Misses are split into the first second
+(start-up) and the rest. At the end, per config: in how many runs every budget was met,
+and the ranges over those runs. The recordings stay in `--out`. Run it with nothing else on
+the machine: a build or a test run on the other core distorts every figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+START_UP_S = 1.0   # misses before this (seconds of the run) are reported apart
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("configs", nargs="+", metavar="CONFIG", help="launch TOML files (run alternately)")
+    parser.add_argument("--runs", type=int, default=5, help="runs of each config (default 5)")
+    parser.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a value of every config (repeatable), as `robot-stack launch --set`")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="where the recordings go (default out/bench/realtime/<UTC time>)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
+
+
+def run_summary(report: dict, misses_at_start: dict[str, int]) -> dict:
+    """The figures of one run from its inspect report and each node's misses in the first second."""
+    return {
+        "budgets_met": bool(report["budgets_met"]),
+        "reference_work_us": (report.get("machine") or {}).get("reference_work_us"),
+        "nodes": {n["name"]: {"rate_hz": n["rate_hz"], "compute_p99_ms": n["compute_ms"]["p99"],
+                              "miss_fraction": n["deadline_miss_fraction"], "misses": int(n["deadline_misses"]),
+                              "misses_at_start": int(misses_at_start.get(n["name"], 0))}
+                  for n in report["nodes"]},
+    }
+
+
+def misses_in_first_second(recording: str | Path) -> dict[str, int]:
+    """Late ticks per node with sim_time < START_UP_S, from a recording."""
+    from robot_stack.runtime.inspect_recording import read_recording
+
+    data = read_recording(recording)
+    out = {}
+    for path, series in data.scalars.items():
+        if path.startswith("/nodes/") and path.endswith("/timing/deadline_miss"):
+            t, v = series.get("sim_time", np.zeros(0)), series["value"]
+            out[path.split("/")[2]] = int(np.nansum(v[t < START_UP_S])) if t.size == v.size else 0
+    return out
+
+
+def format_run(summary: dict) -> str:
+    parts = [f"{name} {n['rate_hz']:.1f} Hz p99 {n['compute_p99_ms']:.2f} ms {100 * n['miss_fraction']:.2f} % "
+             f"({n['misses_at_start']}+{n['misses'] - n['misses_at_start']})" for name, n in summary["nodes"].items()]
+    return f"met {summary['budgets_met']!s:5} | " + " | ".join(parts)
+
+
+def config_summary(runs: list[dict]) -> dict:
+    """Over the runs of one config: how many met every budget, and per node the ranges over those."""
+    met = [r for r in runs if r["budgets_met"]]
+    nodes = {}
+    for name in (runs[0]["nodes"] if runs else {}):
+        vals = [r["nodes"][name] for r in met if name in r["nodes"]]
+        if vals:
+            nodes[name] = {"rate_hz_min": min(v["rate_hz"] for v in vals),
+                           "compute_p99_ms": [min(v["compute_p99_ms"] for v in vals), max(v["compute_p99_ms"] for v in vals)],
+                           "miss_fraction_max": max(v["miss_fraction"] for v in vals)}
+    return {"runs": len(runs), "met": len(met), "nodes_in_met_runs": nodes}
+
+
+def run(args: argparse.Namespace) -> int:
+    from robot_stack.bench.machine import machine_line
+    from robot_stack.runtime.inspect_recording import inspect_recording
+
+    if args.runs < 1 or not args.duration > 0:
+        print("robot-stack bench realtime: --runs must be >= 1 and --duration > 0", file=sys.stderr)
+        return 2
+    missing = [c for c in args.configs if not Path(c).is_file()]
+    if missing:
+        print(f"robot-stack bench realtime: no such config: {', '.join(missing)}", file=sys.stderr)
+        return 2
+    out = Path(args.out or Path("out") / "bench" / "realtime" / time.strftime("%Y%m%d-%H%M%S", time.gmtime()))
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"bench realtime: {len(args.configs)} config(s) x {args.runs} runs x {args.duration:g} s, alternating; "
+          f"recordings in {out}", flush=True)
+    print(machine_line(), flush=True)
+    results: dict[str, list[dict]] = {c: [] for c in args.configs}
+    for i in range(args.runs):
+        for config in args.configs:
+            name = Path(config).stem
+            rec = out / f"{name}_{i:02d}.rrd"
+            cmd = [sys.executable, "-m", "robot_stack", "launch", config, "--mode", "realtime",
+                   "--duration", str(args.duration), "--record", str(rec)]
+            for s in args.set:
+                cmd += ["--set", s]
+            started = time.strftime("%H:%M:%S", time.gmtime())
+            proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            if not rec.is_file():
+                print(f"{started} {name} run {i}: no recording (exit {proc.returncode}):\n{proc.stdout[-2000:]}",
+                      file=sys.stderr)
+                return 1
+            summary = run_summary(inspect_recording(rec), misses_in_first_second(rec))
+            summary.update({"config": config, "run": i, "start_utc": started, "recording": str(rec),
+                            "exit_code": proc.returncode})
+            results[config].append(summary)
+            print(f"{started} {name} run {i} ref {summary['reference_work_us']} us  {format_run(summary)}", flush=True)
+    print("summary (misses: first second + rest; ranges over the runs that met every budget):")
+    summaries = {c: config_summary(r) for c, r in results.items()}
+    for config, s in summaries.items():
+        ranges = "; ".join(f"{n} >= {v['rate_hz_min']:.1f} Hz, compute p99 {v['compute_p99_ms'][0]:.2f}-"
+                           f"{v['compute_p99_ms'][1]:.2f} ms, misses <= {100 * v['miss_fraction_max']:.2f} %"
+                           for n, v in s["nodes_in_met_runs"].items())
+        print(f"  {config}: budgets met in {s['met']} of {s['runs']} runs" + (f" ({ranges})" if ranges else ""))
+    if args.json:
+        print(json.dumps({"runs": results, "summary": summaries}, default=float))
+    return 0
