@@ -48,11 +48,8 @@ def run_summary(report: dict, misses_at_start: dict[str, int]) -> dict:
     }
 
 
-def misses_in_first_second(recording: str | Path) -> dict[str, int]:
-    """Late ticks per node with sim_time < START_UP_S, from a recording."""
-    from robot_stack.runtime.inspect_recording import read_recording
-
-    data = read_recording(recording)
+def misses_in_first_second(data) -> dict[str, int]:
+    """Late ticks per node with sim_time < START_UP_S, from a read recording (RecordingData)."""
     out = {}
     for path, series in data.scalars.items():
         if path.startswith("/nodes/") and path.endswith("/timing/deadline_miss"):
@@ -82,7 +79,7 @@ def config_summary(runs: list[dict]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from robot_stack.bench.machine import machine_line
-    from robot_stack.runtime.inspect_recording import inspect_recording
+    from robot_stack.runtime.inspect_recording import inspect_recording, read_recording
 
     if args.runs < 1 or not args.duration > 0:
         print("robot-stack bench realtime: --runs must be >= 1 and --duration > 0", file=sys.stderr)
@@ -111,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"{started} {name} run {i}: no recording (exit {proc.returncode}):\n{proc.stdout[-2000:]}",
                       file=sys.stderr)
                 return 1
-            summary = run_summary(inspect_recording(rec), misses_in_first_second(rec))
+            data = read_recording(rec)
+            summary = run_summary(inspect_recording(rec, data), misses_in_first_second(data))
             summary.update({"config": config, "run": i, "start_utc": started, "recording": str(rec),
                             "exit_code": proc.returncode})
             results[config].append(summary)

@@ -81,9 +81,10 @@ def _pct(values: np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if values.size else math.nan
 
 
-def inspect_recording(path: str | Path) -> dict:
-    """The report: per node rate, compute, misses, input latencies and a verdict against the budgets."""
-    data = read_recording(path)
+def inspect_recording(path: str | Path, data: RecordingData | None = None) -> dict:
+    """The report: per node rate, compute, misses, input latencies and a verdict against the
+    budgets (`data`: the recording at `path` if already read)."""
+    data = read_recording(path) if data is None else data
     if "/launch/config" not in data.documents:
         raise ValueError(f"{path}: not a robot_stack recording (no /launch/config)")
     launch = json.loads(data.documents["/launch/config"])

@@ -46,16 +46,24 @@ class _Sub:
         return self.item is not None
 
 
-def test_the_wait_sleeps_until_a_fresh_sample_arrives_then_ends():
-    arrived = threading.Condition()
-    runner, sub = _Runner(), _Sub(arrived)
+def _wait_for_a_delayed_sample(sub, arrived: threading.Condition, poll_s: float):
+    """wait_for_fresh_inputs on port x (10 s bound) while a timer delivers a sample to `sub`
+    after 50 ms; (runner, delivery times, wake, end of the wait)."""
+    runner = _Runner()
     delivered = []
     timer = threading.Timer(0.05, lambda: (delivered.append(time.monotonic()), sub.deliver()))
     wake = time.monotonic()
     timer.start()
-    wait_for_fresh_inputs([("x", 10.0, 0.5, 0.0)], [("x", sub)], runner, wake, arrived)
+    wait_for_fresh_inputs([("x", 10.0, 0.5, poll_s)], [("x", sub)], runner, wake, arrived)
     done = time.monotonic()
     timer.join()
+    return runner, delivered, wake, done
+
+
+def test_the_wait_sleeps_until_a_fresh_sample_arrives_then_ends():
+    arrived = threading.Condition()
+    sub = _Sub(arrived)
+    runner, delivered, wake, done = _wait_for_a_delayed_sample(sub, arrived, 0.0)
     assert delivered and done >= delivered[0]          # it did not end before the sample came
     assert done < wake + 5.0 and math.isfinite(runner.stamp)   # nor wait for its 10 s bound
     assert sub.takes <= 3                               # asleep meanwhile, not polling
@@ -142,14 +150,8 @@ class _PolledSub:
 
 def test_a_polled_wait_finds_the_sample_without_a_notification():
     arrived = threading.Condition()   # never notified
-    runner, sub = _Runner(), _PolledSub()
-    delivered = []
-    timer = threading.Timer(0.05, lambda: (delivered.append(time.monotonic()), sub.deliver()))
-    wake = time.monotonic()
-    timer.start()
-    wait_for_fresh_inputs([("x", 10.0, 0.5, 0.002)], [("x", sub)], runner, wake, arrived)
-    done = time.monotonic()
-    timer.join()
+    sub = _PolledSub()
+    runner, delivered, wake, done = _wait_for_a_delayed_sample(sub, arrived, 0.002)
     assert delivered and done >= delivered[0] and math.isfinite(runner.stamp)
     assert done < wake + 5.0            # found by a poll, not at the 10 s bound
     assert sub.takes >= 2               # it looked more than once
