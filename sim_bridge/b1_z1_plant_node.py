@@ -20,15 +20,10 @@ from __future__ import annotations
 import numpy as np
 
 from robot_stack.config import Config
-from robot_stack.runtime.messages import ANY, Message, Schema
+from robot_stack.runtime.messages import Message
+from robot_stack.schemas.b1_z1 import B1Z1_SENSORS, B1Z1_TAU, N_JOINTS
 from sim_bridge.plant import Plant
 
-N_JOINTS = 19
-B1Z1_SENSORS = Schema("b1_z1/sensors", 1, {
-    "imu_quat_wxyz": (4,), "imu_gyro_body": (3,), "imu_accel_body": (3,), "joint_q": (N_JOINTS,),
-    "joint_v": (N_JOINTS,), "object_q": (ANY,), "object_v": (ANY,),
-    "q_pin": (26,), "v_pin": (25,), "object_q_true": (ANY,), "object_v_true": (ANY,), "disturbance": (ANY,)})
-B1Z1_TAU = Schema("b1_z1/tau", 1, {"tau": (N_JOINTS,)})
 _NOISY = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
 
 

@@ -14,13 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from robot_stack.config import Config
-from robot_stack.runtime.messages import Message, Schema
+from robot_stack.runtime.messages import Message
+from robot_stack.schemas.ballbot import BALLBOT_SENSORS, BALLBOT_TAU
 from sim_bridge.plant import Plant
-
-BALLBOT_SENSORS = Schema("ballbot/sensors", 1, {
-    "imu_quat_wxyz": (4,), "imu_gyro_body": (3,), "joint_q": (3,), "joint_v": (3,), "ball_xy": (2,),
-    "ball_vel_xy": (2,), "tau_applied": (6,), "tau_integral": (6,), "q_pin": (8,), "v_pin": (8,)})
-BALLBOT_TAU = Schema("ballbot/tau", 1, {"tau": (6,)})
 
 
 class BallbotPlantNode:

@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from robot_stack.bench.machine import machine_line  # noqa: E402
+from robot_stack.machine import machine_line  # noqa: E402
 from robot_stack.scenarios import RunOptions, scenario_module  # noqa: E402
 
 ORDER = ("ground_truth", "nominal", "offset", "singletask", "multitask")

@@ -15,7 +15,7 @@ import argparse
 import numpy as np
 
 import robot_stack.mpc.rti_solver as rti_solver
-from robot_stack.bench.machine import machine_line
+from robot_stack.machine import machine_line
 from robot_stack.scenarios import RunOptions
 from robot_stack.scenarios.ballbot import scenario
 

@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from robot_stack.bench.machine import machine_line
+    from robot_stack.machine import machine_line
     from robot_stack.scenarios.b1_z1_load import mpc_model as mm
     from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop, scenario_config
     from robot_stack.scenarios.b1_z1_load.controllers import ground_truth_model, nominal_model

@@ -24,7 +24,7 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from robot_stack.bench.machine import machine_line
+    from robot_stack.machine import machine_line
     from robot_stack.models.ballbot_description import BallbotParameters
     from robot_stack.scenarios.ballbot.closed_loop import run_lockstep
     from robot_stack.scenarios.ballbot.scenario import _ee_function, default_task, make_controller, scenario_config

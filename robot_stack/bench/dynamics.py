@@ -208,7 +208,7 @@ def _timer_overhead_us(calls: int) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_stack.bench.machine import machine_info, machine_line
+    from robot_stack.machine import machine_info, machine_line
     from robot_stack.config import Config, ConfigError, repo_configs_dir
     from robot_stack.codegen import CompilerNotFoundError, cache_root
 

@@ -47,7 +47,7 @@ def _record(steps: int) -> tuple[list[dict], float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_stack.bench.machine import machine_info, machine_line
+    from robot_stack.machine import machine_info, machine_line
     from robot_stack.config import Config, repo_configs_dir
     from robot_stack.estimation import ConstantAccelerationFilter, ErrorMeasurement, FloatingBaseEstimator
     from robot_stack.models import robot

@@ -89,7 +89,7 @@ def _on_cpu(cpu: int, args: argparse.Namespace) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_stack.bench.machine import machine_line
+    from robot_stack.machine import machine_line
 
     allowed = sorted(os.sched_getaffinity(0))
     cpus = allowed if not args.cpus else args.cpus

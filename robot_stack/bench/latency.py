@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         return _peer(args)
     import zenoh
 
-    from robot_stack.bench.machine import machine_line
+    from robot_stack.machine import machine_line
     from robot_stack.runtime.messages import Schema, decode, encode
     from robot_stack.runtime.zenoh_transport import data_publisher, free_tcp_ports
 

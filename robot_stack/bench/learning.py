@@ -109,7 +109,7 @@ def kalman_update_timing(n: int = 3000) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     _one_core(args.cpu)
-    from robot_stack.bench.machine import machine_line
+    from robot_stack.machine import machine_line
     from robot_stack.learning import paper_problems as pp
     from robot_stack.learning.evaluation import adapted_scores
 

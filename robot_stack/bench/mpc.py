@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from robot_stack.bench.machine import machine_info, machine_line
+    from robot_stack.machine import machine_info, machine_line
     from robot_stack.config import Config, repo_configs_dir
 
     path = Path(args.config) if args.config else repo_configs_dir() / DEFAULT_CONFIG

@@ -78,7 +78,7 @@ def config_summary(runs: list[dict]) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_stack.bench.machine import machine_line
+    from robot_stack.machine import machine_line
     from robot_stack.runtime.inspect_recording import inspect_recording, read_recording
 
     if args.runs < 1 or not args.duration > 0:

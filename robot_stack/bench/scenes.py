@@ -85,7 +85,7 @@ def bench_scene(scene: str, steps: int, reset_every: int) -> dict[str, object]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_stack.bench.machine import machine_info, machine_line
+    from robot_stack.machine import machine_info, machine_line
 
     if args.steps < 10 or args.reset_every < 1:
         raise SystemExit("--steps must be >= 10 and --reset-every >= 1")

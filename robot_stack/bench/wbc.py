@@ -90,7 +90,7 @@ def bench_closed_loop(overrides: list[str], ticks: int, push_every: float) -> di
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_stack.bench.machine import machine_info, machine_line
+    from robot_stack.machine import machine_info, machine_line
 
     if args.ticks < 10:
         raise SystemExit("--ticks must be >= 10")

@@ -15,7 +15,7 @@ from robot_stack.config import Config
 from robot_stack.demo_process_set.cartpole_dynamics import discretise, linearise_upright, load_cartpole_params
 from robot_stack.demo_process_set.messages import STATE_ESTIMATE
 from robot_stack.runtime.messages import Message
-from sim_bridge.cartpole.messages import FORCE_COMMAND, MEASUREMENT
+from robot_stack.schemas.cartpole import FORCE_COMMAND, MEASUREMENT
 
 
 class CartPoleEstimator:

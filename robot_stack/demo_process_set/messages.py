@@ -1,4 +1,4 @@
-"""Messages between the demo's controller nodes (the plant's own are in sim_bridge.cartpole.messages)."""
+"""Messages between the demo's controller nodes (the plant's own are in robot_stack.schemas.cartpole)."""
 
 from robot_stack.runtime.messages import ANY, Schema
 

@@ -25,7 +25,7 @@ from robot_stack.config import Config
 from robot_stack.demo_process_set.cartpole_dynamics import linearise_upright, load_cartpole_params, lqr_continuous
 from robot_stack.demo_process_set.messages import PLAN, STATE_ESTIMATE
 from robot_stack.runtime.messages import Message
-from sim_bridge.cartpole.messages import FORCE_COMMAND
+from robot_stack.schemas.cartpole import FORCE_COMMAND
 
 
 class CartPoleQpTracker:

@@ -199,7 +199,7 @@ def format_report(report: dict) -> str:
     m = report.get("machine")
     if m:
         lines.append(f"machine: {m.get('cpu')} | {m.get('cores')} cores | {m.get('os')} | Python {m.get('python')} | "
-                     f"reference work {m.get('reference_work_us')} us at the start (robot_stack.bench.machine)")
+                     f"reference work {m.get('reference_work_us')} us at the start (robot_stack.machine)")
     header = (f"{'node':<12} {'pid':>7} {'target':>8} {'rate':>9} {'ticks':>7} {'compute p50/p99/max ms':>24} "
               f"{'misses (late+skipped)':>22} {'late p99':>9}  verdict")
     lines.append(header)

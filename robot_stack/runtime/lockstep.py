@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robot_stack.config import Config
+from robot_stack.machine import machine_info
 from robot_stack.runtime.launch_config import LaunchSpec
 from robot_stack.runtime.node import build_node, load_node_class
 from robot_stack.runtime.node_runner import NodeRunner
@@ -128,8 +129,6 @@ def run_lockstep(spec: LaunchSpec, duration_s: float, record_path: str | None = 
 def write_header(recorder: Recorder, spec: LaunchSpec, mode: str, pids: dict[str, int]) -> None:
     """Store the launch spec, the mode, the machine (with its reference work time, measured
     now) and each node's identity in the recording."""
-    from robot_stack.bench.machine import machine_info
-
     recorder.log_json("/launch/config", {"mode": mode, "spec": spec.to_dict(), "machine": machine_info()})
     for ns in spec.nodes:
         recorder.log_json(f"/nodes/{ns.name}/info", {

@@ -15,7 +15,7 @@ import numpy as np
 
 from robot_stack.config import Config, ConfigError, repo_configs_dir
 from robot_stack.runtime.messages import Message
-from sim_bridge.cartpole.messages import FORCE_COMMAND, MEASUREMENT
+from robot_stack.schemas.cartpole import FORCE_COMMAND, MEASUREMENT
 from sim_bridge.cartpole.model import CartPoleParams, build_cartpole_model
 
 

@@ -44,18 +44,12 @@ from pathlib import Path
 import numpy as np
 
 from robot_stack.config import Config, repo_configs_dir
-from robot_stack.runtime.messages import ANY, Message, Schema
+from robot_stack.runtime.messages import Message
 from robot_stack.scenarios.b1_z1_load import closed_loop as cl
 from robot_stack.scenarios.b1_z1_load import mpc_model as mm
 from robot_stack.scenarios.b1_z1_load.controllers import INPUT_NAMES, controller_model
-from sim_bridge.b1_z1_plant_node import B1Z1_SENSORS, B1Z1_TAU
+from robot_stack.schemas.b1_z1 import B1Z1_ESTIMATE, B1Z1_SENSORS, B1Z1_TAU, OBJECT_PLAN
 
-B1Z1_ESTIMATE = Schema("b1_z1/estimate", 1, {
-    "q": (26,), "v": (25,), "object_q": (ANY,), "object_v": (ANY,), "object_acc": (ANY,),
-    "error_z": (ANY,), "error_y": (ANY,)})
-# knots x (N+1, nx) and u (N, nu) every dt seconds from t0 (the stamp of the state it started
-# from), and the error model's coefficients K the plan was made with
-OBJECT_PLAN = Schema("b1_z1/plan", 1, {"t0": (1,), "dt": (1,), "x": (ANY, ANY), "u": (ANY, ANY), "k": (ANY,)})
 _SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
 _CHECKED_KEYS = _SENSOR_KEYS + ("object_q", "object_v", "q_pin", "v_pin")
 

@@ -26,7 +26,7 @@ from robot_stack.scenarios.ballbot.closed_loop import (Z_INDEX, NominalDynamics,
                                                       state_from_sensors, velocity_noise_std)
 from robot_stack.scenarios.ballbot.scenario import make_controller, scenario_config
 from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
-from sim_bridge.ballbot_plant_node import BALLBOT_SENSORS, BALLBOT_TAU
+from robot_stack.schemas.ballbot import BALLBOT_SENSORS, BALLBOT_TAU
 from sim_bridge.tasks import load_task
 
 BALLBOT_PLAN = Schema("ballbot/plan", 1, {"t0": (1,), "dt": (1,), "x": (ANY, 16), "u": (ANY, 6)})

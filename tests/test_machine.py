@@ -1,6 +1,6 @@
 """The machine description printed beside benchmark figures and stored in recordings."""
 
-from robot_stack.bench.machine import _reference_work, machine_info, machine_line, reference_work_us
+from robot_stack.machine import _reference_work, machine_info, machine_line, reference_work_us
 
 
 def test_reference_work_is_the_fixed_workload_and_is_timed():

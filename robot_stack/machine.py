@@ -1,4 +1,4 @@
-"""A description of the machine a benchmark ran on, printed beside its figures."""
+"""The machine a run or benchmark ran on: printed beside benchmark figures, stored in recordings."""
 
 from __future__ import annotations
 
@@ -78,4 +78,4 @@ def machine_line() -> str:
     m = machine_info()
     return (f"machine: {m['cpu']} | {m['cores']} cores (affinity {m['affinity']}) | "
             f"{m['mem_gib']} GiB | {m['os']} | Python {m['python']} | "
-            f"reference work {m['reference_work_us']} us (machine speed now; robot_stack.bench.machine)")
+            f"reference work {m['reference_work_us']} us (machine speed now; robot_stack.machine)")
