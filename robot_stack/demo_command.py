@@ -1,6 +1,6 @@
 """`robot-stack demo [--duration S] [--record PATH] [--process-set door|cartpole]`: a process set, live.
 
-door (default, issue 6): B1 + Z1 pulling a door with the multi-task MPC, four processes in
+door (default, the b1_z1_door scenario): B1 + Z1 pulling a door with the multi-task MPC, four processes in
 real time (configs/launch/b1_z1_door.toml): MuJoCo plant (1 kHz physics, exchanging at
 400 Hz), estimator 400 Hz, RTI MPC 70 Hz, whole-body QP 400 Hz; trains the multi-task model first on a fresh checkout; prints
 the budget report and the door-angle tracking summary.

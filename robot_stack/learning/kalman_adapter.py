@@ -10,8 +10,8 @@ components or one per component.
 With `sigma_r=None` the measurement-noise variance of the new task is estimated
 first: the first `init_batch` samples are buffered, sigma_r maximises their
 marginal likelihood under the prior (bounded to `sigma_r_bounds` times the
-model's default noise variance, FIELD-NOTES: the estimate can absorb model
-mismatch), and then the buffered samples are filtered in order.
+model's default noise variance: the estimate can absorb model mismatch,
+docs/platform-notes.md, "Learning"), and then the buffered samples are filtered in order.
 
 `innovation_gate` (in standard deviations; inf = off, the paper's filter): a sample whose
 innovation y - phi'K exceeds that many predicted standard deviations, sqrt(phi'P phi +

@@ -113,7 +113,7 @@ def marginal_likelihood_objective(feature_map: FeatureMap, z: np.ndarray, y: np.
 
     log p = -1/2 [ (y'y - b' A^-1 b)/sigma + (N - p) log sigma + log det A + N log 2 pi ],
     with b = Phi_w' y and A = Phi_w' Phi_w + sigma I (the (N/2 - p/2) log sigma term is
-    what keeps the noise from collapsing, FIELD-NOTES).
+    what keeps the noise from collapsing, docs/platform-notes.md, "Learning").
     """
     layout = make_layout(feature_map, 1, lam_map)
     x = ca.MX.sym("x", layout.size)

@@ -9,7 +9,7 @@ Few-shot splits (a handful of training points, as in ALPaCA) are added on top:
 with only large training splits the prior variances lambda are unidentified
 (the posterior forgets the prior), while the few-shot splits make the objective
 depend on how well the prior alone predicts, which is what online adaptation
-starts from (FIELD-NOTES, "Learning").
+starts from (docs/platform-notes.md, "Learning").
 """
 
 from __future__ import annotations

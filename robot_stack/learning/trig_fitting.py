@@ -1,7 +1,8 @@
 """Frequency search for trigonometric features: greedy grid selection, then Ipopt restarts.
 
 The objective over frequencies has local minima about 1/(input range) apart, so
-random starts alone find the best one only by luck (FIELD-NOTES). The search
+random starts alone find the best one only by luck (docs/platform-notes.md,
+"Learning"). The search
 here is deterministic first: frequencies are added one at a time, each chosen
 as the best of a grid of candidates (axis-aligned frequencies from 0 up to
 `max_cycles` cycles over each input's range, `grid_per_cycle` points per cycle,

@@ -1,6 +1,6 @@
 """The robot-only MJCF of Unitree B1 + Z1, generated from example-robot-data's URDF.
 
-MuJoCo's URDF import of `b1-z1.urdf` needs four fixes (see FIELD-NOTES.md), made here
+MuJoCo's URDF import of `b1-z1.urdf` needs four fixes (docs/platform-notes.md), made here
 with `mujoco.MjSpec` and written once to a cache outside the repository:
 
 1. the gripper's two STL collision meshes use `package://` paths MuJoCo cannot

@@ -6,13 +6,13 @@ Schema (TOML; every key is validated before any process starts):
     [transport]   prefix = "robot_stack", zenoh_config = "path.json5" (optional: replaces the
                   embedded peer-on-127.0.0.1 config; relative to the launch file),
                   data_plane = "plain" (default: Zenoh's default publishers for node outputs) |
-                  "express" (sent unbatched at Zenoh's REAL_TIME priority; no clear gain measured
-                  on the 2-core VM, README); telemetry always goes at DATA_LOW, below the outputs,
+                  "express" (sent unbatched at Zenoh's REAL_TIME priority; no clear gain on
+                  two cores); telemetry always goes at DATA_LOW, below the outputs,
                   lowlatency = false (default) | true: Zenoh's low-latency unicast transport
                   in real-time runs (each put written to the link by the calling thread: no TX
                   queue, no batching; it has no QoS, so data_plane must be "plain" and
-                  priorities do not apply; the cart-pole loop's p99 came ~0.5 ms lower with it
-                  on this VM, README). Lockstep modes keep the default transport: this one has
+                  priorities do not apply; it brings the cart-pole loop's p99 down by about
+                  0.5 ms). Lockstep modes keep the default transport: this one has
                   lost messages, and their tick protocol needs every one.
     [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s,
                   on_failure = "stop" (stop the set) | "continue" (keep the others running on
@@ -54,8 +54,8 @@ data is in (a chain plant -> estimator -> controller runs at the speed of its me
 fixed phases), and a late sample costs at most wait_s before the tick runs on what it has. Its
 compute time is counted from the end of the wait. With wait_poll_s > 0 (< wait_s) the input
 has no callback: Zenoh keeps its newest sample (a ring channel, no Python on Zenoh's thread)
-and a waiting tick looks for it every wait_poll_s. On this project's VM a Python callback
-costs the receiving process ~90 us a message more than a polled channel (load README); the
+and a waiting tick looks for it every wait_poll_s. A Python callback costs the receiving
+process on the order of 100 us a message more than a polled channel; the
 price is up to wait_poll_s of extra wait, and its arrival time (record_arrival) is the poll's
 that found it.
 

@@ -84,8 +84,8 @@ def preflight(spec: LaunchSpec) -> None:
 # process they are started at import time, before the node pins itself to its CPUs and
 # takes its SCHED_FIFO priority, so they inherit the launcher's (any CPU, below every node).
 # A BLAS call that splits its work hands part of it to such a thread and waits for it: the
-# control thread stalls while the worker waits behind another core's nodes (measured: the
-# WBC's tick preempted ~1 ms in a quarter of its ticks). Each node is one thread of
+# control thread stalls while the worker waits behind another core's nodes (a 400 Hz WBC
+# then loses about 1 ms in many of its ticks). Each node is one thread of
 # compute by design, so the pools get one thread; a value the user set is kept.
 MATH_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -401,8 +401,8 @@ class ProcessSet:
 
         The launcher leaves SCHED_FIFO first: a node's last exiting thread may sit at a lower
         FIFO priority on the launcher's core (Zenoh's SHM watchdog runs at FIFO 1), and the
-        launcher polling waitpid above it starved it for minutes (seen 2026-12-17, Linux 6.18:
-        the launcher at 100 % of core 0, the WBC's exit stuck in exit_mmap)."""
+        launcher polling waitpid above it can starve it for minutes (the launcher at 100 % of
+        its core, the node's exit stuck in exit_mmap)."""
         self.stopping = True
         set_normal_policy()
         self.ctl_pub["stop"].put(b"stop")

@@ -16,9 +16,8 @@ version raises a `MessageError` subclass; subscribers count these and carry on.
 Speed: the byte layout of a message (field headers, data offsets) depends only on its
 schema and field shapes. `encode` and `decode` keep the layouts they have validated
 (`_Layout`, up to `_MAX_LAYOUTS` per schema) and then fill, or compare as one array of
-8-byte words, all field headers at once instead of field by field (the 12-field b1_z1
-sensor message: encode 90 -> 26 us, decode 100 -> 21 us on this 2-core VM with two other
-jobs running). Both paths accept and reject exactly the same payloads.
+8-byte words, all field headers at once instead of field by field (for the 12-field b1_z1
+sensor message about 4x faster than field by field). Both paths accept and reject exactly the same payloads.
 """
 
 from __future__ import annotations

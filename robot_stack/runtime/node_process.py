@@ -264,9 +264,9 @@ class ArrivalStampedInput:
 def telemetry_rows_per_message(runner: NodeRunner) -> int:
     """Rows per telemetry message so that it stays under TELEMETRY_MESSAGE_BYTES.
 
-    Measured with zenoh 1.10 on this VM: a put of a few kB or more sometimes blocked the
-    calling thread for 5-50 ms, while puts of 3 kB or less stayed at 10-40 us (above 3 kB
-    Zenoh's default config went through its shared-memory pool, now off: zenoh_transport).
+    With zenoh 1.10 a put of a few kB or more can block the calling thread for 5-50 ms,
+    while puts of 3 kB or less take tens of microseconds (above 3 kB Zenoh's default config
+    uses its shared-memory pool, which zenoh_transport turns off; docs/platform-notes.md).
     """
     header = len(runner.take_batch_template().to_bytes()) + TELEMETRY_HEADER_SLACK_BYTES
     row = 8 * len(runner.telemetry.columns)

@@ -26,8 +26,8 @@ from robot_stack.runtime.telemetry import TelemetryBatch, TelemetryBuffer
 # cpu_ms: the CPU time the node's thread itself spent in the tick (compute_ms minus the time
 # it was preempted or stalled off the CPU); loop_cpu_ms: the thread's CPU time over the whole
 # loop since the previous tick's end (its wake-up, taking and waiting for inputs, decoding,
-# the tick, telemetry and heartbeats: what the node costs its core per period; 0.2-0.3 ms
-# above cpu_ms for the 400 Hz nodes on the 2-core VM); NaN where not measured.
+# the tick, telemetry and heartbeats: what the node costs its core per period; for the
+# 400 Hz nodes a few tenths of a ms above cpu_ms); NaN where not measured.
 TIMING_COLUMNS = ["t_s", "wall_s", "compute_ms", "period_ms", "lateness_ms", "deadline_miss", "cpu_ms", "loop_cpu_ms"]
 
 

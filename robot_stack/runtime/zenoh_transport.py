@@ -56,9 +56,10 @@ def session_config(listen: list[str], connect: list[str], config_file: str | Non
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     # Zenoh 1.x puts messages over 3 kB through a 16 MB shared-memory pool by default; the
-    # pool is built and zeroed at the first such put (the MPC's second plan: ~2200 page faults,
-    # 7.9 ms of CPU in one tick on the 2-core VM) and needs a watchdog thread in every process.
-    # Our messages are at most tens of kB on loopback, where a copy costs microseconds.
+    # pool is built and zeroed at the first such put (thousands of page faults and several ms
+    # of CPU inside one control tick) and needs a watchdog thread in every process. Our
+    # messages are at most tens of kB on loopback, where a copy costs microseconds
+    # (docs/platform-notes.md, "Runtime: Zenoh").
     cfg.insert_json5("transport/shared_memory/enabled", "false")
     if lowlatency:
         cfg.insert_json5("transport/unicast/lowlatency", "true")

@@ -216,9 +216,9 @@ class WholeBodyController:
     def warm_up(self, q: np.ndarray, ticks: int) -> None:
         """Solve the QP that holds configuration q (Pinocchio) still `ticks` times, warm and
         once cold, then forget all of it (reset(), fresh QP objects): the first ticks of a
-        real-time run then find the code, the solver's memory and the caches in place (on the
-        2-core VM the first QP tick took ~4 ms of CPU and the next few 1-2 ms, against
-        ~0.8 ms later). What the controller computes afterwards is what a new one would."""
+        real-time run then find the code, the solver's memory and the caches in place (cold,
+        the first QP tick costs several times the CPU of a later one). What the controller
+        computes afterwards is what a new one would."""
         if ticks < 1:
             return
         plan = self.hold_plan(0.0, q)

@@ -8,8 +8,8 @@ x = (a, f_1, ..., f_nfeet, f_ee):
 
 Joint torques are not variables: tau = M_j a + h_j - J_c,j^T f - J_ee,j^T f_ee is an
 affine function of x (the actuated rows of the dynamics), so limits on tau become
-inequality rows and the QP stays at 40 variables instead of 59 (FIELD-NOTES: 0.16 vs
-0.22 ms median per tick).
+inequality rows and the QP stays at 40 variables instead of 59, which makes each tick's
+solve cheaper (docs/platform-notes.md, "Whole-body QP").
 """
 
 from __future__ import annotations

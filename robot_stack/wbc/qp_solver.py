@@ -4,7 +4,8 @@
 
 H = sum_k A_k^T W_k A_k, g = -sum_k A_k^T W_k b_k over the tasks. The QP object is built
 once (fixed sizes) and warm-started from the previous solution every tick. proxsuite
-warm starts can report a wrong x (FIELD-NOTES: PRIMAL_INFEASIBLE at the cone tip), so
+warm starts can report a wrong x (PRIMAL_INFEASIBLE at a friction cone's tip;
+docs/platform-notes.md, "Whole-body QP"), so
 every solution is checked here against the constraints and, if it fails, solved again
 from cold with a second QP object. Without `check_duality_gap`, a warm start after a
 change of the bounds alone returns the previous x after 0 iterations with status SOLVED

@@ -76,12 +76,12 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
         cpu = data0.scalars[f"/nodes/{name}/timing/cpu_ms"]["value"]
         assert cpu.shape == wall.shape and np.all(cpu > 0)
         # (the thread CPU clock and the monotonic clock are read separately and the CPU clock is
-        # accounted in slices: in this VM they disagree by up to ~0.05 ms in most ticks and by
-        # more in a rare one, so the bound is per tick for 99.9 % of them, and in sum within
-        # 1 % + 0.1 ms: a node that is never preempted, such as the plant, has CPU = wall in
-        # every tick, and then the clocks' rates show: the CPU clock runs on the scheduler's raw
-        # clock, CLOCK_MONOTONIC is disciplined; in fresh-clone CI runs the plant's CPU sum came
-        # out 0.03 % and 0.13 % above its wall sum. A process-wide or a ms-for-us clock would be
+        # accounted in slices: on a virtual machine they disagree by up to ~0.05 ms in most ticks
+        # and by more in a rare one, so the bound is per tick for 99.9 % of them, and in sum
+        # within 1 % + 0.1 ms: a node that is never preempted, such as the plant, has CPU = wall
+        # in every tick, and then the clocks' rates show: the CPU clock runs on the scheduler's
+        # raw clock, CLOCK_MONOTONIC is disciplined, and the plant's CPU sum can come out a
+        # fraction of a percent above its wall sum. A process-wide or a ms-for-us clock would be
         # far outside this.)
         over = cpu > wall + 0.1
         assert np.count_nonzero(over) <= max(1, int(1e-3 * cpu.size)), (name, cpu[over], wall[over])
