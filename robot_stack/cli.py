@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "collect": ("robot_stack.scenarios.collect_command", "collect training task data of a scenario under the nominal controller"),
     "launch": ("robot_stack.runtime.launch_command", "run a process set from a launch TOML (real time or lockstep)"),
     "inspect": ("robot_stack.runtime.inspect_command", "per-node timing of a recording against its budgets"),
+    "experiment": ("robot_stack.experiments.command", "run a paper protocol (list | NAME) and write its results"),
 }
 
 

@@ -2,10 +2,12 @@
 
     python tools/ballbot_rti_profile.py --controller multitask [--set 'solver.codegen.flags=["-O2"]' ...]
 
-Runs `robot-stack run ballbot` in this process and prints, over the MPC ticks after the
-first, the median / p99 of the whole step, of the preparation (linearisation, generated
-code) and of the feedback (the QP), and the QP iteration counts. Same machine caveats as
-every benchmark: run it alone.
+Runs `robot-stack run ballbot` in this process and prints, over the MPC ticks after the first,
+the median / p99 of the whole step, of the preparation (linearisation, generated code) and of
+the feedback (the QP), and the QP iteration counts: the timings every `Plan` carries, as the
+run's log records them per MPC tick (`rti_ms`; `preparation_ms`, `feedback_ms`,
+`qp_iterations` where the log has them). Same machine caveats as every benchmark: run it alone.
+Needs the package installed (`pip install -e .`).
 """
 
 from __future__ import annotations
@@ -14,39 +16,35 @@ import argparse
 
 import numpy as np
 
-import robot_stack.mpc.rti_solver as rti_solver
 from robot_stack.machine import machine_line
-from robot_stack.scenarios import RunOptions
-from robot_stack.scenarios.ballbot import scenario
+from robot_stack.scenarios import RunOptions, scenario
+
+# run-log key -> (label, unit)
+FIELDS = {"rti_ms": ("step", "ms"), "preparation_ms": ("preparation", "ms"), "feedback_ms": ("feedback (QP)", "ms"),
+          "qp_iterations": ("QP iterations", "")}
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--controller", default="multitask")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--duration", type=float, default=None, metavar="S")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
-
-    steps: list[tuple[int, float, float, float]] = []
-    plain_step = rti_solver.RTISolver.step
-
-    def logged_step(self, *a, **k):
-        plan = plain_step(self, *a, **k)
-        steps.append((plan.qp_iterations, plan.total_ms, plan.preparation_ms, plan.feedback_ms))
-        return plan
-
-    rti_solver.RTISolver.step = logged_step
-    try:
-        scenario.run(RunOptions(controller=args.controller, seed=args.seed, overrides=args.overrides, quiet=True))
-    finally:
-        rti_solver.RTISolver.step = plain_step
-    iters, total, prep, feedback = np.array(steps[1:], dtype=float).T
-    print(f"ballbot {args.controller}, seed {args.seed}, overrides {args.overrides}: {iters.size} MPC ticks")
-    for name, ms in (("step", total), ("preparation", prep), ("feedback (QP)", feedback)):
-        print(f"  {name:<14} median {np.median(ms):6.2f} ms   p99 {np.percentile(ms, 99):6.2f} ms")
-    print(f"  QP iterations  median {np.median(iters):.0f}   max {iters.max():.0f}")
+    log = scenario("ballbot").run(RunOptions(controller=args.controller, seed=args.seed, duration_s=args.duration,
+                                             overrides=args.overrides, quiet=True)).log
+    n = len(log["rti_ms"]) - 1
+    print(f"ballbot {args.controller}, seed {args.seed}, overrides {args.overrides}: {n} MPC ticks after the first")
+    for key, (label, unit) in FIELDS.items():
+        if key not in log:
+            print(f"  {label:<14} not in the run log")
+            continue
+        v = np.asarray(log[key], dtype=float)[1:]
+        print(f"  {label:<14} median {np.median(v):6.2f} {unit:<2}  p99 {np.percentile(v, 99):6.2f} {unit:<2}"
+              f"  max {v.max():6.2f} {unit}")
     print(f"  {machine_line()}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

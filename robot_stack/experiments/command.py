@@ -1,0 +1,151 @@
+"""`robot-stack experiment list | NAME`: run one of the paper's protocols and write its results.
+
+    robot-stack experiment list
+    robot-stack experiment NAME [--seeds N] [--first-seed K] [--duration S] [--out DIR]
+                                [--set KEY=VALUE ...] [--controllers C ...] [--tasks T ...] [--json]
+
+Runs the experiment's sweep in lockstep, appending one record a run to <out>/records.jsonl
+(runs already there are skipped, so an interrupted sweep resumes and a rerun executes none),
+then writes <out>/<NAME>.md (the table of every record in the folder, the command line, the
+date, the machine and the commit) and any figures. Default --out: docs/results/<NAME>/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_OUT = Path("docs") / "results"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("name", metavar="list|NAME", help="'list', or the experiment to run")
+    parser.add_argument("--seeds", type=int, default=None, metavar="N",
+                        help="noise seeds per task (default: the experiment's)")
+    parser.add_argument("--first-seed", type=int, default=0, metavar="K", help="seeds K .. K + N - 1 (default 0)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="s per run (default: the experiment's, else the scenario config's)")
+    parser.add_argument("--out", default=None, metavar="DIR", help="results folder (default docs/results/NAME/)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="scenario config override for every run")
+    parser.add_argument("--controllers", nargs="+", default=None, metavar="C",
+                        help="only these of the experiment's controllers (its reference runs stay)")
+    parser.add_argument("--tasks", nargs="+", default=None, metavar="T", help="only these of the experiment's tasks")
+    parser.add_argument("--json", action="store_true", help="print the records and the table as JSON")
+
+
+def _error(message: str) -> int:
+    print(f"robot-stack experiment: {message}", file=sys.stderr)
+    return 2
+
+
+def _list(as_json: bool) -> int:
+    from robot_stack.experiments import EXPERIMENTS, experiment
+
+    rows = []
+    for name in EXPERIMENTS:
+        mod = experiment(name)
+        rows.append({"name": name, "summary": (mod.__doc__ or "").strip().splitlines()[0],
+                     "default_seeds": mod.DEFAULT_SEEDS})
+    if as_json:
+        print(json.dumps(rows, indent=1))
+    else:
+        width = max(len(r["name"]) for r in rows)
+        for r in rows:
+            print(f"{r['name']:<{width}}  {r['summary']}")
+    return 0
+
+
+def command_line(args: argparse.Namespace, options) -> str:
+    """The command that reproduces this sweep, every option spelled out."""
+    parts = ["robot-stack", "experiment", args.name, "--seeds", str(options.seeds), "--first-seed",
+             str(options.first_seed)]
+    if options.duration_s is not None:
+        parts += ["--duration", f"{options.duration_s:g}"]
+    for item in options.overrides:
+        parts += ["--set", item]
+    if options.controllers is not None:
+        parts += ["--controllers", *options.controllers]
+    if options.tasks is not None:
+        parts += ["--tasks", *options.tasks]
+    parts += ["--out", str(args.out or options.out)]
+    return shlex.join(parts) + (" --json" if args.json else "")
+
+
+def _progress(i: int, n: int, key, wall_s: float, elapsed_s: float) -> str:
+    eta = elapsed_s / i * (n - i)
+    return (f"run {i}/{n} {key.id}: {wall_s:.1f} s "
+            f"(elapsed {elapsed_s / 60:.1f} min, ETA {eta / 60:.1f} min)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from functools import partial
+
+    from robot_stack.experiments import EXPERIMENTS, experiment
+    from robot_stack.experiments import records as rec
+    from robot_stack.experiments.executor import run_sequential
+    from robot_stack.experiments.protocol import ExperimentOptions
+
+    if args.name == "list":
+        return _list(args.json)
+    if args.name not in EXPERIMENTS:
+        return _error(f"unknown experiment {args.name!r}; known experiments: list, {', '.join(EXPERIMENTS)}")
+    mod = experiment(args.name)
+    seeds = mod.DEFAULT_SEEDS if args.seeds is None else args.seeds
+    if seeds < 1 or args.first_seed < 0:
+        return _error("--seeds must be >= 1 and --first-seed >= 0")
+    duration = mod.DEFAULT_DURATION_S if args.duration is None else args.duration
+    if duration is not None and not duration > 0:
+        return _error("--duration must be > 0")
+    out = Path(args.out) if args.out else DEFAULT_OUT / args.name
+    options = ExperimentOptions(seeds=seeds, first_seed=args.first_seed, duration_s=duration,
+                                overrides=tuple(args.set),
+                                controllers=None if args.controllers is None else tuple(args.controllers),
+                                tasks=None if args.tasks is None else tuple(args.tasks), out=out)
+    try:
+        keys = mod.runs(options)
+    except ValueError as exc:   # ConfigError included
+        return _error(f"{args.name}: {exc}")
+    existing = [r for r in rec.read_records(out) if r.get("experiment") == mod.NAME]
+    other = rec.other_settings(existing, options.settings())
+    if other:
+        return _error(f"{out / rec.RECORDS_FILE} holds runs made with other settings {other} "
+                      f"(these: {options.settings()}); choose another --out or remove that file")
+    todo = rec.pending(keys, existing)
+    log = sys.stderr
+    print(f"{args.name}: {len(keys)} runs, {len(keys) - len(todo)} already in {out / rec.RECORDS_FILE}, "
+          f"{len(todo)} to run", file=log, flush=True)
+    started = time.perf_counter()
+    finished = 0
+
+    def done(key, record: dict) -> None:
+        nonlocal finished
+        record["settings"] = options.settings()
+        rec.append_record(out, record)
+        existing.append(record)
+        finished += 1
+        print(_progress(finished, len(todo), key, record.get("wall_s", 0.0), time.perf_counter() - started),
+              file=log, flush=True)
+
+    try:
+        run_sequential(todo, partial(mod.run_one, options=options), done)
+    except Exception as exc:
+        print(f"{args.name}: a run failed ({exc!r}); the {finished} runs finished before it are in "
+              f"{out / rec.RECORDS_FILE}, and the same command resumes from there", file=log, flush=True)
+        raise
+    table = mod.table(existing)
+    figures = list(mod.figures(existing, options)) if hasattr(mod, "figures") else []
+    summary = (mod.__doc__ or "").strip()
+    report = rec.write_report(out / f"{args.name}.md", args.name, summary, table, command_line(args, options),
+                              len(existing), figures)
+    if args.json:
+        print(json.dumps({"experiment": args.name, "executed": finished, "report": str(report),
+                          "figures": [str(f) for f in figures], "table": table, "records": existing}, indent=1))
+    else:
+        print(table)
+        print(f"\nwrote {report}" + "".join(f"\nwrote {f}" for f in figures))
+    return 0

@@ -1,0 +1,82 @@
+"""Each experiment's table on synthetic records: the figures the paper's tables report."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_stack.experiments import experiment
+
+
+def _rows(table: str) -> dict[str, list[str]]:
+    return {cells[0]: cells[1:] for cells in ([c.strip() for c in line.strip("|").split(" | ")]
+                                              for line in table.splitlines() if line.startswith("| "))}
+
+
+def test_load_table2_is_the_median_regret_per_task():
+    records = []
+    for s in range(3):
+        for t in ("load_constant", "load_sin_w4"):
+            records.append({"controller": "ground_truth", "task": t, "seed": s, "closed_loop_cost": 1.0 + s,
+                            "duration_s": 6.0, "fell": False})
+            records.append({"controller": "nominal", "task": t, "seed": s, "closed_loop_cost": 1.0 + 2 * s,
+                            "duration_s": 6.0, "fell": s == 2})
+    table = experiment("load-table2").table(records)
+    assert table.splitlines()[0] == ("Median closed-loop cost regret vs ground truth (3 seeds, 6.0 s runs; "
+                                     "runs that fell: 2 of 12)")
+    rows = _rows(table)
+    assert rows["controller"] == ["Task 1", "Task 4"] and rows["nominal"] == ["1.0000", "1.0000"]
+
+
+def test_load_table3_has_median_and_quartiles():
+    records = [{"controller": c, "task": "sin_exp_a6.00_b-8.00", "seed": s, "duration_s": 6.0, "fell": False,
+                "closed_loop_cost": (1.0 if c == "ground_truth" else 1.0 + s)} for s in range(5)
+               for c in ("ground_truth", "nn9")]
+    rows = _rows(experiment("load-table3").table(records))
+    assert rows["nn9"] == ["2.0000", "3.0000", "1.0000"]
+
+
+def test_door_table_and_verdict():
+    door = experiment("door-friction-human")
+    records = []
+    for _, task in door.TEST_TASKS:
+        for s in range(3):
+            records.append({"id": f"nominal__{task}__seed{s}", "controller": "nominal", "task": task, "seed": s,
+                            "tracking_rmse": 0.02, "tracking_rmse_deg": np.degrees(0.02), "fell": False})
+            records.append({"id": f"multitask__{task}__seed{s}", "controller": "multitask", "task": task, "seed": s,
+                            "tracking_rmse": 0.01 * (s + 1), "tracking_rmse_deg": np.degrees(0.01 * (s + 1)),
+                            "fell": s == 2})
+    lines = door.table(records).splitlines()
+    assert lines[2].startswith("| nominal (3) |")
+    assert f"{np.degrees(0.02):.2f} [{np.degrees(0.01):.2f}, {np.degrees(0.03):.2f}]" in lines[3]
+    verdict = door.verdict(records)
+    assert "lower in 1/3 seeds" in verdict[0]
+    assert verdict[-1].startswith("runs that fell: 7 of 42")
+
+
+def test_door_spring_late_rates():
+    spring = experiment("door-spring")
+    t = np.linspace(0.0, 10.0, 101)
+    k = np.stack([0.5 * t, -0.1 * t + 3.0], axis=1)
+    k[t < 8.0] = 0.0                      # only the late window counts
+    norm, largest = spring.late_rates(t, k, 2.0)
+    assert np.isclose(largest, 0.5) and np.isclose(norm, np.hypot(0.5, 0.1))
+
+
+def test_ballbot_tables():
+    t4 = experiment("ballbot-table4")
+    records = [{"controller": c, "seed": s, "final_ee_error": e + s * 0.001, "joint_rmse_vs_ground_truth": j,
+                "fell": False} for s in range(3) for c, e, j in (("ground_truth", 0.01, 0.0), ("multitask", 0.02, 0.04))]
+    rows = _rows(t4.table(records))
+    assert rows["multitask"] == ["0.0210", "0.0182", "0.0400", "0 of 3"]
+    assert rows["ground_truth"][:2] == ["0.0110", "0.0167"]
+    sq = experiment("ballbot-sigma-q")
+    records = [{"controller": "ground_truth", "task": t, "seed": 0, "joint_rmse_vs_ground_truth": 0.0,
+                "final_ee_error": 0.01, "fell": False} for t in ("move_y", "arm_fold")]
+    records += [{"controller": "offset", "task": t, "seed": 0, "sigma_q": q, "joint_rmse_vs_ground_truth": r,
+                 "final_ee_error": 0.02, "fell": r > 0.3}
+                for t, rs in (("move_y", (0.3, 0.2, 0.1)), ("arm_fold", (0.2, 0.25, 0.4)))
+                for q, r in zip(sq.SIGMA_Q, rs)]
+    assert sq.best_sigma_q(records) == {"offset": (1e-5, 0.225)}
+    table = sq.table(records)
+    assert "| arm_fold | offset | 1e-04 | 0.4000 | 0.0200 | FELL |" in table
+    assert "- offset: sigma_q = 1e-05 (mean joint RMSE 0.2250)" in table
