@@ -1,5 +1,5 @@
 """Typed settings (robot_stack.config.read_settings) and the scenario configs' settings
-(robot_stack.scenarios.scenario_settings): unknown keys in a file or a --set override, wrong
+(each scenario package's settings module): unknown keys in a file or a --set override, wrong
 types and ranges, defaults, nested tables."""
 
 from __future__ import annotations
@@ -13,8 +13,17 @@ import pytest
 
 from robot_stack.config import (Config, ConfigError, close_matches, load_settings, read_settings, setting,
                                 settings_keys)
-from robot_stack.scenarios.scenario_settings import (SETTINGS, BallbotScenarioSettings, DoorScenarioSettings,
-                                                     LoadScenarioSettings, scenario_config_path, scenario_settings)
+from robot_stack.scenarios.b1_z1_door.door_settings import DoorScenarioSettings
+from robot_stack.scenarios.b1_z1_load.load_settings import LoadScenarioSettings
+from robot_stack.scenarios.ballbot.ballbot_settings import BallbotScenarioSettings
+from robot_stack.scenarios.scenario_file import scenario_config_path
+
+SETTINGS = {"b1_z1_load": LoadScenarioSettings, "b1_z1_door": DoorScenarioSettings,
+            "ballbot": BallbotScenarioSettings}
+
+
+def scenario_settings(name: str, overrides=()):
+    return SETTINGS[name].load(overrides)
 
 
 # -- a small schema of every supported field type -------------------------------------------------------

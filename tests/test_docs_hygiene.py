@@ -24,10 +24,6 @@ SCANNED_SUFFIXES = (".md", ".toml", ".py", ".json5")
 # Folders whose files are not scanned at all.
 EXEMPT_PREFIXES = ("docs/results/", "tests/scenarios/fixtures/")
 
-# Folders reported by their own (expected-to-fail) test while the scenario layer is being
-# rewritten: the scenario packages, their tests and the developer tools.
-REWRITE_PREFIXES = ("robot_stack/scenarios/", "tools/", "tests/scenarios")
-
 # The patterns are assembled from pieces so that this file does not match itself.
 _NOTES_NAME = "FIELD" + "-NOTES"
 _MACHINE_ROOT = "/" + "work/"
@@ -130,14 +126,6 @@ def test_scan_covers_the_project():
     assert not any(p.startswith(EXEMPT_PREFIXES) for p in scanned)
 
 
-def test_no_diary_traces_outside_the_rewritten_folders():
-    paths = [p for p in _scanned_files() if not p.startswith(REWRITE_PREFIXES)]
-    violations = find_violations(paths)
-    assert not violations, _report(violations)
-
-
-@pytest.mark.xfail(strict=False, reason="scenario layer being rewritten")
-def test_no_diary_traces_in_scenarios_and_tools():
-    paths = [p for p in _scanned_files() if p.startswith(REWRITE_PREFIXES)]
-    violations = find_violations(paths)
+def test_no_diary_traces_in_the_project():
+    violations = find_violations(_scanned_files())
     assert not violations, _report(violations)

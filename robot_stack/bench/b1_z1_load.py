@@ -26,28 +26,30 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from robot_stack.machine import machine_line
-    from robot_stack.scenarios.b1_z1_load import mpc_model as mm
-    from robot_stack.scenarios.b1_z1_load.closed_loop import run_loop, scenario_config
-    from robot_stack.scenarios.b1_z1_load.controllers import ground_truth_model, nominal_model
+    from robot_stack.scenarios import scenario
+    from robot_stack.scenarios.b1_z1.controllers import nominal_model
+    from robot_stack.scenarios.b1_z1.loop import Controller, ManipulationLoop
+    from robot_stack.scenarios.b1_z1_load import load_object as lo
 
     if not args.duration > 0.1:
         raise SystemExit("--duration must be > 0.1 s")
-    cfg = scenario_config(args.set)
-    model, k0 = nominal_model() if args.controller == "nominal" else ground_truth_model(args.task, 1.0)
-    r = run_loop(cfg, args.task, model, k0, False, args.duration)
-    ms = r.rti_ms[1:]
-    o = cfg.table("ocp")
-    out = {"benchmark": "b1_z1_load", "nx": mm.NX, "nu": mm.NU, "N": o.integer("N"), "T_s": o.positive("T_s"),
-           "slack_inputs": len(mm.SLACK_INPUTS),
-           "joint_limits": bool(cfg.table("bounds").get("joint_limits", True, type=bool)),
+    settings = scenario("b1_z1_load").settings(args.set)
+    model, k0 = (nominal_model(lo.INPUT_NAMES, lo.OUTPUT_NAMES) if args.controller == "nominal"
+                 else lo.ground_truth_model(args.task, settings.model.load_mass_kg))
+    log = ManipulationLoop(settings, lo.LoadObject, args.task, Controller(args.controller, model, k0, False)).run(
+        args.duration)
+    ms = log.rti_ms[1:]
+    out = {"benchmark": "b1_z1_load", "nx": lo.NX, "nu": lo.NU, "N": settings.ocp.N, "T_s": settings.ocp.T_s,
+           "slack_inputs": len(lo.SLACK_INPUTS), "joint_limits": settings.bounds.joint_limits,
            "controller": args.controller, "task": args.task, "steps": int(ms.size),
            "rti_median_ms": float(np.median(ms)), "rti_p99_ms": float(np.percentile(ms, 99)),
-           "rti_max_ms": float(ms.max()), "budget_ms": 1000.0 / cfg.table("closed_loop").positive("mpc_rate_hz"),
+           "rti_max_ms": float(ms.max()), "budget_ms": 1000.0 / settings.closed_loop.mpc_rate_hz,
            "machine": machine_line()}
     if args.json:
         print(json.dumps(out, indent=1))
     else:
-        print(f"b1_z1_load RTI (nx {out['nx']}, nu {out['nu']} + {len(mm.SLACK_INPUTS)} slacks, N {out['N']}, T {out['T_s']} s, "
+        print(f"b1_z1_load RTI (nx {out['nx']}, nu {out['nu']} + {out['slack_inputs']} slacks, N {out['N']}, "
+              f"T {out['T_s']} s, "
               f"{args.controller}, {args.task}, {out['steps']} steps in the closed loop)")
         print(f"  step median {out['rti_median_ms']:.2f} ms, p99 {out['rti_p99_ms']:.2f} ms, "
               f"max {out['rti_max_ms']:.2f} ms (budget {out['budget_ms']:.1f} ms)")

@@ -20,25 +20,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     import numpy as np
 
     from robot_stack.machine import machine_line
     from robot_stack.models.ballbot_description import BallbotParameters
     from robot_stack.scenarios.ballbot.closed_loop import run_lockstep
-    from robot_stack.scenarios.ballbot.scenario import _ee_function, default_task, make_controller, scenario_config
+    from robot_stack.scenarios.ballbot.collection import ee_function
+    from robot_stack.scenarios.ballbot.controllers import make_controller
+    from robot_stack.scenarios.ballbot.scenario import OUT_DIR, SCENARIO
     from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
     from sim_bridge.plant import Plant
 
-    cfg = scenario_config()
+    cfg = SCENARIO.config()
+    task = SCENARIO.default_task(cfg)
     radius = BallbotParameters.from_config().ball_radius
     rows = []
     for name in args.controllers:
-        controller, nominal = make_controller(cfg, name, default_task(cfg), Path("out"))
+        controller, nominal = make_controller(cfg, name, task, OUT_DIR)
         ocp = controller.solver.ocp
-        logs = run_lockstep(cfg, controller, Plant(default_task(cfg)), load_trajectory(cfg, trajectory_names(cfg)[1]),
-                            args.duration, nominal, radius, _ee_function(nominal))
+        logs = run_lockstep(cfg, controller, Plant(task), load_trajectory(cfg, trajectory_names(cfg)[1]),
+                            args.duration, nominal, radius, ee_function(nominal))
         rti = np.asarray(logs["rti_ms"][1:])
         rows.append({"controller": name, "N": ocp.N, "T_s": ocp.T, "nx": ocp.nx, "nu": ocp.nu,
                      "n_parameters": ocp.n_parameters, "steps": int(rti.size),

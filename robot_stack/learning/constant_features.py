@@ -4,25 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from robot_stack.learning.feature_map import ArrayOps, FeatureMap
+from robot_stack.learning.feature_map import ArrayOps, FixedFeatureMap
 
 
-class ConstantFeatures(FeatureMap):
+class ConstantFeatures(FixedFeatureMap):
     kind = "constant"
 
     @property
     def n_features(self) -> int:
         return 1
-
-    def get_params(self) -> np.ndarray:
-        return np.zeros(0)
-
-    def with_params(self, theta: np.ndarray) -> "ConstantFeatures":
-        if np.asarray(theta).size != 0:
-            raise ValueError("ConstantFeatures has no parameters")
-        return ConstantFeatures(self.input_dim)
 
     def _evaluate(self, z: Any, theta: Any, ops: ArrayOps) -> Any:
         return ops.ones(ops.rows(z))

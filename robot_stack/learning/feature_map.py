@@ -133,3 +133,16 @@ class FeatureMap(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(input_dim={self.input_dim}, n_features={self.n_features})"
+
+
+class FixedFeatureMap(FeatureMap):
+    """A feature map without trainable parameters (a constant, a model's known basis): theta is empty."""
+
+    def get_params(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def with_params(self, theta: np.ndarray) -> "FixedFeatureMap":
+        """This map itself (it is immutable); ValueError for a non-empty theta."""
+        if np.asarray(theta).size != 0:
+            raise ValueError(f"{type(self).__name__} has no trainable parameters")
+        return self

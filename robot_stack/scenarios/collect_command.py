@@ -17,10 +17,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from robot_stack.config import ConfigError
-    from robot_stack.scenarios import CollectOptions, scenario_module
+    from robot_stack.scenarios import CollectOptions, scenario
 
     try:
-        files = scenario_module(args.scenario).collect(
+        files = scenario(args.scenario).collect(
             CollectOptions(out_dir=args.out, tasks=args.task, seed=args.seed, overrides=list(args.set)))
     except (ConfigError, ValueError) as exc:
         print(f"robot-stack collect: {exc}", file=sys.stderr)

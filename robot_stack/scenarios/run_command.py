@@ -22,16 +22,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from robot_stack.config import ConfigError
-    from robot_stack.scenarios import RunOptions, scenario_module
+    from robot_stack.scenarios import RunOptions, scenario
 
     try:
-        module = scenario_module(args.scenario)
-        if args.controller not in module.CONTROLLERS:
-            raise ValueError(f"scenario {args.scenario!r} has no controller {args.controller!r}; "
-                             f"it has {list(module.CONTROLLERS)}")
-        summary = module.run(RunOptions(controller=args.controller, mode=args.mode, duration_s=args.duration,
+        summary = scenario(args.scenario).run(RunOptions(controller=args.controller, mode=args.mode, duration_s=args.duration,
                                         seed=args.seed, task=args.task, overrides=list(args.set),
-                                        record=args.record, plots=args.plots, quiet=args.json))
+                                        record=args.record, plots=args.plots, quiet=args.json)).summary
     except (ConfigError, ValueError) as exc:
         print(f"robot-stack run: {exc}", file=sys.stderr)
         return 2

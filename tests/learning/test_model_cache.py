@@ -62,13 +62,20 @@ def test_a_cached_model_without_key_is_not_trusted(tmp_path: Path):
     assert cached_model(tmp_path / "absent.json", "k") is None
 
 
-def test_the_scenarios_trained_model_retrains_after_recollection(tmp_path: Path):
-    from robot_stack.config import Config
-    from robot_stack.scenarios.b1_z1_load.controllers import trained_model
+def _scenario_settings(training_tasks: list[str], singletask_task: str, extra: tuple[str, ...] = ()):
+    """b1_z1_load's settings with small training settings, models and task data below the root."""
+    from robot_stack.scenarios import scenario
 
-    cfg = Config.from_dict({"models_dir": "models", "tasks_dir": "tasks", "training_tasks": ["task0", "task1"],
-                            "training": {"n_frequencies": 1, "singletask_task": "task0", "nn_features": 2,
-                                         "nn_iter": 5}})
+    tasks = ", ".join(f'"{t}"' for t in training_tasks)
+    return scenario("b1_z1_load").settings([
+        'models_dir="models"', 'tasks_dir="tasks"', f"training_tasks=[{tasks}]", "training.n_frequencies=1",
+        f'training.singletask_task="{singletask_task}"', "training.nn_features=2", "training.nn_iter=5", *extra])
+
+
+def test_the_scenarios_trained_model_retrains_after_recollection(tmp_path: Path):
+    from robot_stack.scenarios.b1_z1.controllers import trained_model
+
+    cfg = _scenario_settings(["task0", "task1"], "task0")
     (tmp_path / "tasks").mkdir()
     for t in _tasks():
         t.save(tmp_path / "tasks" / f"{t.name}.npz")
@@ -86,18 +93,15 @@ def test_the_scenarios_trained_model_retrains_after_recollection(tmp_path: Path)
 
 
 def test_the_multitask_search_options_reach_the_fit_and_the_key(tmp_path: Path):
-    from robot_stack.config import Config
-    from robot_stack.scenarios.b1_z1_load.controllers import trained_model
+    from robot_stack.scenarios.b1_z1.controllers import trained_model
 
     (tmp_path / "tasks").mkdir()
     for t in _tasks():
         t.save(tmp_path / "tasks" / f"{t.name}.npz")
 
-    def cfg(lam_hi: float) -> Config:
-        return Config.from_dict({"models_dir": "models", "tasks_dir": "tasks", "training_tasks": ["task0", "task1"],
-                                 "training": {"n_frequencies": 1, "singletask_task": "task0", "nn_features": 2,
-                                              "nn_iter": 5,
-                                              "multitask": {"n_restarts": 1, "lam_bounds": [1e-6, lam_hi]}}})
+    def cfg(lam_hi: float):
+        return _scenario_settings(["task0", "task1"], "task0",
+                                  ("training.multitask.n_restarts=1", f"training.multitask.lam_bounds=[1e-6, {lam_hi!r}]"))
 
     said = []
     m = trained_model("multitask", cfg(1e2), tmp_path, lambda names: None, said.append)
@@ -113,13 +117,10 @@ def test_task_data_of_a_changed_task_config_is_collected_again(tmp_path: Path):
     """A data file records the fingerprint of the task it was collected from; when the task's
     config (or its scene's) changes, trained_model collects it again and retrains. Files
     without a fingerprint (older collections, synthetic data) are used as they are."""
-    from robot_stack.config import Config
-    from robot_stack.scenarios.b1_z1_load.controllers import stale_task_data, trained_model
+    from robot_stack.scenarios.b1_z1.controllers import stale_task_data, trained_model
     from sim_bridge.tasks import load_task
 
-    cfg = Config.from_dict({"models_dir": "models", "tasks_dir": "tasks", "training_tasks": ["door_free"],
-                            "training": {"n_frequencies": 1, "singletask_task": "door_free", "nn_features": 2,
-                                         "nn_iter": 5}})
+    cfg = _scenario_settings(["door_free"], "door_free")
     tasks_dir = tmp_path / "tasks"
     tasks_dir.mkdir()
     now = load_task("door_free").fingerprint()

@@ -144,7 +144,7 @@ def _copy_training_data(scenario: str, root: Path) -> None:
 def run_case(scenario_name: str, controller: str, state_source: str, root: Path) -> tuple[dict, dict[str, np.ndarray]]:
     """(summary, per-feedback arrays) of one fixture run with its working directory at `root`
     (the committed task data and models copied there first)."""
-    from robot_stack.scenarios import RunOptions, scenario_module
+    from robot_stack.scenarios import RunOptions, scenario
 
     fs = FIXTURE_SETS[scenario_name]
     root.mkdir(parents=True, exist_ok=True)
@@ -154,9 +154,9 @@ def run_case(scenario_name: str, controller: str, state_source: str, root: Path)
     os.chdir(root)
     try:
         with _Observer().attached() as obs:
-            summary = scenario_module(scenario_name).run(RunOptions(
+            summary = scenario(scenario_name).run(RunOptions(
                 controller=controller, duration_s=DURATION_S, seed=SEED, task=fs.task, overrides=overrides,
-                plots=str(root / "plots"), quiet=True))
+                plots=str(root / "plots"), quiet=True)).summary
     finally:
         os.chdir(cwd)
     return summary, obs.arrays()

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from robot_stack.scenarios.b1_z1_load.nodes import standing_configuration
+from robot_stack.scenarios.b1_z1.standing import standing_configuration
 from robot_stack.wbc.controller import WholeBodyController
 
 

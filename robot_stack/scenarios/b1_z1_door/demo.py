@@ -12,7 +12,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from robot_stack.scenarios import RunOptions
+from robot_stack.scenarios import RunOptions, scenario
 
 DEMO_CONTROLLER = "multitask"
 
@@ -21,19 +21,18 @@ def run_door_demo(duration_s: float | None = None, record_path: str | None = Non
     """One real-time run of the door node set (duration: the scenario config's by default),
     recorded to `record_path` (default: a temporary .rrd); prints the inspect report and the
     tracking summary. Exit code 0 when every budget is met and the robot stood, else 1."""
-    from robot_stack.scenarios.b1_z1_door import run
-
     if duration_s is not None and not duration_s > 0:
         raise ValueError(f"duration_s must be > 0, got {duration_s}")
     if record_path is None:
         record_path = str(Path(tempfile.gettempdir()) / "robot_stack_demo.rrd")
-    s = run(RunOptions(controller=DEMO_CONTROLLER, mode="realtime", duration_s=duration_s, record=record_path))
+    s = scenario("b1_z1_door").run(RunOptions(controller=DEMO_CONTROLLER, mode="realtime", duration_s=duration_s,
+                                            record=record_path)).summary
     print(format_summary(s))
     return 0 if s["budgets_met"] and not s["fell"] else 1
 
 
 def format_summary(s: dict) -> str:
-    """The door-angle tracking lines of a run summary (b1_z1_door.summarise + the process set's fields)."""
+    """The door-angle tracking lines of a run summary (the scenario's summary with the process set's fields)."""
     rate, p99 = s["rate_hz"], s["compute_ms_p99"]
     miss = s["deadline_miss_fraction"]
     lines = [

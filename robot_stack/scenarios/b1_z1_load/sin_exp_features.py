@@ -2,7 +2,7 @@
 
 With z = [z0, z0_dot] (load height above the task's `height_offset`, m; its rate, m/s)
 the plant's force a sin(-2 pi wbar z0) + b exp(k . [z0, z0_dot]) (sim_bridge/disturbances.py,
-`load_force_sine_exp`) is phi(z) . K exactly, with w = [-wbar, 0] (controllers.ground_truth_model
+`load_force_sine_exp`) is phi(z) . K exactly, with w = [-wbar, 0] (load_object.ground_truth_model
 gives K). Only the ground-truth controller uses it: it is never trained, so `get_params` is
 empty and the map is not registered for ErrorModel.load. The learning library's ArrayOps has
 no exp, so the formula picks numpy's or CasADi's by the back-end it is given.
@@ -15,10 +15,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from robot_stack.learning.feature_map import NUMPY_OPS, TWO_PI, ArrayOps, FeatureMap
+from robot_stack.learning.feature_map import NUMPY_OPS, TWO_PI, ArrayOps, FixedFeatureMap
 
 
-class SinExpFeatures(FeatureMap):
+class SinExpFeatures(FixedFeatureMap):
     kind = "sin_exp_ground_truth"
 
     def __init__(self, omega: np.ndarray, exponent: np.ndarray) -> None:
@@ -32,14 +32,6 @@ class SinExpFeatures(FeatureMap):
     @property
     def n_features(self) -> int:
         return 3
-
-    def get_params(self) -> np.ndarray:
-        return np.zeros(0)
-
-    def with_params(self, theta: np.ndarray) -> "SinExpFeatures":
-        if np.asarray(theta).size != 0:
-            raise ValueError("SinExpFeatures has no trainable parameters")
-        return SinExpFeatures(self.omega, self.exponent)
 
     def _evaluate(self, z: Any, theta: Any, ops: ArrayOps) -> Any:
         exp = np.exp if ops is NUMPY_OPS else ca.exp

@@ -276,7 +276,8 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
     `nominal_model` gives the error samples' nominal dynamics and the feedback gain.
     The controller's state is the ground truth or the noisy sensors' ([closed_loop]
     state_source); ee, tilt and q_plant are always the true ones.
-    Logs at the MPC rate: t, x (as the controller saw it), target, ee, tilt_deg, rti_ms, status, z, y; at the
+    Logs at the MPC rate: t, x (as the controller saw it), target, ee, tilt_deg, rti_ms (preparation_ms +
+    feedback_ms, and the QP's qp_iterations), status, z, y; at the
     plant rate: t_plant, q_plant, u_plant.
     """
     cl = cfg.table("closed_loop")
@@ -292,7 +293,8 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
     plant.reset(q=q0)
     out = plant.step(0.0)
     steps = int(round(duration_s / plant_dt))
-    log = {k: [] for k in ("t", "x", "target", "ee", "tilt_deg", "rti_ms", "status", "z", "y", "u_mpc")}
+    log = {k: [] for k in ("t", "x", "target", "ee", "tilt_deg", "rti_ms", "preparation_ms", "feedback_ms",
+                           "qp_iterations", "status", "z", "y", "u_mpc")}
     t_plant, q_plant, u_plant = [], [], []
     tau = np.zeros(6)
     fell = False
@@ -320,6 +322,9 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
             log["ee"].append(ee_position(q_true))
             log["tilt_deg"].append(tilt_deg(q_true))
             log["rti_ms"].append(plan.total_ms)
+            log["preparation_ms"].append(plan.preparation_ms)
+            log["feedback_ms"].append(plan.feedback_ms)
+            log["qp_iterations"].append(plan.qp_iterations)
             log["status"].append(plan.status)
             log["u_mpc"].append(plan.u0)
             if progress is not None and len(log["t"]) % 70 == 0:
@@ -341,7 +346,7 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
     return res
 
 
-def summarize(cfg: Config, logs: dict) -> dict:
+def summarise(cfg: Config, logs: dict) -> dict:
     """The run summary: tracking_rmse, final_error, final_ee_error [m], closed_loop_cost, fell,
     max_tilt_deg, RTI step median / p99 [ms], failed QPs."""
     c = cfg.table("cost")

@@ -12,7 +12,7 @@ drift; a linear feedback around the plan corrects it at 400 Hz for ~1 us of nump
 tick. The exact time-varying policy would be the QP's Riccati gains, which CasADi's
 HPIPM plugin does not expose; a fixed LQR gain is a defensible stand-in because the
 MPC keeps the base within a few degrees of upright (where the linearisation holds) and
-the plan itself carries the large motions. FIELD-NOTES: an LQR from the same model
+the plan itself carries the large motions. An LQR from the same model
 balances this plant on its own.
 """
 

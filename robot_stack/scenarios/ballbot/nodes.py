@@ -14,7 +14,6 @@ position.
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
@@ -24,7 +23,8 @@ from robot_stack.mpc.rti_solver import Plan
 from robot_stack.runtime.messages import ANY, Message, Schema
 from robot_stack.scenarios.ballbot.closed_loop import (Z_INDEX, NominalDynamics, feedback_node, slope_noise_var,
                                                       state_from_sensors, velocity_noise_std)
-from robot_stack.scenarios.ballbot.scenario import make_controller, scenario_config
+from robot_stack.scenarios.ballbot.controllers import make_controller
+from robot_stack.scenarios.ballbot.scenario import OUT_DIR, SCENARIO
 from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
 from robot_stack.schemas.ballbot import BALLBOT_SENSORS, BALLBOT_TAU
 from sim_bridge.tasks import load_task
@@ -44,13 +44,13 @@ class BallbotMpcNode:
     STAMP_FROM = "sensors"
 
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
-        self.cfg = scenario_config(params.get("overrides", [], type=list))
+        self.cfg = SCENARIO.config(params.get("overrides", [], type=list))
         self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "sensors"))
         task = params.string("task", "ballbot_perturbed")
         # the node's error sample is a two-point velocity difference over one tick
         sigma_v = velocity_noise_std(load_task(task).noise_table(), self.source)
         mvar = slope_noise_var(sigma_v, 2, 1.0 / rate_hz)
-        self.controller, nominal = make_controller(self.cfg, params.string("controller", "nominal"), task, Path("out"),
+        self.controller, nominal = make_controller(self.cfg, params.string("controller", "nominal"), task, OUT_DIR,
                                                    measurement_var=mvar)
         self.nominal = NominalDynamics(nominal, BallbotParameters.from_config().ball_radius)
         self.trajectory = load_trajectory(self.cfg, params.string("trajectory", trajectory_names(self.cfg)[1]))
@@ -91,7 +91,7 @@ class BallbotFeedbackNode:
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
         from robot_stack.models.robots import robot
 
-        cfg = scenario_config(params.get("overrides", [], type=list))
+        cfg = SCENARIO.config(params.get("overrides", [], type=list))
         self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "sensors"))
         radius = BallbotParameters.from_config().ball_radius
         self.node = feedback_node(cfg, robot("ballbot"), radius, cfg.table("ocp").positive("T_s")

@@ -1,15 +1,16 @@
 """Learned error models of the ballbot scenario, trained on demand and cached.
 
-`trained_model(cfg, kind, out_dir)` returns the offset / singletask / multitask model:
+`trained_model(cfg, kind, out_dir, collect)` returns the offset / singletask / multitask model:
 loaded from out_dir/models/ballbot_<kind>.json if it was trained on the current task files
 and settings (its training key), else trained from the task files in out_dir/tasks/ballbot/
-(collected first if any is missing) and saved.
+(`collect(names, folder)` writes any that are missing first) and saved.
 Single-task uses one training task drawn with the seed (paper Sec. IV-B).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -25,18 +26,18 @@ def model_path(out_dir: Path, kind: str) -> Path:
     return Path(out_dir) / "models" / f"ballbot_{kind}.json"
 
 
-def training_tasks(cfg: Config, out_dir: Path, seed: int = 0, progress=None) -> list[TaskData]:
-    """The training TaskData (collecting the missing files under the nominal MPC first)."""
-    from robot_stack.scenarios import CollectOptions
-    from robot_stack.scenarios.ballbot.scenario import collect
+Collect = Callable[[list[str], Path], object]   # (trajectory names, folder) -> writes <folder>/<name>.npz
 
+
+def training_tasks(cfg: Config, out_dir: Path, collect: Collect, progress=None) -> list[TaskData]:
+    """The training TaskData (`collect` writes the missing files under the nominal MPC first)."""
     names = trajectory_names(cfg)[0]
     folder = Path(out_dir) / "tasks" / "ballbot"
     missing = [n for n in names if not (folder / f"{n}.npz").is_file()]
     if missing:
         if progress:
             progress(f"collecting ballbot training data for {missing}")
-        collect(CollectOptions(out_dir=str(folder), tasks=missing, seed=seed, quiet=progress is None))
+        collect(missing, folder)
     return [TaskData.load(folder / f"{n}.npz") for n in names]
 
 
@@ -48,7 +49,8 @@ def _strided(task: TaskData, stride: int) -> TaskData:
                     input_names=task.input_names, output_names=task.output_names)
 
 
-def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress=None) -> ErrorModel:
+def trained_model(cfg: Config, kind: str, out_dir: Path, collect: Collect, seed: int = 0,
+                  progress=None) -> ErrorModel:
     """The cached model of `kind` if it was trained on the current task files and [learning]
     settings (robot_stack.learning.model_cache), else trained and cached (ValueError for an
     unknown kind). A cached model whose task files were deleted is used as it is."""
@@ -60,7 +62,7 @@ def trained_model(cfg: Config, kind: str, out_dir: Path, seed: int = 0, progress
         return ErrorModel.load(path)  # nothing to check it against
     lrn = cfg.table("learning")
     stride = lrn.integer("train_stride", 1, min=1)
-    full = training_tasks(cfg, out_dir, seed, progress)
+    full = training_tasks(cfg, out_dir, collect, progress)
     tasks = [_strided(t, stride) for t in full]
     n_freq = lrn.integer("n_frequencies", min=1)
     options = lrn.table("multitask", {}).to_dict()

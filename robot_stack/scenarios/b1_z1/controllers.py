@@ -1,0 +1,112 @@
+"""The MPC's error model per controller of a B1 + Z1 manipulation scenario.
+
+Every controller is a `Controller` (loop.py): the model e(z; K) on the object's acceleration,
+its initial coefficients and whether the Kalman adapter updates K online.
+
+- nominal: e = 0 (a constant feature with K = 0), no adaptation.
+- ground_truth: the task's true error, exactly representable (the object's
+  `ground_truth_model`), no adaptation.
+- offset, singletask, multitask, nn: trained with robot_stack.learning on task data collected
+  under the nominal controller, cached by their training key (robot_stack.learning.model_cache),
+  adapted online from the prior.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from robot_stack.learning import (ComponentModel, ConstantFeatures, ErrorModel, TaskData, fit_multitask, fit_nn,
+                                  fit_offset, fit_singletask)
+from robot_stack.learning.model_cache import trained_or_cached
+from robot_stack.scenarios.b1_z1.loop import Controller
+from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
+from robot_stack.scenarios.b1_z1.settings import B1Z1ScenarioSettings
+
+CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask", "nn")
+LEARNED = ("offset", "singletask", "multitask", "nn")
+
+
+def check_controller(scenario: str, name: str) -> str:
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r} for {scenario}; choose one of {', '.join(CONTROLLERS)}")
+    return name
+
+
+def nominal_model(input_names: list[str], output_names: list[str]) -> tuple[ErrorModel, np.ndarray]:
+    """e = 0 on inputs `input_names` (the collected z has that many columns)."""
+    comp = ComponentModel(ConstantFeatures(len(input_names)), prior_var=[1.0], noise_var=[1.0])
+    model = ErrorModel([comp], input_names=list(input_names), output_names=list(output_names), method="nominal")
+    return model, np.zeros(1)
+
+
+def stale_task_data(tasks_dir: Path, names: list[str]) -> list[str]:
+    """The tasks among `names` whose data file in tasks_dir records a task fingerprint
+    (sim_bridge.tasks.Task.fingerprint, written by the collection) other than the task's
+    current one. Files without a fingerprint (synthetic data) count as current."""
+    from sim_bridge.tasks import load_task
+
+    stale = []
+    for n in names:
+        path = tasks_dir / f"{n}.npz"
+        if not path.exists():
+            continue
+        recorded = TaskData.load(path).meta.get("task_fingerprint")
+        if recorded is not None and recorded != load_task(n).fingerprint():
+            stale.append(n)
+    return stale
+
+
+def trained_model(name: str, settings: B1Z1ScenarioSettings, root: Path, collect: Callable[[list[str]], list[str]],
+                  say: Callable[[str], None], seed: int = 0) -> ErrorModel:
+    """The cached artifact <models_dir>/<name>.json if it was trained on the current task data and
+    [training] settings, else collect missing (or stale) task data, train and cache it. A cached
+    model whose task data were deleted is used as it is."""
+    if name not in LEARNED:
+        raise ValueError(f"controller {name!r} is not a learned one ({', '.join(LEARNED)})")
+    path = root / settings.models_dir / f"{name}.json"
+    tasks_dir = root / settings.tasks_dir
+    names = list(settings.training_tasks)
+    missing = [n for n in names if not (tasks_dir / f"{n}.npz").exists()]
+    if missing and path.exists():
+        return ErrorModel.load(path)  # nothing to check it against
+    if missing:
+        say(f"{name}: no task data for {missing}; collecting under the nominal controller")
+        collect(missing)
+    stale = stale_task_data(tasks_dir, names)
+    if stale:
+        say(f"{name}: task data of {stale} is from an older config of the task; collecting it again")
+        collect(stale)
+    tasks = [TaskData.load(tasks_dir / f"{n}.npz") for n in names]
+    tr = settings.training
+    mt_options = dict(tr.multitask)  # [training.multitask]: fit_multitask's search options
+
+    def train() -> ErrorModel:
+        say(f"{name}: training on {names}")
+        if name == "multitask":
+            return fit_multitask(tasks, tr.n_frequencies, seed=seed, progress=say, **mt_options)
+        if name == "singletask":
+            return fit_singletask(tasks[names.index(tr.singletask_task)], tr.n_frequencies, seed=seed, progress=say)
+        if name == "offset":
+            return fit_offset(tasks, seed=seed, progress=say)
+        return fit_nn(tasks, n_features=tr.nn_features, seed=seed, progress=say, n_iter=tr.nn_iter)
+
+    used = {"multitask": ["n_frequencies"], "singletask": ["n_frequencies", "singletask_task"], "offset": [],
+            "nn": ["nn_features", "nn_iter"]}[name]   # the [training] keys this fit reads
+    key = {"method": name, "seed": seed, **{k: getattr(tr, k) for k in used},
+           **({"multitask": mt_options} if name == "multitask" and mt_options else {})}
+    return trained_or_cached(path, tasks, key, train, lambda s: say(f"{name}: {s}"))
+
+
+def make_controller(name: str, obj: ManipulatedObject, task: str, root: Path, collect: Callable[[list[str]], list[str]],
+                    say: Callable[[str], None], seed: int = 0) -> Controller:
+    """The controller `name` for a run on `task` (a learned model trained on first use)."""
+    check_controller(obj.name, name)
+    if name == "nominal":
+        return Controller(name, *nominal_model(obj.input_names, obj.output_names), adapt=False)
+    if name == "ground_truth":
+        return Controller(name, *obj.ground_truth_model(task), adapt=False)
+    model = trained_model(name, obj.settings, root, collect, say, seed)
+    return Controller(name, model, model.stacked_prior_mean(), adapt=True)

@@ -1,0 +1,249 @@
+"""A B1 + Z1 manipulation scenario's closed loop as runtime nodes (configs/launch/b1_z1_*.toml):
+
+    plant --sensors--> estimator --estimate--> mpc --plan--> wbc --tau--> plant
+                          ^------------------------plan-------'  (estimate -> wbc too)
+
+The nodes run the same pieces as the lockstep loop (loop.py), split at the topics. Common
+params: `scenario` (b1_z1_load, b1_z1_door, ...: the object and its config), `controller`
+(nominal, ground_truth, offset, singletask, multitask, nn; a learned model must be trained
+already, e.g. by one lockstep `robot-stack run`), `task` (the plant task), `overrides` (the
+scenario's `--set KEY=VALUE` strings).
+
+- `ManipulationPlantNode`: the B1 + Z1 plant node with the object's plant overrides (e.g. the
+  door's arm posture, so the scene puts the handle at the stretched arm's tool point).
+- `ManipulationEstimatorNode` (param `state_source` = ground_truth | estimator): the robot
+  state from the FloatingBaseEstimator on the noisy IMU and encoders (or the plant's true
+  state), the object's acceleration from its filter, and the error sample y = a_hat -
+  f_n(x_o, u_o) with u_o the object input the newest plan applies now. Fallbacks: no fresh
+  sensors (or no newer reading) -> nothing published; a reading with NaN / inf -> skipped and
+  counted (scalar `rejected_readings`), the filters unchanged.
+- `ManipulationMpcNode`: the Kalman adapter takes the estimate's error sample (after settle_s),
+  K goes to the OCP, one RTI step from the estimate; the plan (knots from the estimate's
+  stamp, and K) is published. The reference is anchored at the first estimate; before the node
+  is ready the OCP is solved to convergence at the start posture (a warm first tick).
+  Fallback: no fresh estimate -> no plan this tick (the WBC's plan goes stale -> its fallback).
+  Scalars per tick: object_q_i, object_v_i, object_ref_i, f_ee_plan_{x,y,z}, f_ee_applied_{x,y,z},
+  error_y, error_z<i>, e_pred, k_i, rti_ms, qp_iterations, plan_ok, base_plan_z, state_t.
+- `ManipulationWbcNode`: the plan interpolated at the tick time as a WholeBodyPlan, the proxsuite
+  QP's torques. Before the node is ready, `warm_up_ticks` (param, default 20) QP solves at the
+  start posture, then forgotten. Fallbacks: no fresh plan -> the WBC's posture hold (counted
+  by the WBC); no fresh estimate -> nothing published (the plant zeroes the torques once the
+  command is older than its max_age).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from robot_stack.config import Config, repo_configs_dir
+from robot_stack.runtime.messages import Message
+from robot_stack.scenarios.b1_z1.loop import (Controller, applied_input, error_mean, make_adapter,
+                                              make_wbc, solver_options, whole_body_plan)
+from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
+from robot_stack.scenarios.b1_z1.rigid_body import IDX_EE_FORCE
+from robot_stack.schemas.b1_z1 import B1Z1_ESTIMATE, B1Z1_SENSORS, B1Z1_TAU, OBJECT_PLAN
+from sim_bridge.b1_z1_plant_node import B1Z1PlantNode
+
+_SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
+_CHECKED_KEYS = _SENSOR_KEYS + ("object_q", "object_v", "q_pin", "v_pin")
+
+
+def _scenario_of(params: Config):
+    """(the scenario object, its settings with the node's overrides) named by params.scenario."""
+    from robot_stack.scenarios import scenario
+
+    sc = scenario(params.string("scenario"))
+    return sc, sc.settings(params.get("overrides", [], type=list))
+
+
+def _no_training(names: list[str]) -> list[str]:
+    raise RuntimeError(f"no task data / trained model for {names}: train it first (a lockstep "
+                       "`robot-stack run SCENARIO --controller NAME` collects and trains)")
+
+
+def node_controller(params: Config) -> tuple[object, object, Controller]:
+    """(scenario, its settings, the controller) from a node's params; never trains."""
+    from robot_stack.scenarios.b1_z1.controllers import make_controller
+
+    sc, settings = _scenario_of(params)
+    task = params.string("task", settings.default_task)
+    controller = make_controller(params.string("controller", "nominal"), sc.object_type(settings), task, Path.cwd(),
+                                 _no_training, lambda s: None)
+    return sc, settings, controller
+
+
+class ManipulationPlantNode(B1Z1PlantNode):
+    """B1Z1PlantNode with the scenario object's plant overrides (params: scenario, task, seed, overrides)."""
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        sc, settings = _scenario_of(params)
+        d = params.to_dict()
+        for key in ("overrides", "scenario"):
+            d.pop(key, None)
+        d["task"] = params.string("task", settings.default_task)
+        d["task_overrides"] = sc.object_type(settings).plant_overrides()
+        super().__init__(Config.from_dict(d), rng, rate_hz)
+
+
+class ManipulationEstimatorNode:
+    INPUTS = {"sensors": B1Z1_SENSORS, "plan": OBJECT_PLAN}
+    OUTPUTS = {"estimate": B1Z1_ESTIMATE}
+    STAMP_FROM = "sensors"
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        from robot_stack.estimation import FloatingBaseEstimator
+
+        sc, settings = _scenario_of(params)
+        self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "estimator"))
+        self.obj = sc.object_type(settings)
+        self.filter = self.obj.acceleration_filter()
+        self.meas = self.obj.measurement(list(self.obj.input_names))
+        self.rest = self.obj.rest_input()
+        self.estimator = None
+        if self.source == "estimator":
+            self.estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
+        self._last_stamp = -np.inf
+        self._y = np.nan
+        self.rejected = 0
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        msg = inputs.get("sensors")
+        if msg is None or msg.stamp_s <= self._last_stamp:
+            return {}
+        ts = float(msg.stamp_s)
+        data = msg.data  # the field dict itself (msg[k] is a Python call per field; this runs at 400 Hz)
+        obj_q, obj_v = np.array(data["object_q"]), np.array(data["object_v"])
+        if not np.isfinite(np.concatenate([data[k] for k in _CHECKED_KEYS])).all():
+            self.rejected += 1   # a reading with NaN / inf: skipped, the filters keep their state
+            return {}
+        self._last_stamp = ts
+        acc = self.filter.update(ts, obj_q, obj_v).acceleration
+        if self.estimator is not None:
+            est = self.estimator.step(ts, {k: np.array(data[k]) for k in _SENSOR_KEYS})
+            q, v = est["q"], est["v"]
+        else:
+            q, v = np.array(data["q_pin"]), np.array(data["v_pin"])
+        plan = inputs.get("plan")
+        if plan is None:
+            u_obj = self.rest
+        else:
+            p = plan.data
+            u_obj = applied_input(np.asarray(p["u"]), float(p["t0"][0]), float(p["dt"][0]), ts, self.rest)
+        sample = self.meas.measure(ts, self.obj.acceleration_of_interest(acc), np.concatenate([obj_q, obj_v]), u_obj)
+        self._y = float(sample.y[0])
+        return {"estimate": {"q": q, "v": v, "object_q": obj_q, "object_v": obj_v, "object_acc": acc,
+                             "error_z": sample.z, "error_y": sample.y}}
+
+    def scalars(self) -> dict[str, float]:
+        return {"error_y": self._y, "rejected_readings": float(self.rejected)}
+
+
+class ManipulationMpcNode:
+    INPUTS = {"estimate": B1Z1_ESTIMATE}
+    OUTPUTS = {"plan": OBJECT_PLAN}
+    STAMP_FROM = "estimate"
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        sc, settings, self.controller = node_controller(params)
+        self.error_model = self.controller.error_model
+        self.k = np.asarray(self.controller.k0, float)
+        self.obj = sc.object_type(settings)
+        q0 = self.obj.start_configuration()
+        self.planner = ObjectPlanner(self.obj, self.error_model, q0, solver_options(settings))
+        self.adapter = make_adapter(settings, self.error_model)
+        self.settle_s = settings.closed_loop.settle_s
+        self.rest = self.obj.rest_input()
+        self._anchored = False
+        self._last_plan: tuple[np.ndarray, float] | None = None   # (u, t0) of the previous plan
+        n_ref = self.planner.ocp.nx - 12
+        self._scalar_names = ([f"object_q_{i}" for i in range(self.obj.n_object_q)]
+                              + [f"object_v_{i}" for i in range(self.obj.n_object_q)]
+                              + [f"object_ref_{i}" for i in range(n_ref)]
+                              + [f"f_ee_plan_{a}" for a in "xyz"] + [f"f_ee_applied_{a}" for a in "xyz"]
+                              + ["error_y", "e_pred", "rti_ms", "qp_iterations", "plan_ok", "base_plan_z", "state_t"]
+                              + [f"error_z{i}" for i in range(self.error_model.input_dim)]
+                              + [f"k_{i}" for i in range(self.k.size)])
+        self._s: dict[str, float] = dict.fromkeys(self._scalar_names, np.nan)
+        # Before the node reports ready: the OCP converged at the start posture, so that the
+        # first real-time tick is a warm RTI step (~4 QP iterations) and not a cold one (~35).
+        self.warm_up_plan = self.planner.warm_up_at_start(q0, self.k)
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        msg = inputs.get("estimate")
+        if msg is None:
+            return {}
+        ts = float(msg.stamp_s)  # the time the state was measured (plan x[0])
+        q, v = np.asarray(msg["q"]), np.asarray(msg["v"])
+        obj_q, obj_v = np.asarray(msg["object_q"]), np.asarray(msg["object_v"])
+        if not self._anchored:
+            self.planner.set_origin(q, v, obj_q)
+            self._anchored = True
+        z, y = np.asarray(msg["error_z"]), np.asarray(msg["error_y"])
+        if self.controller.adapt and ts >= self.settle_s:
+            self.adapter.update(z, y)
+            self.k = self.adapter.stacked_mean()
+        f_now = self.rest if self._last_plan is None else applied_input(
+            self._last_plan[0], self._last_plan[1], self.planner.dt, ts, self.rest)
+        plan, ref = self.planner.step(ts, q, v, obj_q, obj_v, self.k)
+        self._last_plan = (plan.u, ts)
+        s = self._s
+        for i in range(self.obj.n_object_q):
+            s[f"object_q_{i}"], s[f"object_v_{i}"] = float(obj_q[i]), float(obj_v[i])
+        for i, r in enumerate(ref[0, 12:]):
+            s[f"object_ref_{i}"] = float(r)
+        for i, a in enumerate("xyz"):
+            s[f"f_ee_plan_{a}"] = plan.u[0, IDX_EE_FORCE][i]
+            s[f"f_ee_applied_{a}"] = float(f_now[i])
+        for i in range(self.error_model.input_dim):
+            s[f"error_z{i}"] = float(z[i])
+        s["error_y"] = float(y[0])
+        s["e_pred"] = error_mean(self.error_model, z, self.k)
+        s["rti_ms"], s["plan_ok"], s["base_plan_z"] = plan.total_ms, float(plan.status == "ok"), plan.x[1, 2]
+        s["qp_iterations"] = float(plan.qp_iterations)
+        s["state_t"] = ts
+        for i, k in enumerate(self.k):
+            s[f"k_{i}"] = float(k)
+        return {"plan": {"t0": np.array([ts]), "dt": np.array([self.planner.dt]), "x": plan.x, "u": plan.u,
+                         "k": self.k}}
+
+    def scalars(self) -> dict[str, float]:
+        return self._s
+
+
+class ManipulationWbcNode:
+    INPUTS = {"estimate": B1Z1_ESTIMATE, "plan": OBJECT_PLAN}
+    OUTPUTS = {"tau": B1Z1_TAU}
+    STAMP_FROM = "estimate"
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        sc, settings, controller = node_controller(params)
+        self.error_model = controller.error_model
+        self.wbc = make_wbc(settings)
+        self.obj = sc.object_type(settings)
+        q0 = self.obj.start_configuration()
+        self.arm_q0 = self.wbc.hold_plan(0.0, q0).arm_q.copy()
+        # QP solves at the start posture before the run, then forgotten (WholeBodyController.warm_up)
+        self.wbc.warm_up(q0, params.integer("warm_up_ticks", 20, min=0))
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        est = inputs.get("estimate")
+        if est is None:
+            return {}
+        plan = inputs.get("plan")
+        q, v = np.asarray(est["q"]), np.asarray(est["v"])
+        wplan = None
+        if plan is not None:
+            wplan = whole_body_plan(np.asarray(plan["x"]), np.asarray(plan["u"]), float(plan["t0"][0]),
+                                    float(plan["dt"][0]), t, self.obj, self.error_model, np.asarray(plan["k"]),
+                                    *self.obj.arm_reference(q, v, self.arm_q0))
+        return {"tau": {"tau": self.wbc.step(t, q, v, wplan)}}
+
+    def scalars(self) -> dict[str, float]:
+        st = self.wbc.status
+        sc = self.wbc.self_collision
+        return {"solve_ms": 1e3 * st.timings.solve, "wbc_ms": 1e3 * st.timings.total,
+                "build_ms": 1e3 * st.timings.build, "qp_iterations": float(st.qp_iterations),
+                "collision_rows": float(np.sum(sc.active_pairs >= 0)) if sc is not None else 0.0,
+                "qp": float(st.mode == "qp"), "fallback_ticks": float(self.wbc.fallback_ticks)}

@@ -1,0 +1,81 @@
+"""The RTI MPC of a B1 + Z1 manipulation scenario: one step per MPC tick from the measured state.
+
+Per tick: the base state, feet and CoM offset from the Pinocchio state (rigid_body.py), the
+object's part of the MPC state and of the reference (object_model.py), any object parameters
+(e.g. the joint-torque maps at this q), K, then one RTI step. Before the first tick the OCP is
+solved to convergence at the start posture (`warm_up_at_start`): a cold first RTI step takes
+~35 QP iterations, a warm one ~4.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_stack.learning.error_model import ErrorModel
+from robot_stack.models import robot
+from robot_stack.mpc import RTISolver, SolverOptions
+from robot_stack.mpc.rti_solver import Plan
+from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
+from robot_stack.scenarios.b1_z1.rigid_body import N_BASE, base_state, foot_frame_ids, rigid_body
+
+
+class ObjectPlanner:
+    """The object's OCP under an RTISolver, with the per-tick parameters (feet, CoM, x_ref, K)."""
+
+    def __init__(self, obj: ManipulatedObject, error_model: ErrorModel, q0: np.ndarray,
+                 solver_options: SolverOptions) -> None:
+        """The OCP's rigid body (mass, inertia) from the start posture q0 (26,)."""
+        self.object = obj
+        self.model = robot("b1_z1")
+        self.data = self.model.createData()
+        body, _ = rigid_body(self.model, q0)
+        self.foot_ids = foot_frame_ids(self.model)
+        self.ocp = obj.build_ocp(body, error_model, q0)
+        self.solver = RTISolver(self.ocp, solver_options)
+        self.dt = self.ocp.T / self.ocp.N
+        self.n_stages = self.ocp.N + 1
+        self.horizon_t = np.arange(self.n_stages) * self.dt
+        self.stage_parameters: dict[str, np.ndarray] | None = None   # the object's blocks of the last step
+        self.x_ref_base = np.zeros(N_BASE)
+        self.set_origin(q0, np.zeros(self.model.nv), obj.start_object_state(q0)[0])
+
+    def set_origin(self, q: np.ndarray, v: np.ndarray, object_q: np.ndarray) -> None:
+        """Reference: the base pose of q standing still; the object's anchored at its measured position."""
+        x_base, _, _ = base_state(self.model, self.data, q, v, self.foot_ids)
+        self.x_ref_base = x_base.copy()
+        self.x_ref_base[6:12] = 0.0
+        self.object.set_origin(np.asarray(object_q, float))
+
+    def reference(self, t: float) -> np.ndarray:
+        """x_ref (N+1, nx) over the horizon from t (s)."""
+        ref = np.empty((self.n_stages, self.ocp.nx))
+        ref[:, :N_BASE] = self.x_ref_base
+        ref[:, N_BASE:] = self.object.reference(t + self.horizon_t)
+        return ref
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, object_q: np.ndarray, object_v: np.ndarray,
+             k: np.ndarray) -> tuple[Plan, np.ndarray]:
+        """(Plan, x_ref) of one RTI step at t from the Pinocchio state (q, v) and the object's, with K = k."""
+        return self._solve(self.solver.step, t, q, v, object_q, object_v, k)
+
+    def warm_up_at_start(self, q0: np.ndarray, k: np.ndarray) -> Plan:
+        """Re-anchor at the start posture q0 (at rest, the object at its start state) and solve the
+        OCP there to convergence (no shift): the Plan. The caller re-anchors at the first measured state."""
+        v0 = np.zeros(self.model.nv)
+        obj_q, obj_v = self.object.start_object_state(q0)
+        self.set_origin(q0, v0, obj_q)
+        return self._solve(self.solver.solve_to_convergence, 0.0, q0, v0, obj_q, obj_v, k)[0]
+
+    def _solve(self, solve, t, q, v, object_q, object_v, k) -> tuple[Plan, np.ndarray]:
+        x_base, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
+        x0 = self.object.mpc_state(x_base, object_q, object_v)
+        ref = self.reference(t)
+        self.stage_parameters = self.object.stage_parameters(q, self.x_ref_base)
+        s = self.solver
+        for name, value in (self.stage_parameters or {}).items():
+            s.set_parameter(name, value)
+        s.set_parameter("feet", feet)
+        s.set_parameter("com_offset", com_offset)
+        s.set_parameter("x_ref", ref)
+        s.set_parameter("K", k)
+        return solve(x0), ref

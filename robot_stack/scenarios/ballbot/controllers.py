@@ -1,0 +1,75 @@
+"""The ballbot's controllers: nominal (the config's model), ground_truth (the plant task's
+perturbation applied to the controller's model), offset / singletask / multitask (the nominal
+model plus a learned error model, adapted online by a KalmanAdapter every MPC tick; trained on
+demand from the collected task data and cached under out/models/, its predictions bounded to
+the training range by prediction_guard.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from robot_stack.config import Config
+from robot_stack.models.ballbot_description import BallbotParameters
+from robot_stack.models.robots import robot
+from robot_stack.scenarios.ballbot.closed_loop import build_controller, sampler_noise_var
+from robot_stack.scenarios.ballbot.collection import collect_trajectories
+from robot_stack.scenarios.ballbot.training import trained_model
+
+CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask")
+LEARNED = ("offset", "singletask", "multitask")
+
+
+def learned_model(cfg: Config, name: str, out_dir: Path, seed: int = 0, progress=None):
+    """The learned error model `name` (trained on first use; its training data collected under
+    the nominal MPC on the config's default task)."""
+    def collect(names: list[str], folder: Path) -> None:
+        collect_trajectories(cfg, names, cfg.string("default_task"), folder, seed, progress)
+
+    return trained_model(cfg, name, out_dir, collect, seed=seed, progress=progress)
+
+
+def make_controller(cfg: Config, name: str, task_name: str, out_dir: Path, seed: int = 0, progress=None,
+                    measurement_var: np.ndarray | None = None):
+    """(the controller `name` for a run on plant task `task_name`, the nominal Pinocchio model).
+
+    `measurement_var` (8,): the error samples' noise variance for the Kalman filter; default
+    that of the lockstep `ErrorSampler` on this task with the config's state source.
+    """
+    from sim_bridge.tasks import load_task
+
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r} for scenario 'ballbot'; expected one of {list(CONTROLLERS)}")
+    radius = BallbotParameters.from_config().ball_radius
+    nominal = robot("ballbot")
+    if name == "nominal":
+        return build_controller(cfg, name, nominal, radius), nominal
+    if name == "ground_truth":
+        perturbation = load_task(task_name).robot_perturbation()
+        truth = robot("ballbot", perturbation=perturbation)
+        suffix = "_gt" if perturbation is not None else ""
+        return build_controller(cfg, name, truth, radius, name_suffix=suffix), nominal
+    model = guarded(cfg, learned_model(cfg, name, out_dir, seed=seed, progress=progress), out_dir)
+    if measurement_var is None:
+        measurement_var = sampler_noise_var(cfg, task_name)
+    return build_controller(cfg, name, nominal, radius, error_model=model, name_suffix=f"_{name}",
+                            measurement_var=measurement_var), nominal
+
+
+def guarded(cfg: Config, model, out_dir: Path):
+    """`model` with its predictions bounded to its training errors' range ([learning.guard], prediction_guard.py)."""
+    from robot_stack.scenarios.ballbot.prediction_guard import BoundedErrorModel, prediction_bounds
+    from robot_stack.scenarios.ballbot.training import data_range
+
+    g = cfg.table("learning").table("guard")
+    if not g.get("enabled", True, type=bool):
+        return model
+    low, high = prediction_bounds(*data_range(model, out_dir, "y"), g.number("margin", min=0.0),
+                                  g.positive("min_width"))
+    z_low = z_high = None
+    if g.get("domain", True, type=bool):
+        z_low, z_high = prediction_bounds(*data_range(model, out_dir, "z"), g.number("domain_margin", min=0.0),
+                                          g.positive("domain_min_width"))
+    return BoundedErrorModel(model, low, high, g.positive("smoothness"), z_low, z_high,
+                             g.positive("domain_softness"))
