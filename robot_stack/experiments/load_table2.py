@@ -48,23 +48,12 @@ def run_one(key: RunKey, options: ExperimentOptions) -> dict:
     return rec.new_record(key, {"duration_s": duration, **{k: s[k] for k in FIGURES}}, time.perf_counter() - t0)
 
 
-def regrets(records: Sequence[dict], task: str, controller: str) -> list[float]:
-    """J(controller) - J(ground_truth) per seed of `task` that both ran."""
-    gt = {r["seed"]: r["closed_loop_cost"] for r in rec.where(records, task=task, controller=REFERENCE)}
-    return [r["closed_loop_cost"] - gt[r["seed"]] for r in rec.where(records, task=task, controller=controller)
-            if r["seed"] in gt]
-
-
 def table(records: Sequence[dict]) -> str:
     """The caption line, then one row per controller, one column per task: median regret."""
     numbers = {name: number for number, name in TASKS.items()}
     tasks = rec.ordered((r["task"] for r in records), list(TASKS.values()))
     controllers = [c for c in rec.ordered((r["controller"] for r in records), CONTROLLERS) if c != REFERENCE]
-    seeds = len({r["seed"] for r in records})
-    durations = sorted({round(r["duration_s"], 2) for r in records})
-    fell = sum(bool(r["fell"]) for r in records)
-    caption = (f"Median closed-loop cost regret vs ground truth ({seeds} seeds, "
-               f"{'/'.join(f'{d:.1f}' for d in durations)} s runs; runs that fell: {fell} of {len(records)})")
-    rows = [[c] + [rec.fmt(rec.median(regrets(records, t, c))) for t in tasks] for c in controllers]
+    caption = rec.sweep_caption(records, "Median closed-loop cost regret vs ground truth")
+    rows = [[c] + [rec.fmt(rec.median(rec.regrets(records, t, c, REFERENCE))) for t in tasks] for c in controllers]
     header = ["controller"] + [f"Task {numbers[t]}" if t in numbers else t for t in tasks]
     return caption + "\n\n" + rec.markdown_table(header, rows)

@@ -65,27 +65,16 @@ def _quiet(line: str) -> None:
     """No progress lines from training (the sweep prints its own)."""
 
 
-def regrets(records: Sequence[dict], task: str, controller: str) -> list[float]:
-    """J(controller) - J(ground_truth) per seed of `task` that both ran."""
-    gt = {r["seed"]: r["closed_loop_cost"] for r in rec.where(records, task=task, controller=REFERENCE)}
-    return [r["closed_loop_cost"] - gt[r["seed"]] for r in rec.where(records, task=task, controller=controller)
-            if r["seed"] in gt]
-
-
 def table(records: Sequence[dict]) -> str:
     """The caption line, then per test task a table: controller, median, 75 % and 25 % quantile of the regret."""
     tasks = rec.ordered((r["task"] for r in records), [])
     controllers = [c for c in rec.ordered((r["controller"] for r in records), CONTROLLERS) if c != REFERENCE]
-    seeds = len({r["seed"] for r in records})
-    durations = sorted({round(r["duration_s"], 2) for r in records})
-    fell = sum(bool(r["fell"]) for r in records)
-    caption = (f"Closed-loop cost regret vs ground truth ({seeds} seeds, "
-               f"{'/'.join(f'{d:.1f}' for d in durations)} s runs; runs that fell: {fell} of {len(records)})")
+    caption = rec.sweep_caption(records, "Closed-loop cost regret vs ground truth")
     parts = [caption]
     for t in tasks:
         rows = []
         for c in controllers:
-            r = regrets(records, t, c)
+            r = rec.regrets(records, t, c, REFERENCE)
             rows.append([c, rec.fmt(rec.median(r)), rec.fmt(rec.quantile(r, 0.75)), rec.fmt(rec.quantile(r, 0.25))])
         parts.append(f"{t}\n\n" + rec.markdown_table(["controller", "median", "75 % quantile", "25 % quantile"], rows))
     return "\n\n".join(parts)

@@ -133,6 +133,23 @@ def median_range(values: Iterable[Any], digits: int = 2) -> str:
 
 
 # -- markdown ------------------------------------------------------------------------------
+def regrets(records: Sequence[dict[str, Any]], task: str, controller: str, reference: str = "ground_truth",
+            figure: str = "closed_loop_cost") -> list[float]:
+    """figure(controller) - figure(reference) per seed of `task` that both ran (the paper's regret
+    with the closed-loop cost)."""
+    ref = {r["seed"]: r[figure] for r in where(records, task=task, controller=reference)}
+    return [r[figure] - ref[r["seed"]] for r in where(records, task=task, controller=controller) if r["seed"] in ref]
+
+
+def sweep_caption(records: Sequence[dict[str, Any]], what: str) -> str:
+    """`what` with the sweep's seeds, run lengths and how many runs fell, e.g. for a table caption."""
+    seeds = len({r["seed"] for r in records})
+    durations = sorted({round(r["duration_s"], 2) for r in records})
+    fell = sum(bool(r["fell"]) for r in records)
+    return (f"{what} ({seeds} seeds, {'/'.join(f'{d:.1f}' for d in durations)} s runs; "
+            f"runs that fell: {fell} of {len(records)})")
+
+
 def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
     """A markdown table: the header row, the rule, one line per row (cells as str)."""
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]

@@ -1,7 +1,7 @@
 """Helpers for the estimation tests: a B1 + Z1 run in MuJoCo with ground truth beside the estimate.
 
 The robot is held by a joint PD about the scene's home posture (gains from the scene's
-[standing_pd] table, static gravity feedforward as in tests/sim), whose leg targets sway
+[standing_pd] table, static gravity feedforward as in tests/sim_bridge), whose leg targets sway
 slowly (knee bend: base height; hip abduction: lateral shift); optionally a lateral push
 on the trunk for a while.
 """
