@@ -1,1 +1,0 @@
-"""Plant-side tests: scenes, robot models, tasks, the plant node."""
