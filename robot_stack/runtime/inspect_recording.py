@@ -189,8 +189,12 @@ def inspect_recording(path: str | Path, data: RecordingData | None = None) -> di
         })
     events = [text for _, text in data.logs.get("/launch/events", [])]
     failures = [text for level, text in data.logs.get("/launch/events", []) if level in ("ERROR", "CRITICAL")]
+    # the whole set's CPU over the run, every thread of every process (real-time runs; older
+    # recordings have none)
+    set_cpu = json.loads(data.documents["/launch/cpu"]) if "/launch/cpu" in data.documents else None
     return {"recording": str(path), "mode": mode, "config": spec["source"], "machine": launch.get("machine"),
-            "budgets_met": all_met and not failures, "nodes": nodes, "failures": failures, "events": events}
+            "budgets_met": all_met and not failures, "nodes": nodes, "failures": failures, "events": events,
+            "set_cpu": set_cpu}
 
 
 def format_report(report: dict) -> str:
@@ -231,6 +235,11 @@ def format_report(report: dict) -> str:
                 lines.append(f"    MISSED {ch['check']}: {ch['value']} vs {ch['limit']}")
         for e in n["errors"]:
             lines.append("    error: " + e.strip().replace("\n", "\n    "))
+    cpu = report.get("set_cpu")
+    if cpu:
+        lines.append(f"the set's CPU (every thread of every process) over {cpu['window_s']:.1f} s: "
+                     f"{cpu['cores']:.2f} cores (" + ", ".join(f"{n} {c:.2f}" for n, c in cpu["cores_by_process"].items())
+                     + ")")
     for e in report["events"]:
         lines.append(f"event: {e}")
     lines.append(f"budgets met: {report['budgets_met']}")

@@ -33,6 +33,7 @@ from robot_stack.runtime.launch_config import LaunchSpec
 from robot_stack.runtime.lockstep import run_lockstep, schedule, write_header
 from robot_stack.runtime.node import build_node, load_node_class
 from robot_stack.runtime.node_process import low_latency_transport, stack_dump_path
+from robot_stack.runtime.process_cpu import cpu_between, thread_cpu_ns
 from robot_stack.runtime.realtime_clock import set_normal_policy, set_realtime_policy
 from robot_stack.runtime.recording import Recorder
 from robot_stack.runtime.telemetry import TelemetryBatch
@@ -350,14 +351,32 @@ class ProcessSet:
     def _watch_realtime(self, duration_s: float) -> None:
         end = self.t0 + duration_s
         next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
+        while time.monotonic() < self.t0:
+            time.sleep(MONITOR_PERIOD_S)
+            self._drain()
+        cpu0, wall0 = self._cpu_sample(), time.monotonic()
         while time.monotonic() < end and not self.stop_requested and self.signal is None:
             time.sleep(MONITOR_PERIOD_S)
             self._drain()
             if self.recorder and time.monotonic() >= next_flush:
                 self.recorder.flush()
                 next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
+        self._record_cpu(cpu0, self._cpu_sample(), time.monotonic() - wall0)
         if self.signal is not None:
             self._event("INFO", f"signal {signal.Signals(self.signal).name}: stopping the set")
+
+    def _cpu_sample(self) -> dict[str, dict[int, int]]:
+        """Every thread's CPU ns of every node process and of this launcher."""
+        pids = {"_launcher": os.getpid(), **{n: p.pid for n, p in self.procs.items()}}
+        return {name: thread_cpu_ns(pid) for name, pid in pids.items()}
+
+    def _record_cpu(self, before: dict, after: dict, window_s: float) -> None:
+        """The set's CPU over the run (cores: CPU seconds per second, every thread) to /launch/cpu."""
+        if not self.recorder or window_s <= 0:
+            return
+        per = {name: cpu_between(before[name], after.get(name, {})) / window_s for name in before}
+        self.recorder.log_json("/launch/cpu", {"window_s": window_s, "cores": sum(per.values()),
+                                               "cores_by_process": per})
 
     def _drive_lockstep(self, duration_s: float) -> None:
         """The simulated clock of distributed lockstep: tick one node at a time, in the in-process order."""
