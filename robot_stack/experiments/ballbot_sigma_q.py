@@ -19,6 +19,8 @@ from robot_stack.experiments.protocol import ExperimentOptions, RunKey, with_ref
 
 NAME = "ballbot-sigma-q"
 SCENARIO = "ballbot"
+# every seed trains its own models into the same cache files: its runs go one by one
+PARALLEL_SAFE = False
 DEFAULT_SEEDS = 1
 DEFAULT_DURATION_S = None          # the config's [closed_loop] duration_s
 REFERENCE = "ground_truth"

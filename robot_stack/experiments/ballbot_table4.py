@@ -21,6 +21,8 @@ from robot_stack.experiments.protocol import ExperimentOptions, RunKey, chosen, 
 
 NAME = "ballbot-table4"
 SCENARIO = "ballbot"
+# every seed trains its own models into the same cache files: its runs go one by one
+PARALLEL_SAFE = False
 DEFAULT_SEEDS = 10
 DEFAULT_DURATION_S = None          # the config's [closed_loop] duration_s (8 s)
 REFERENCE = "ground_truth"

@@ -36,7 +36,7 @@ CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask", "
 DEFAULT_CONTROLLERS = ("nominal", "multitask", "offset")
 LABELS = {"nominal": "nominal", "ground_truth": "ground truth", "offset": "offset (B3)",
           "singletask": "single-task (B4, human run)", "multitask": "multi-task", "nn": "neural network"}
-FIGURES = ("tracking_rmse", "tracking_rmse_deg", "final_error", "final_angle_deg", "closed_loop_cost", "fell",
+FIGURES = ("model_key", "tracking_rmse", "tracking_rmse_deg", "final_error", "final_angle_deg", "closed_loop_cost", "fell",
            "ee_force_max", "base_height_error_max", "mpc_failures", "wbc_fallback_ticks")
 TRACE_STRIDE = 2                   # every second MPC tick of the error trace is kept
 

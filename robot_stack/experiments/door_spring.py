@@ -77,7 +77,7 @@ def run_one(key: RunKey, options: ExperimentOptions) -> dict:
     np.savez_compressed(path, t=log.t_s, k=log.k, alpha_true=log.object_q_true[:, 0], alpha_des=log.object_ref[:, 0])
     figures = {"k_rate_late": rate, "k_rate_late_max_component": rate_max, "k_final": s["k_final"],
                "k_norm_final": float(np.linalg.norm(log.k[-1])), "late_s": LATE_S,
-               **{k: s[k] for k in ("tracking_rmse_deg", "closed_loop_cost", "fell", "mpc_failures")}}
+               **{k: s[k] for k in ("tracking_rmse_deg", "closed_loop_cost", "fell", "mpc_failures", "model_key")}}
     return rec.new_record(key, figures, time.perf_counter() - t0)
 
 

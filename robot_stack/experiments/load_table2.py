@@ -23,7 +23,7 @@ DEFAULT_DURATION_S = None          # the scenario config's duration_s (6 s)
 TASKS = {"1": "load_constant", "2": "load_sin_w2", "3": "load_sin_w6", "4": "load_sin_w4"}
 CONTROLLERS = ("nominal", "offset", "singletask", "multitask", "nn")
 REFERENCE = "ground_truth"
-FIGURES = ("closed_loop_cost", "tracking_rmse", "fell", "mpc_failures", "wbc_fallback_ticks", "k_final")
+FIGURES = ("closed_loop_cost", "tracking_rmse", "fell", "mpc_failures", "wbc_fallback_ticks", "k_final", "model_key")
 
 
 def runs(options: ExperimentOptions) -> list[RunKey]:

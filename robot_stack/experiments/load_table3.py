@@ -58,7 +58,8 @@ def run_one(key: RunKey, options: ExperimentOptions) -> dict:
     ab = (float(key.extra["a"]), float(key.extra["b"]))
     controller = sin_exp.make_controller(key.controller, settings, ab, Path.cwd(), _quiet)
     s = sc.summarise(settings, sin_exp.run(settings, controller, ab, duration, seed=key.seed))
-    return rec.new_record(key, {"duration_s": duration, **{k: s[k] for k in FIGURES}}, time.perf_counter() - t0)
+    return rec.new_record(key, {"duration_s": duration, "model_key": controller.error_model.info.get("training_key"),
+                                **{k: s[k] for k in FIGURES}}, time.perf_counter() - t0)
 
 
 def _quiet(line: str) -> None:

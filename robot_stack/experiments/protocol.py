@@ -35,6 +35,7 @@ class ExperimentOptions:
     controllers: tuple[str, ...] | None = None   # None: the experiment's own set
     tasks: tuple[str, ...] | None = None         # None: the experiment's own set
     out: Path = Path(".")                # the results folder (records, report, figures, traces)
+    config_hash: str = ""                # of the resolved scenario config (file + overrides) every run uses
 
     @property
     def seed_range(self) -> range:
@@ -43,7 +44,7 @@ class ExperimentOptions:
 
     def settings(self) -> dict[str, Any]:
         """What every run of the sweep shares beyond its key (stored with each record)."""
-        return {"duration_s": self.duration_s, "overrides": list(self.overrides)}
+        return {"duration_s": self.duration_s, "overrides": list(self.overrides), "config_hash": self.config_hash}
 
 
 @dataclass(frozen=True)

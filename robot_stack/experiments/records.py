@@ -68,6 +68,26 @@ def pending(keys: Sequence[RunKey], records: Iterable[dict[str, Any]]) -> list[R
     return [k for k in keys if (k.experiment, k.id) not in done]
 
 
+def rewrite_in_order(folder: Path, keys: Sequence[RunKey]) -> None:
+    """Rewrite <folder>/records.jsonl with the records of `keys` in the sweep's order, then any
+    others as they were (a parallel sweep appends in completion order; this makes the file the
+    same whichever executor ran it). Atomic: a temporary file replaces the old one."""
+    path = Path(folder) / RECORDS_FILE
+    records = read_records(folder)
+    rank = {(k.experiment, k.id): i for i, k in enumerate(keys)}
+    ordered_records = sorted(records, key=lambda r: rank.get((r.get("experiment"), r.get("id")), len(rank)))
+    tmp = path.with_suffix(".jsonl.tmp")
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in ordered_records), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def config_hash(config_dict: dict[str, Any]) -> str:
+    """A short stable hash of a resolved config (its dict, keys sorted)."""
+    import hashlib
+
+    return hashlib.sha256(json.dumps(config_dict, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+
+
 def other_settings(records: Iterable[dict[str, Any]], settings: dict[str, Any]) -> list[dict[str, Any]]:
     """The distinct settings of records made with settings other than `settings`."""
     seen: list[dict[str, Any]] = []

@@ -57,7 +57,11 @@ def test_load_table2(workdir, capsys):
                                        for c in ("ground_truth", "nominal", "multitask")}
     for r in recs:
         assert r["seed"] == 0 and r["duration_s"] == 1.0 and r["wall_s"] > 0 and r["fell"] is False
-        assert r["settings"] == {"duration_s": 1.0, "overrides": wd.overrides}
+        assert r["settings"] == {"duration_s": 1.0, "overrides": wd.overrides,
+                                 "config_hash": recs[0]["settings"]["config_hash"]}
+        assert len(r["settings"]["config_hash"]) == 16 and r["commit"]
+        # a learned controller's record names its model (the fixtures' multitask model), the others none
+        assert (r["model_key"] is not None) == (r["controller"] == "multitask")
     rows = _rows(res["table"])
     assert rows["controller"] == ["Task 1", "Task 4"] and set(rows) == {"controller", "nominal", "multitask"}
     gt = {r["task"]: r["closed_loop_cost"] for r in recs if r["controller"] == "ground_truth"}

@@ -115,7 +115,8 @@ class ManipulationScenario:
         else:
             log = ManipulationLoop(settings, self.object_type, task, controller, seed=options.seed).run(duration, say)
         summary = {"scenario": self.name, "controller": options.controller, "task": task, "seed": options.seed,
-                   "mode": options.mode, **self.summarise(settings, log), **extra}
+                   "mode": options.mode, "model_key": controller.error_model.info.get("training_key"),
+                   **self.summarise(settings, log), **extra}
         suffix = "" if not extra else f"_{options.mode}_nodes"   # the node set's runs beside the loop's
         folder = options.plots or os.path.join(settings.plots_dir, f"{options.controller}_{task}{suffix}")
         summary["plots"] = save_plots(self.object_type(settings), log, folder, f"{options.controller} on {task}")
