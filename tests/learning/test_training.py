@@ -38,11 +38,15 @@ def test_multitask_is_deterministic():
     np.testing.assert_array_equal(a.components[0].features.omega, b.components[0].features.omega)
 
 
-def test_greedy_start_is_at_least_as_good_as_random_starts():
-    # the objective of the returned model is the best of the restarts it reports
-    m = fit_multitask(shared_frequency_tasks(n=80, seed=1), 2, seed=0, n_restarts=3)
+def test_greedy_start_beats_random_starts_of_the_same_budget():
+    # Restart 0 starts from the greedy grid selection, restarts 1.. from frequencies drawn from the
+    # spectral prior; each gets the same Ipopt budget. On this landscape (local minima about
+    # 1 / (input range) apart) the random starts end in worse minima and the greedy one in the best.
+    m = fit_multitask(shared_frequency_tasks(n=80, seed=1), 2, seed=0, n_restarts=5)
     info = m.info["components"][0]
-    assert info["objective"] == pytest.approx(min(info["restart_objectives"]))
+    greedy, random_starts = info["restart_objectives"][0], info["restart_objectives"][1:]
+    assert greedy < min(random_starts) - 0.5
+    assert info["best_restart"] == 0 and info["objective"] == pytest.approx(greedy)
 
 
 def test_trained_prior_adapts_to_a_new_task(shared_model):
