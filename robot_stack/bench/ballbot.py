@@ -28,18 +28,19 @@ def run(args: argparse.Namespace) -> int:
     from robot_stack.scenarios.ballbot.collection import ee_function
     from robot_stack.scenarios.ballbot.controllers import make_controller
     from robot_stack.scenarios.ballbot.scenario import OUT_DIR, SCENARIO
-    from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
+    from robot_stack.scenarios.ballbot.trajectories import load_trajectory
     from sim_bridge.plant import Plant
 
-    cfg = SCENARIO.config()
-    task = SCENARIO.default_task(cfg)
+    settings = SCENARIO.settings()
+    task = settings.default_task
+    trajectory = load_trajectory(settings.trajectories, settings.trajectories.test)
     radius = BallbotParameters.from_config().ball_radius
     rows = []
     for name in args.controllers:
-        controller, nominal = make_controller(cfg, name, task, OUT_DIR)
+        controller, nominal = make_controller(settings, name, task, OUT_DIR)
         ocp = controller.solver.ocp
-        logs = run_lockstep(cfg, controller, Plant(task), load_trajectory(cfg, trajectory_names(cfg)[1]),
-                            args.duration, nominal, radius, ee_function(nominal))
+        logs = run_lockstep(settings, controller, Plant(task), trajectory, args.duration, nominal, radius,
+                            ee_function(nominal))
         rti = np.asarray(logs["rti_ms"][1:])
         rows.append({"controller": name, "N": ocp.N, "T_s": ocp.T, "nx": ocp.nx, "nu": ocp.nu,
                      "n_parameters": ocp.n_parameters, "steps": int(rti.size),

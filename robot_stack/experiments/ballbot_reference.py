@@ -18,11 +18,10 @@ import numpy as np
 SCENARIO = "ballbot"
 
 
-def trajectory_of(cfg) -> str:
-    """The end-effector trajectory a run of this config follows ([closed_loop] trajectory, else the test one)."""
-    from robot_stack.scenarios.ballbot.trajectories import trajectory_names
-
-    return cfg.table("closed_loop").string("trajectory", trajectory_names(cfg)[1])
+def trajectory_of(settings) -> str:
+    """The end-effector trajectory a run with these ballbot settings follows ([closed_loop] trajectory,
+    else the test one)."""
+    return settings.run_trajectory
 
 
 def run_duration_s(cfg, duration_s: float | None) -> float:

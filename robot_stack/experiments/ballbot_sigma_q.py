@@ -43,7 +43,7 @@ def runs(options: ExperimentOptions) -> list[RunKey]:
     from robot_stack.scenarios import scenario
     from robot_stack.scenarios.ballbot.trajectories import trajectory_names
 
-    training, test = trajectory_names(scenario(SCENARIO).config(options.overrides))
+    training, test = trajectory_names(scenario(SCENARIO).settings(options.overrides).trajectories)
     asked = list(options.tasks) if options.tasks is not None else list(DEFAULT_TRAJECTORIES)
     bad = [t for t in asked if t not in training]
     if bad:

@@ -43,8 +43,7 @@ def runs(options: ExperimentOptions) -> list[RunKey]:
     """seed x (ground truth, then the compared controllers) on the config's test trajectory."""
     from robot_stack.scenarios import scenario
 
-    cfg = scenario(SCENARIO).config(overrides(options))
-    trajectory = ref.trajectory_of(cfg)
+    trajectory = ref.trajectory_of(scenario(SCENARIO).settings(overrides(options)))
     tasks = chosen(options.tasks, [trajectory], "task (trajectory)")
     controllers = with_reference(REFERENCE, options.controllers, CONTROLLERS)
     return [RunKey(NAME, c, t, s) for t in tasks for s in options.seed_range for c in controllers]

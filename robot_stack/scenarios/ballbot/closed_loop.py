@@ -24,9 +24,10 @@ from robot_stack.models.robots import ballbot_input_map
 from robot_stack.models.state_conversion import (local_omega_to_zyx_rate, rotation_from_quat_wxyz,
                                                  zyx_from_rotation)
 from robot_stack.mpc import RTISolver, SolverOptions
-from robot_stack.scenarios.ballbot.feedback_node import FeedbackNode, lqr_gain
 from robot_stack.scenarios.ballbot.ocp import (ERROR_INPUTS, STATE_NAMES, acceleration_function,
                                               ballbot_ocp)
+from robot_stack.scenarios.ballbot.ballbot_settings import BallbotScenarioSettings, LearningSettings
+from robot_stack.scenarios.ballbot.feedback_node import FeedbackNode, lqr_gain
 from robot_stack.scenarios.ballbot.trajectories import TargetTrajectory
 
 Z_INDEX = np.array([STATE_NAMES.index(n) for n in ERROR_INPUTS])
@@ -104,7 +105,10 @@ VELOCITY_NOISE_CHANNELS = (("ball_vel_xy", 2), ("imu_gyro_body", 3), ("joint_v",
 
 
 def velocity_noise_std(noise: Config, source: str) -> np.ndarray:
-    """Std (8,) of the noise on the controller's velocity v [m/s, rad/s]: zero for the ground truth."""
+    """Std (8,) of the noise on the controller's velocity v [m/s, rad/s]: zero for the ground truth.
+
+    `noise`: the plant task's noise table (`sim_bridge.tasks.Task.noise_table`), the std of each sensor channel.
+    """
     if source not in STATE_SOURCES:
         raise ValueError(f"source must be one of {list(STATE_SOURCES)}, got {source!r}")
     if source == "ground_truth":
@@ -182,10 +186,7 @@ class MpcController:
         self.solver.set_parameter("K", self.adapter.stacked_mean())
 
 
-SIGMA_R_MODES = ("measurement", "fixed")
-
-
-def kalman_sigma_r(cfg: Config, model: ErrorModel, measurement_var: np.ndarray) -> np.ndarray:
+def kalman_sigma_r(learning: LearningSettings, model: ErrorModel, measurement_var: np.ndarray) -> np.ndarray:
     """Per-component measurement-noise variance of the Kalman filter [(m/s^2)^2, (rad/s^2)^2].
 
     [learning] sigma_r_mode = "measurement" (paper Sec. IV: the measurement noise fixed to its
@@ -194,29 +195,23 @@ def kalman_sigma_r(cfg: Config, model: ErrorModel, measurement_var: np.ndarray) 
     (`ComponentModel.default_noise_var`: what its features cannot explain), at least
     sigma_r_min. "fixed": sigma_r for every component.
     """
-    lrn = cfg.table("learning")
-    mode = lrn.string("sigma_r_mode", "measurement", choices=SIGMA_R_MODES)
-    if mode == "fixed":
-        return np.full(model.n_outputs, lrn.positive("sigma_r"))
+    if learning.sigma_r_mode == "fixed":
+        return np.full(model.n_outputs, learning.sigma_r)
     measurement_var = np.asarray(measurement_var, dtype=float)
     if measurement_var.shape != (model.n_outputs,) or np.any(~np.isfinite(measurement_var)) \
             or np.any(measurement_var < 0):
         raise ValueError(f"measurement_var must be {model.n_outputs} finite variances >= 0, got {measurement_var}")
     residual = np.array([c.default_noise_var for c in model.components])
-    return np.maximum(measurement_var + residual, lrn.positive("sigma_r_min"))
+    return np.maximum(measurement_var + residual, learning.sigma_r_min)
 
 
-def kalman_sigma_q(cfg: Config, name: str) -> float:
+def kalman_sigma_q(learning: LearningSettings, name: str) -> float:
     """The Kalman random-walk variance of controller `name`: [learning.sigma_q_per_model] name,
     else [learning] sigma_q (per-model values chosen on the training trajectories, README)."""
-    lrn = cfg.table("learning")
-    per_model = lrn.table("sigma_q_per_model", {})
-    if name in per_model.keys():
-        return per_model.number(name, min=0.0)
-    return lrn.number("sigma_q", min=0.0)
+    return learning.sigma_q_per_model.get(name, learning.sigma_q)
 
 
-def build_controller(cfg: Config, name: str, model: pin.Model, radius: float,
+def build_controller(settings: BallbotScenarioSettings, name: str, model: pin.Model, radius: float,
                      error_model: ErrorModel | None = None, name_suffix: str = "",
                      measurement_var: np.ndarray | None = None) -> MpcController:
     """An MPC on `model` (with `error_model` and a KalmanAdapter tuned by [learning] if given).
@@ -224,50 +219,47 @@ def build_controller(cfg: Config, name: str, model: pin.Model, radius: float,
     `measurement_var` (8,): the variance of the error samples' noise (`kalman_sigma_r`; zeros
     if None, as for ground-truth states).
     """
-    ocp = ballbot_ocp(cfg, model, radius, error_model, name_suffix)
-    solver = RTISolver(ocp, SolverOptions.from_config(cfg.table("solver")))
+    ocp = ballbot_ocp(settings, model, radius, error_model, name_suffix)
+    solver = RTISolver(ocp, SolverOptions.from_config(settings.solver))
     adapter, info = None, {"n_compilations": solver.n_compilations}
     if error_model is not None:
-        lrn = cfg.table("learning")
+        lrn = settings.learning
         mvar = np.zeros(error_model.n_outputs) if measurement_var is None else measurement_var
-        sigma_r = None if lrn.get("estimate_sigma_r", False, type=bool) else kalman_sigma_r(cfg, error_model, mvar)
-        adapter = KalmanAdapter(error_model, sigma_q=kalman_sigma_q(cfg, name),
+        sigma_r = None if lrn.estimate_sigma_r else kalman_sigma_r(lrn, error_model, mvar)
+        adapter = KalmanAdapter(error_model, sigma_q=kalman_sigma_q(lrn, name),
                                 sigma_r=None if sigma_r is None else list(sigma_r),
-                                init_batch=lrn.integer("sigma_r_batch", 50, min=2))
+                                init_batch=lrn.sigma_r_batch)
         solver.set_parameter("K", adapter.stacked_mean())
         info["sigma_r"] = None if sigma_r is None else [float(r) for r in sigma_r]
-        info["sigma_q"] = kalman_sigma_q(cfg, name)
+        info["sigma_q"] = kalman_sigma_q(lrn, name)
     return MpcController(name, solver, error_model, adapter, info)
 
 
-def sampler_noise_var(cfg: Config, task_name: str) -> np.ndarray:
+def sampler_noise_var(settings: BallbotScenarioSettings, task_name: str) -> np.ndarray:
     """Variance (8,) of the lockstep error samples' noise for a run on plant task `task_name`
-    with the config's state source (`ErrorSampler`: slope over [learning] accel_window steps)."""
+    with the settings' state source (`ErrorSampler`: slope over [learning] accel_window steps)."""
     from sim_bridge.tasks import load_task
 
-    cl = cfg.table("closed_loop")
-    sigma_v = velocity_noise_std(load_task(task_name).noise_table(), cl.string("state_source", "ground_truth",
-                                                                              choices=STATE_SOURCES))
-    return slope_noise_var(sigma_v, cfg.table("learning").integer("accel_window", min=2),
-                           1.0 / cl.positive("plant_rate_hz"))
+    cl = settings.closed_loop
+    sigma_v = velocity_noise_std(load_task(task_name).noise_table(), cl.state_source)
+    return slope_noise_var(sigma_v, settings.learning.accel_window, 1.0 / cl.plant_rate_hz)
 
 
-def feedback_node(cfg: Config, model: pin.Model, radius: float, dt_plan: float) -> FeedbackNode:
-    """The 400 Hz node with its LQR gain from `model` linearised at the config's home state."""
-    fb, cl = cfg.table("feedback"), cfg.table("closed_loop")
-    rate = cl.positive("controller_rate_hz")
-    q0 = np.array(cl.vector("q0", length=8))
+def feedback_node(settings: BallbotScenarioSettings, model: pin.Model, radius: float, dt_plan: float) -> FeedbackNode:
+    """The 400 Hz node with its LQR gain from `model` linearised at the settings' home state."""
+    fb, cl = settings.feedback, settings.closed_loop
+    q0 = np.array(cl.q0, dtype=float)
     q0[3:5] = 0.0
     x_eq = np.concatenate([q0, np.zeros(8)])
-    Q = np.diag(fb.vector("lqr_q", length=16))
-    R = np.diag(fb.vector("lqr_r", length=6))
-    K = lqr_gain(acceleration_function(model, radius), x_eq, np.zeros(6), Q, R, 1.0 / rate)
+    Q = np.diag(np.asarray(fb.lqr_q, dtype=float))
+    R = np.diag(np.asarray(fb.lqr_r, dtype=float))
+    K = lqr_gain(acceleration_function(model, radius), x_eq, np.zeros(6), Q, R, 1.0 / cl.controller_rate_hz)
     params = BallbotParameters.from_config()
     u_max = np.concatenate([np.full(3, params.motor_torque_limit), model.effortLimit[5:8]])
-    return FeedbackNode(K * fb.positive("gain_scale"), dt_plan, u_max)
+    return FeedbackNode(K * fb.gain_scale, dt_plan, u_max)
 
 
-def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: TargetTrajectory,
+def run_lockstep(settings: BallbotScenarioSettings, controller: MpcController, plant, trajectory: TargetTrajectory,
                  duration_s: float, nominal_model: pin.Model, radius: float,
                  ee_position, progress=None) -> dict:
     """Run the closed loop for `duration_s` simulated seconds; returns logs (numpy arrays).
@@ -280,16 +272,15 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
     feedback_ms, and the QP's qp_iterations), status, z, y; at the
     plant rate: t_plant, q_plant, u_plant.
     """
-    cl = cfg.table("closed_loop")
-    plant_dt = 1.0 / cl.positive("plant_rate_hz")
-    mpc_every = int(round(cl.positive("plant_rate_hz") / cl.positive("mpc_rate_hz")))
-    ctrl_every = int(round(cl.positive("plant_rate_hz") / cl.positive("controller_rate_hz")))
-    fall_deg = cl.positive("fall_tilt_deg")
-    source = cl.string("state_source", "ground_truth", choices=STATE_SOURCES)
-    lrn = cfg.table("learning")
-    sampler = ErrorSampler(NominalDynamics(nominal_model, radius), lrn.integer("accel_window", min=2), plant_dt)
-    node = feedback_node(cfg, nominal_model, radius, controller.solver.ocp.dt)
-    q0 = np.array(cl.vector("q0", length=8))
+    cl = settings.closed_loop
+    plant_dt = 1.0 / cl.plant_rate_hz
+    mpc_every = int(round(cl.plant_rate_hz / cl.mpc_rate_hz))
+    ctrl_every = int(round(cl.plant_rate_hz / cl.controller_rate_hz))
+    fall_deg = cl.fall_tilt_deg
+    source = cl.state_source
+    sampler = ErrorSampler(NominalDynamics(nominal_model, radius), settings.learning.accel_window, plant_dt)
+    node = feedback_node(settings, nominal_model, radius, controller.solver.ocp.dt)
+    q0 = np.array(cl.q0, dtype=float)
     plant.reset(q=q0)
     out = plant.step(0.0)
     steps = int(round(duration_s / plant_dt))
@@ -346,16 +337,16 @@ def run_lockstep(cfg: Config, controller: MpcController, plant, trajectory: Targ
     return res
 
 
-def summarise(cfg: Config, logs: dict) -> dict:
+def summarise(settings: BallbotScenarioSettings, logs: dict) -> dict:
     """The run summary: tracking_rmse, final_error, final_ee_error [m], closed_loop_cost, fell,
     max_tilt_deg, RTI step median / p99 [ms], failed QPs."""
-    c = cfg.table("cost")
+    c = settings.cost
     ee_err = logs["ee"] - logs["target"]
     dist = np.linalg.norm(ee_err, axis=1)
-    dt = 1.0 / cfg.table("closed_loop").positive("mpc_rate_hz")
-    w_ee = np.array(c.vector("ee_position", length=3))
-    w_tilt = np.array(c.vector("tilt", length=2))
-    w_u = np.array(c.vector("effort", length=6))
+    dt = 1.0 / settings.closed_loop.mpc_rate_hz
+    w_ee = np.array(c.ee_position, dtype=float)
+    w_tilt = np.array(c.tilt, dtype=float)
+    w_u = np.array(c.effort, dtype=float)
     cost = dt * 0.5 * (np.sum(ee_err**2 * w_ee) + np.sum(logs["x"][:, 3:5] ** 2 * w_tilt)
                        + np.sum(logs["u_mpc"] ** 2 * w_u))
     rti = logs["rti_ms"][1:] if len(logs["rti_ms"]) > 1 else logs["rti_ms"]

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from robot_stack.config import Config
 from robot_stack.models.ballbot_description import BallbotParameters
 from robot_stack.models.robots import robot
+from robot_stack.scenarios.ballbot.ballbot_settings import BallbotScenarioSettings, GuardSettings
 from robot_stack.scenarios.ballbot.closed_loop import build_controller, sampler_noise_var
 from robot_stack.scenarios.ballbot.collection import collect_trajectories
 from robot_stack.scenarios.ballbot.training import trained_model
@@ -21,21 +21,21 @@ CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask")
 LEARNED = ("offset", "singletask", "multitask")
 
 
-def learned_model(cfg: Config, name: str, out_dir: Path, seed: int = 0, progress=None):
+def learned_model(settings: BallbotScenarioSettings, name: str, out_dir: Path, seed: int = 0, progress=None):
     """The learned error model `name` (trained on first use; its training data collected under
-    the nominal MPC on the config's default task)."""
+    the nominal MPC on the settings' default task)."""
     def collect(names: list[str], folder: Path) -> None:
-        collect_trajectories(cfg, names, cfg.string("default_task"), folder, seed, progress)
+        collect_trajectories(settings, names, settings.default_task, folder, seed, progress)
 
-    return trained_model(cfg, name, out_dir, collect, seed=seed, progress=progress)
+    return trained_model(settings, name, out_dir, collect, seed=seed, progress=progress)
 
 
-def make_controller(cfg: Config, name: str, task_name: str, out_dir: Path, seed: int = 0, progress=None,
-                    measurement_var: np.ndarray | None = None):
+def make_controller(settings: BallbotScenarioSettings, name: str, task_name: str, out_dir: Path, seed: int = 0,
+                    progress=None, measurement_var: np.ndarray | None = None):
     """(the controller `name` for a run on plant task `task_name`, the nominal Pinocchio model).
 
     `measurement_var` (8,): the error samples' noise variance for the Kalman filter; default
-    that of the lockstep `ErrorSampler` on this task with the config's state source.
+    that of the lockstep `ErrorSampler` on this task with the settings' state source.
     """
     from sim_bridge.tasks import load_task
 
@@ -44,32 +44,30 @@ def make_controller(cfg: Config, name: str, task_name: str, out_dir: Path, seed:
     radius = BallbotParameters.from_config().ball_radius
     nominal = robot("ballbot")
     if name == "nominal":
-        return build_controller(cfg, name, nominal, radius), nominal
+        return build_controller(settings, name, nominal, radius), nominal
     if name == "ground_truth":
         perturbation = load_task(task_name).robot_perturbation()
         truth = robot("ballbot", perturbation=perturbation)
         suffix = "_gt" if perturbation is not None else ""
-        return build_controller(cfg, name, truth, radius, name_suffix=suffix), nominal
-    model = guarded(cfg, learned_model(cfg, name, out_dir, seed=seed, progress=progress), out_dir)
+        return build_controller(settings, name, truth, radius, name_suffix=suffix), nominal
+    model = guarded(settings.learning.guard, learned_model(settings, name, out_dir, seed=seed, progress=progress),
+                    out_dir)
     if measurement_var is None:
-        measurement_var = sampler_noise_var(cfg, task_name)
-    return build_controller(cfg, name, nominal, radius, error_model=model, name_suffix=f"_{name}",
+        measurement_var = sampler_noise_var(settings, task_name)
+    return build_controller(settings, name, nominal, radius, error_model=model, name_suffix=f"_{name}",
                             measurement_var=measurement_var), nominal
 
 
-def guarded(cfg: Config, model, out_dir: Path):
+def guarded(guard: GuardSettings, model, out_dir: Path):
     """`model` with its predictions bounded to its training errors' range ([learning.guard], prediction_guard.py)."""
     from robot_stack.scenarios.ballbot.prediction_guard import BoundedErrorModel, prediction_bounds
     from robot_stack.scenarios.ballbot.training import data_range
 
-    g = cfg.table("learning").table("guard")
-    if not g.get("enabled", True, type=bool):
+    if not guard.enabled:
         return model
-    low, high = prediction_bounds(*data_range(model, out_dir, "y"), g.number("margin", min=0.0),
-                                  g.positive("min_width"))
+    low, high = prediction_bounds(*data_range(model, out_dir, "y"), guard.margin, guard.min_width)
     z_low = z_high = None
-    if g.get("domain", True, type=bool):
-        z_low, z_high = prediction_bounds(*data_range(model, out_dir, "z"), g.number("domain_margin", min=0.0),
-                                          g.positive("domain_min_width"))
-    return BoundedErrorModel(model, low, high, g.positive("smoothness"), z_low, z_high,
-                             g.positive("domain_softness"))
+    if guard.domain:
+        z_low, z_high = prediction_bounds(*data_range(model, out_dir, "z"), guard.domain_margin,
+                                          guard.domain_min_width)
+    return BoundedErrorModel(model, low, high, guard.smoothness, z_low, z_high, guard.domain_softness)

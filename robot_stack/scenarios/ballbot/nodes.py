@@ -1,10 +1,13 @@
 """The ballbot controller as runtime nodes (real time / distributed): MPC at 70 Hz, feedback at 400 Hz.
 
-`BallbotMpcNode` (params: `controller` name, `state_source`, optional `--set`-style
-`overrides` list): reads `sensors`, updates the adapter with one error sample per tick
-(velocity difference over the last tick minus the nominal acceleration at the mean
-torque held over the tick, from the plant's torque integral), solves one RTI step and publishes the plan. Fallback: no fresh sensors
--> no plan this tick.
+Each node reads its optional `overrides` param (a `--set`-style list) with the scenario config
+into the scenario's settings once, when it starts.
+
+`BallbotMpcNode` (params: `controller` name, `state_source`, `task`, `trajectory`, `overrides`):
+reads `sensors`, updates the adapter with one error sample per tick (velocity difference over
+the last tick minus the nominal acceleration at the mean torque held over the tick, from the
+plant's torque integral), solves one RTI step and publishes the plan. Fallback: no fresh
+sensors -> no plan this tick.
 
 `BallbotFeedbackNode`: reads `sensors` and `plan`, publishes `tau` = plan input +
 LQR feedback around the interpolated plan (feedback_node.py). Fallbacks: no fresh
@@ -25,7 +28,7 @@ from robot_stack.scenarios.ballbot.closed_loop import (Z_INDEX, NominalDynamics,
                                                       state_from_sensors, velocity_noise_std)
 from robot_stack.scenarios.ballbot.controllers import make_controller
 from robot_stack.scenarios.ballbot.scenario import OUT_DIR, SCENARIO
-from robot_stack.scenarios.ballbot.trajectories import load_trajectory, trajectory_names
+from robot_stack.scenarios.ballbot.trajectories import load_trajectory
 from robot_stack.schemas.ballbot import BALLBOT_SENSORS, BALLBOT_TAU
 from sim_bridge.tasks import load_task
 
@@ -44,16 +47,17 @@ class BallbotMpcNode:
     STAMP_FROM = "sensors"
 
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
-        self.cfg = SCENARIO.config(params.get("overrides", [], type=list))
+        self.settings = SCENARIO.settings(params.get("overrides", [], type=list))
         self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "sensors"))
         task = params.string("task", "ballbot_perturbed")
         # the node's error sample is a two-point velocity difference over one tick
         sigma_v = velocity_noise_std(load_task(task).noise_table(), self.source)
         mvar = slope_noise_var(sigma_v, 2, 1.0 / rate_hz)
-        self.controller, nominal = make_controller(self.cfg, params.string("controller", "nominal"), task, OUT_DIR,
-                                                   measurement_var=mvar)
+        self.controller, nominal = make_controller(self.settings, params.string("controller", "nominal"), task,
+                                                   OUT_DIR, measurement_var=mvar)
         self.nominal = NominalDynamics(nominal, BallbotParameters.from_config().ball_radius)
-        self.trajectory = load_trajectory(self.cfg, params.string("trajectory", trajectory_names(self.cfg)[1]))
+        trajectories = self.settings.trajectories
+        self.trajectory = load_trajectory(trajectories, params.string("trajectory", trajectories.test))
         self._prev: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.last_ms = 0.0
 
@@ -91,12 +95,11 @@ class BallbotFeedbackNode:
     def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
         from robot_stack.models.robots import robot
 
-        cfg = SCENARIO.config(params.get("overrides", [], type=list))
+        settings = SCENARIO.settings(params.get("overrides", [], type=list))
         self.source = params.string("state_source", "ground_truth", choices=("ground_truth", "sensors"))
         radius = BallbotParameters.from_config().ball_radius
-        self.node = feedback_node(cfg, robot("ballbot"), radius, cfg.table("ocp").positive("T_s")
-                                  / cfg.table("ocp").integer("N", min=1))
-        self.home = np.concatenate([cfg.table("closed_loop").vector("q0", length=8), np.zeros(8)])
+        self.node = feedback_node(settings, robot("ballbot"), radius, settings.ocp.T_s / settings.ocp.N)
+        self.home = np.concatenate([np.asarray(settings.closed_loop.q0, dtype=float), np.zeros(8)])
         self._seen = None
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:

@@ -21,11 +21,11 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from robot_stack.config import Config
 from robot_stack.learning.error_model import ErrorModel
 from robot_stack.models.casadi_robot import CasadiRobot
 from robot_stack.models.robots import BALLBOT_BASE_FRAME
 from robot_stack.mpc.ocp import Ocp
+from robot_stack.scenarios.ballbot.ballbot_settings import BallbotOcpSettings, BallbotScenarioSettings
 
 Q_NAMES = ["ball_x", "ball_y", "base_yaw", "base_pitch", "base_roll", "arm_joint1", "arm_joint2", "arm_joint3"]
 V_NAMES = [f"v_{n}" for n in Q_NAMES]
@@ -72,9 +72,16 @@ def ee_position_function(model: pin.Model) -> ca.Function:
     return ca.Function("ballbot_ee", [q], [robot.frame_placement(q, EE_FRAME)[0]], {"cse": True})
 
 
-def ballbot_ocp(cfg: Config, model: pin.Model, radius: float, error_model: ErrorModel | None = None,
-                name_suffix: str = "") -> Ocp:
-    """The MPC's OCP from the scenario config's [ocp], [cost], [limits] tables.
+def apply_horizon(ocp: Ocp, settings: BallbotOcpSettings) -> None:
+    """The OCP's discretisation from [ocp]: N intervals over T_s seconds, RK4 sub-steps."""
+    ocp.N = int(settings.N)
+    ocp.T = float(settings.T_s)
+    ocp.integrator_steps = int(settings.integrator_steps)
+
+
+def ballbot_ocp(settings: BallbotScenarioSettings, model: pin.Model, radius: float,
+                error_model: ErrorModel | None = None, name_suffix: str = "") -> Ocp:
+    """The MPC's OCP from the scenario's [ocp], [cost] and [limits] settings.
 
     `model`: the controller's Pinocchio ballbot (nominal or perturbed, its torque and joint
     limits used for the soft bounds); `error_model` (13 inputs ERROR_INPUTS, 8 outputs) adds
@@ -82,8 +89,8 @@ def ballbot_ocp(cfg: Config, model: pin.Model, radius: float, error_model: Error
     """
     if model.nq != 8 or model.nv != 8:
         raise ValueError(f"model must be the 8-DoF ballbot, got nq={model.nq}, nv={model.nv}")
-    o, c, lim = cfg.table("ocp"), cfg.table("cost"), cfg.table("limits")
-    ocp = Ocp(o.string("name", "ballbot") + name_suffix, STATE_NAMES, INPUT_NAMES)
+    o, c, lim = settings.ocp, settings.cost, settings.limits
+    ocp = Ocp(o.name + name_suffix, STATE_NAMES, INPUT_NAMES)
     robot = CasadiRobot(model)
     x, u = ocp.x, ocp.u
     q, v = x[0:8], x[8:16]
@@ -97,27 +104,23 @@ def ballbot_ocp(cfg: Config, model: pin.Model, radius: float, error_model: Error
 
     target = ocp.parameter("ee_target", 3, [0.0, 0.0, 1.0])
     p_ee = robot.frame_placement(q, EE_FRAME)[0]
-    arm_home = np.asarray(c.vector("arm_home", length=3))
-    residual = ca.vertcat(p_ee - target, x[3:5], v[3:5], x[2] - c.number("yaw_reference"), v,
-                          q[5:8] - arm_home)
-    weights = np.concatenate([c.vector("ee_position", length=3), c.vector("tilt", length=2),
-                              c.vector("tilt_rate", length=2), [c.number("yaw", min=0.0)],
-                              c.vector("velocity", length=8), c.vector("arm_posture", length=3)])
-    if np.any(weights < 0):
-        raise ValueError(f"{c.source}: cost weights must be >= 0")
-    effort = np.asarray(c.vector("effort", length=6))
+    arm_home = np.asarray(c.arm_home, dtype=float)
+    residual = ca.vertcat(p_ee - target, x[3:5], v[3:5], x[2] - c.yaw_reference, v, q[5:8] - arm_home)
+    # (the settings check every weight >= 0)
+    weights = np.concatenate([c.ee_position, c.tilt, c.tilt_rate, [c.yaw], c.velocity, c.arm_posture])
+    effort = np.asarray(c.effort, dtype=float)
     ocp.set_stage_cost(ca.vertcat(residual, u), np.concatenate([weights, effort]))
-    ocp.set_terminal_cost(residual, weights * c.positive("terminal_scale"))
+    ocp.set_terminal_cost(residual, weights * c.terminal_scale)
 
-    l1, l2 = lim.number("soft_l1", min=0.0), lim.number("soft_l2", min=0.0)
-    margin = lim.number("joint_margin", min=0.0)
+    l1, l2 = lim.soft_l1, lim.soft_l2
+    margin = lim.joint_margin
     lo, hi = model.lowerPositionLimit[5:8] + margin, model.upperPositionLimit[5:8] - margin
     ocp.bound_states(Q_NAMES[5:8], lo, hi, soft=True, l1=l1, l2=l2)
     from robot_stack.models.ballbot_description import BallbotParameters  # the motor limit is a parameter
     params = BallbotParameters.from_config()
-    tau_max = np.concatenate([np.full(3, params.motor_torque_limit), model.effortLimit[5:8]]) * lim.positive("torque_scale")
+    tau_max = np.concatenate([np.full(3, params.motor_torque_limit), model.effortLimit[5:8]]) * lim.torque_scale
     ocp.bound_inputs(INPUT_NAMES, -tau_max, tau_max, soft=True, l1=l1, l2=l2)
 
-    ocp.set_horizon(o)
-    ocp.expand = o.get("expand", True, type=bool)
+    apply_horizon(ocp, o)
+    ocp.expand = o.expand
     return ocp

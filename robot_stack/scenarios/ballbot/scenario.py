@@ -3,7 +3,8 @@
 `SCENARIO` (a `BallbotScenario`) runs the 8-DoF ballbot with a 3-DoF arm under a full-dynamics
 adaptive MPC in lockstep (closed_loop.py) or as processes in real time
 (configs/launch/ballbot.toml), collects the training trajectories under the nominal MPC
-(collection.py) and builds the controllers (controllers.py). Numbers: configs/scenarios/ballbot.toml.
+(collection.py) and builds the controllers (controllers.py). Numbers: configs/scenarios/ballbot.toml,
+read once per run into its typed settings (ballbot_settings.py) that every part is given.
 """
 
 from __future__ import annotations
@@ -35,12 +36,18 @@ class BallbotScenario:
     controllers = CONTROLLERS
     modes = ("lockstep", "realtime")
 
+    def settings(self, overrides: list[str] | tuple[str, ...] = ()) -> BallbotScenarioSettings:
+        """configs/scenarios/ballbot.toml with `--set KEY=VALUE` overrides as its typed settings
+        (ballbot_settings.py): an unknown key, in the file or an override, is a ConfigError (with
+        the keys it could have meant), so is a missing or ill-typed value."""
+        return BallbotScenarioSettings.load(list(overrides), CONFIG_PATH)[0]
+
     def config(self, overrides: list[str] | tuple[str, ...] = ()) -> Config:
-        """configs/scenarios/ballbot.toml with `--set KEY=VALUE` overrides, checked against its
-        settings (ballbot_settings.py): an unknown key, in the file or an override, is a ConfigError."""
+        """The same file with the overrides as a raw Config (checked as `settings` checks it)."""
         return BallbotScenarioSettings.load(list(overrides), CONFIG_PATH)[1]
 
     def default_task(self, cfg: Config) -> str:
+        """The plant task a run uses unless told otherwise (the config's default_task)."""
         return cfg.string("default_task")
 
     def run(self, options: RunOptions) -> RunResult:
@@ -48,20 +55,21 @@ class BallbotScenario:
         from sim_bridge.plant import Plant
 
         check_run_options(self, options)
-        cfg = self.config(options.overrides)
+        settings = self.settings(options.overrides)
         if options.mode == "realtime":
-            return RunResult(run_realtime(self, cfg, options), None)
-        task_name = options.task or self.default_task(cfg)
+            return RunResult(run_realtime(settings, options), None)
+        task_name = options.task or settings.default_task
         say = None if options.quiet else print
-        controller, nominal = make_controller(cfg, options.controller, task_name, OUT_DIR, options.seed, say)
-        traj_name = cfg.table("closed_loop").string("trajectory", trajectory_names(cfg)[1])
-        trajectory = load_trajectory(cfg, traj_name)
-        duration = options.duration_s or cfg.table("closed_loop").positive("duration_s")
+        controller, nominal = make_controller(settings, options.controller, task_name, OUT_DIR, options.seed, say)
+        traj_name = settings.run_trajectory
+        trajectory = load_trajectory(settings.trajectories, traj_name)
+        duration = options.duration_s or settings.closed_loop.duration_s
         plant = Plant(task_name, seed=options.seed)
         radius = BallbotParameters.from_config().ball_radius
-        logs = run_lockstep(cfg, controller, plant, trajectory, duration, nominal, radius, ee_function(nominal), say)
+        logs = run_lockstep(settings, controller, plant, trajectory, duration, nominal, radius, ee_function(nominal),
+                            say)
         summary = {"scenario": "ballbot", "controller": options.controller, "task": task_name,
-                   "trajectory": traj_name, "seed": options.seed, "mode": options.mode, **summarise(cfg, logs)}
+                   "trajectory": traj_name, "seed": options.seed, "mode": options.mode, **summarise(settings, logs)}
         key = run_key(task_name, traj_name, options.seed, duration, options.overrides)
         save_joint_trajectory(OUT_DIR, key, options.controller, logs)
         summary["joint_rmse_vs_ground_truth"] = joint_rmse_vs_ground_truth(OUT_DIR, key, logs)
@@ -73,18 +81,18 @@ class BallbotScenario:
 
     def collect(self, options: CollectOptions) -> list[str]:
         """One TaskData file per training trajectory (default out/tasks/ballbot/<name>.npz)."""
-        cfg = self.config(options.overrides)
-        training, test = trajectory_names(cfg)
+        settings = self.settings(options.overrides)
+        training, test = trajectory_names(settings.trajectories)
         names = options.tasks or training
         unknown = [n for n in names if n not in training + [test]]
         if unknown:
             raise ValueError(f"unknown ballbot trajectories {unknown}; known: {training + [test]}")
         folder = Path(options.out_dir) if options.out_dir else OUT_DIR / "tasks" / "ballbot"
-        return collect_trajectories(cfg, names, self.default_task(cfg), folder, options.seed,
+        return collect_trajectories(settings, names, settings.default_task, folder, options.seed,
                                     None if options.quiet else print)
 
 
-def run_realtime(scenario: BallbotScenario, cfg: Config, options: RunOptions) -> dict:
+def run_realtime(settings: BallbotScenarioSettings, options: RunOptions) -> dict:
     """The same run as processes on the wall clock (configs/launch/ballbot.toml), judged from
     its recording: balance and end-effector error from the plant's scalars, rates and RTI
     timing from the runtime's telemetry. Scenario `--set` overrides apply to the MPC and
@@ -95,12 +103,12 @@ def run_realtime(scenario: BallbotScenario, cfg: Config, options: RunOptions) ->
     from robot_stack.runtime.launch_config import load_launch_config
     from robot_stack.runtime.launcher import launch
 
-    task_name = options.task or scenario.default_task(cfg)
-    traj_name = cfg.table("closed_loop").string("trajectory", trajectory_names(cfg)[1])
+    task_name = options.task or settings.default_task
+    traj_name = settings.run_trajectory
     if options.controller in LEARNED:  # train before the processes start (startup timeout)
-        learned_model(cfg, options.controller, OUT_DIR, seed=options.seed)
-    duration = options.duration_s or cfg.table("closed_loop").positive("duration_s")
-    source = cfg.table("closed_loop").string("state_source", "ground_truth")
+        learned_model(settings, options.controller, OUT_DIR, seed=options.seed)
+    duration = options.duration_s or settings.closed_loop.duration_s
+    source = settings.closed_loop.state_source
     sets = [f"nodes.mpc.params.controller={options.controller}", f"nodes.plant.params.task={task_name}",
             f"nodes.mpc.params.task={task_name}", f"nodes.mpc.params.trajectory={traj_name}",
             f"nodes.mpc.params.state_source={source}", f"nodes.controller.params.state_source={source}",
@@ -118,9 +126,9 @@ def run_realtime(scenario: BallbotScenario, cfg: Config, options: RunOptions) ->
     n = min(len(sc["ee_x"]), len(sc["ee_y"]), len(sc["ee_z"]))
     ee = np.stack([sc["ee_x"][:n], sc["ee_y"][:n], sc["ee_z"][:n]], axis=1)
     t = np.arange(n) / spec.node("plant").rate_hz
-    err = np.linalg.norm(ee - load_trajectory(cfg, traj_name).at(t), axis=1)
+    err = np.linalg.norm(ee - load_trajectory(settings.trajectories, traj_name).at(t), axis=1)
     nodes = {nd["name"]: nd for nd in report["nodes"]}
-    fall = cfg.table("closed_loop").positive("fall_tilt_deg")
+    fall = settings.closed_loop.fall_tilt_deg
     return {"scenario": "ballbot", "controller": options.controller, "task": task_name, "trajectory": traj_name,
             "seed": options.seed, "mode": "realtime", "tracking_rmse": float(np.sqrt(np.mean(err**2))),
             "final_error": float(err[-1]), "final_ee_error": float(err[-1]),

@@ -1,6 +1,6 @@
 """Learned error models of the ballbot scenario, trained on demand and cached.
 
-`trained_model(cfg, kind, out_dir, collect)` returns the offset / singletask / multitask model:
+`trained_model(settings, kind, out_dir, collect)` returns the offset / singletask / multitask model:
 loaded from out_dir/models/ballbot_<kind>.json if it was trained on the current task files
 and settings (its training key), else trained from the task files in out_dir/tasks/ballbot/
 (`collect(names, folder)` writes any that are missing first) and saved.
@@ -14,9 +14,9 @@ from typing import Callable
 
 import numpy as np
 
-from robot_stack.config import Config
 from robot_stack.learning import ErrorModel, TaskData, fit_multitask, fit_offset, fit_singletask
 from robot_stack.learning.model_cache import trained_or_cached
+from robot_stack.scenarios.ballbot.ballbot_settings import BallbotScenarioSettings
 from robot_stack.scenarios.ballbot.trajectories import trajectory_names
 
 KINDS = ("offset", "singletask", "multitask")
@@ -29,9 +29,10 @@ def model_path(out_dir: Path, kind: str) -> Path:
 Collect = Callable[[list[str], Path], object]   # (trajectory names, folder) -> writes <folder>/<name>.npz
 
 
-def training_tasks(cfg: Config, out_dir: Path, collect: Collect, progress=None) -> list[TaskData]:
+def training_tasks(settings: BallbotScenarioSettings, out_dir: Path, collect: Collect,
+                   progress=None) -> list[TaskData]:
     """The training TaskData (`collect` writes the missing files under the nominal MPC first)."""
-    names = trajectory_names(cfg)[0]
+    names = trajectory_names(settings.trajectories)[0]
     folder = Path(out_dir) / "tasks" / "ballbot"
     missing = [n for n in names if not (folder / f"{n}.npz").is_file()]
     if missing:
@@ -49,7 +50,7 @@ def _strided(task: TaskData, stride: int) -> TaskData:
                     input_names=task.input_names, output_names=task.output_names)
 
 
-def trained_model(cfg: Config, kind: str, out_dir: Path, collect: Collect, seed: int = 0,
+def trained_model(settings: BallbotScenarioSettings, kind: str, out_dir: Path, collect: Collect, seed: int = 0,
                   progress=None) -> ErrorModel:
     """The cached model of `kind` if it was trained on the current task files and [learning]
     settings (robot_stack.learning.model_cache), else trained and cached (ValueError for an
@@ -58,14 +59,14 @@ def trained_model(cfg: Config, kind: str, out_dir: Path, collect: Collect, seed:
         raise ValueError(f"kind must be one of {list(KINDS)}, got {kind!r}")
     path = model_path(out_dir, kind)
     folder = Path(out_dir) / "tasks" / "ballbot"
-    if path.is_file() and not all((folder / f"{n}.npz").is_file() for n in trajectory_names(cfg)[0]):
+    if path.is_file() and not all((folder / f"{n}.npz").is_file() for n in trajectory_names(settings.trajectories)[0]):
         return ErrorModel.load(path)  # nothing to check it against
-    lrn = cfg.table("learning")
-    stride = lrn.integer("train_stride", 1, min=1)
-    full = training_tasks(cfg, out_dir, collect, progress)
+    lrn = settings.learning
+    stride = lrn.train_stride
+    full = training_tasks(settings, out_dir, collect, progress)
     tasks = [_strided(t, stride) for t in full]
-    n_freq = lrn.integer("n_frequencies", min=1)
-    options = lrn.table("multitask", {}).to_dict()
+    n_freq = lrn.n_frequencies
+    options = dict(lrn.multitask)   # (the values as the file has them: part of the cache key)
 
     def train() -> ErrorModel:
         if kind == "offset":

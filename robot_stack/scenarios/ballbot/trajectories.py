@@ -6,15 +6,18 @@ seven training trajectories each excite one degree of freedom; `test` is unseen 
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
-from robot_stack.config import Config, ConfigError
+from robot_stack.config import ConfigError
+from robot_stack.scenarios.ballbot.ballbot_settings import TrajectoriesSettings
 
 
 class TargetTrajectory:
     """Piecewise-constant end-effector targets; `at(t)` for scalar or array times [s]."""
 
-    def __init__(self, name: str, rows: list) -> None:
+    def __init__(self, name: str, rows: Sequence[Sequence[float]]) -> None:
         table = np.asarray(rows, dtype=float)
         if table.ndim != 2 or table.shape[1] != 4 or table.shape[0] == 0:
             raise ValueError(f"trajectory {name!r}: targets must be rows [t, x, y, z], got shape {table.shape}")
@@ -30,16 +33,14 @@ class TargetTrajectory:
         return self.targets[idx]
 
 
-def trajectory_names(cfg: Config) -> tuple[list[str], str]:
-    """(training names, test name) from [trajectories]."""
-    t = cfg.table("trajectories")
-    return list(t.get("training", type=list)), t.string("test")
+def trajectory_names(trajectories: TrajectoriesSettings) -> tuple[list[str], str]:
+    """(training names, test name) of [trajectories]."""
+    return list(trajectories.training), trajectories.test
 
 
-def load_trajectory(cfg: Config, name: str) -> TargetTrajectory:
+def load_trajectory(trajectories: TrajectoriesSettings, name: str) -> TargetTrajectory:
     """The trajectory `name` of [trajectories]; ConfigError naming the known ones otherwise."""
-    t = cfg.table("trajectories")
-    if name not in t.keys() or not isinstance(t.to_dict()[name], dict):
-        training, test = trajectory_names(cfg)
-        raise ConfigError(f"{t.source}: no trajectory {name!r}; known: {training + [test]}")
-    return TargetTrajectory(name, t.table(name).get("targets", type=list))
+    if name not in trajectories.named:
+        training, test = trajectory_names(trajectories)
+        raise ConfigError(f"[trajectories] has no trajectory {name!r}; known: {training + [test]}")
+    return TargetTrajectory(name, trajectories.named[name].targets)

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from robot_stack.config import ConfigError
 from robot_stack.learning import TaskData
 from robot_stack.models.ballbot_description import BallbotParameters
 from robot_stack.scenarios import CollectOptions, RunOptions, scenario
@@ -16,20 +17,20 @@ from robot_stack.scenarios.ballbot.collection import collect_task, ee_function
 from robot_stack.scenarios.ballbot.controllers import make_controller
 from robot_stack.scenarios.ballbot.ocp import ERROR_INPUTS, ERROR_OUTPUTS
 from robot_stack.scenarios.ballbot.scenario import SCENARIO
-from robot_stack.scenarios.ballbot.trajectories import TargetTrajectory
+from robot_stack.scenarios.ballbot.trajectories import TargetTrajectory, load_trajectory, trajectory_names
 from sim_bridge.plant import Plant
 
 RADIUS = BallbotParameters.from_config().ball_radius
 
 
 def test_nominal_mpc_balances_and_reaches_a_target(tmp_path):
-    cfg = SCENARIO.config()
-    controller, nominal = make_controller(cfg, "nominal", "ballbot_nominal", tmp_path)
+    settings = SCENARIO.settings()
+    controller, nominal = make_controller(settings, "nominal", "ballbot_nominal", tmp_path)
     ee = ee_function(nominal)
-    start = ee(np.array(cfg.table("closed_loop").vector("q0")))
+    start = ee(np.array(settings.closed_loop.q0))
     target = start + np.array([0.15, 0.1, -0.05])
     traj = TargetTrajectory("step", [[0.0, *target]])
-    logs = run_lockstep(cfg, controller, Plant("ballbot_nominal"), traj, 3.0, nominal, RADIUS, ee)
+    logs = run_lockstep(settings, controller, Plant("ballbot_nominal"), traj, 3.0, nominal, RADIUS, ee)
     err = np.linalg.norm(logs["ee"] - logs["target"], axis=1)
     assert not logs["fell"]
     assert np.max(logs["tilt_deg"]) < 10.0
@@ -43,9 +44,9 @@ def test_nominal_mpc_balances_and_reaches_a_target(tmp_path):
 
 def test_error_samples_are_small_on_the_nominal_plant_and_large_on_the_perturbed(tmp_path):
     """y = measured - nominal acceleration: ~0 when the plant is the model, clearly not when perturbed."""
-    cfg = SCENARIO.config(["trajectories.duration_s=1.0"])
-    clean = collect_task(cfg, "move_x", "ballbot_nominal")
-    pert = collect_task(cfg, "move_x", "ballbot_perturbed")
+    settings = SCENARIO.settings(["trajectories.duration_s=1.0"])
+    clean = collect_task(settings, "move_x", "ballbot_nominal")
+    pert = collect_task(settings, "move_x", "ballbot_perturbed")
     assert clean.z.shape[1] == 13 and clean.y.shape[1] == 8
     clean_mean = np.abs(clean.y.mean(axis=0))
     pert_mean = np.abs(pert.y.mean(axis=0))
@@ -78,6 +79,17 @@ def test_bad_controller_name_gives_a_clear_error():
                          capture_output=True, text=True, timeout=120)
     assert cli.returncode == 2
     assert "unknown controller 'pid'" in cli.stderr
+
+
+def test_trajectories_are_the_settings_tables():
+    settings = SCENARIO.settings()
+    names = trajectory_names(settings.trajectories)
+    assert names == (list(settings.trajectories.training), settings.trajectories.test)
+    rows = settings.trajectories.named["move_x"].targets
+    traj = load_trajectory(settings.trajectories, "move_x")
+    np.testing.assert_array_equal(traj.at([rows[0][0], rows[-1][0] + 1.0]), [rows[0][1:], rows[-1][1:]])
+    with pytest.raises(ConfigError, match="no trajectory 'nope'.*move_x"):
+        load_trajectory(settings.trajectories, "nope")
 
 
 def test_bad_trajectory_rows_are_rejected():

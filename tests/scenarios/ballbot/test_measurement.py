@@ -114,9 +114,9 @@ def test_velocity_noise_follows_the_task_noise_table():
     np.testing.assert_array_equal(velocity_noise_std(noise, "ground_truth"), np.zeros(8))
     with pytest.raises(ValueError, match="source"):
         velocity_noise_std(noise, "mocap")
-    cfg = SCENARIO.config(["closed_loop.state_source=sensors"])
-    np.testing.assert_allclose(sampler_noise_var(cfg, "ballbot_perturbed"),
-                               slope_noise_var(sv, cfg.table("learning").integer("accel_window"), DT))
+    settings = SCENARIO.settings(["closed_loop.state_source=sensors"])
+    np.testing.assert_allclose(sampler_noise_var(settings, "ballbot_perturbed"),
+                               slope_noise_var(sv, settings.learning.accel_window, DT))
 
 
 def _offset_model(noise_var):
@@ -127,20 +127,20 @@ def _offset_model(noise_var):
 def test_kalman_sigma_r_is_measurement_plus_model_residual_with_a_floor():
     model = _offset_model([1e-6, 0.2, 0.3, 1e-6, 0.1, 1.0, 2.0, 0.05])
     meas = np.full(8, 0.44)
-    cfg = SCENARIO.config(["learning.sigma_r_mode=measurement", "learning.sigma_r_min=0.01"])
-    np.testing.assert_allclose(kalman_sigma_r(cfg, model, meas),
+    lrn = SCENARIO.settings(["learning.sigma_r_mode=measurement", "learning.sigma_r_min=0.01"]).learning
+    np.testing.assert_allclose(kalman_sigma_r(lrn, model, meas),
                                meas + np.array([1e-6, 0.2, 0.3, 1e-6, 0.1, 1.0, 2.0, 0.05]))
-    floor = kalman_sigma_r(cfg, model, np.zeros(8))
+    floor = kalman_sigma_r(lrn, model, np.zeros(8))
     assert floor[0] == 0.01 and floor[6] == pytest.approx(2.0)
-    fixed = SCENARIO.config(["learning.sigma_r_mode=fixed", "learning.sigma_r=0.7"])
+    fixed = SCENARIO.settings(["learning.sigma_r_mode=fixed", "learning.sigma_r=0.7"]).learning
     np.testing.assert_array_equal(kalman_sigma_r(fixed, model, meas), np.full(8, 0.7))
     with pytest.raises(ValueError, match="measurement_var"):
-        kalman_sigma_r(cfg, model, np.full(3, 0.1))
+        kalman_sigma_r(lrn, model, np.full(3, 0.1))
 
 
 def test_sigma_q_per_model_overrides_the_common_value():
     from robot_stack.scenarios.ballbot.closed_loop import kalman_sigma_q
 
-    cfg = SCENARIO.config(["learning.sigma_q=2e-5", "learning.sigma_q_per_model.offset=3e-4"])
-    assert kalman_sigma_q(cfg, "offset") == 3e-4
-    assert kalman_sigma_q(cfg, "some_other_model") == 2e-5
+    lrn = SCENARIO.settings(["learning.sigma_q=2e-5", "learning.sigma_q_per_model.offset=3e-4"]).learning
+    assert kalman_sigma_q(lrn, "offset") == 3e-4
+    assert kalman_sigma_q(lrn, "some_other_model") == 2e-5

@@ -32,7 +32,7 @@ def _random_states(rng, n):
 def test_ocp_dynamics_equal_pinocchio_aba(perturbed):
     model = robot("ballbot", perturbation=load_task("ballbot_perturbed").robot_perturbation() if perturbed else None)
     data = model.createData()
-    ocp = ballbot_ocp(SCENARIO.config(), model, RADIUS)
+    ocp = ballbot_ocp(SCENARIO.settings(), model, RADIUS)
     f = ca.Function("f", [ocp.x, ocp.u], [ocp.dynamics()])
     for q, v, u in _random_states(np.random.default_rng(1), 20):
         expected = pin.aba(model, data, q, v, ballbot_input_map(model, data, q, RADIUS) @ u)
@@ -56,7 +56,7 @@ def test_error_term_adds_model_mean_on_acceleration_rows():
              for _ in range(8)]
     em = ErrorModel(comps, input_names=ERROR_INPUTS, output_names=ERROR_OUTPUTS)
     model = robot("ballbot")
-    ocp = ballbot_ocp(SCENARIO.config(), model, RADIUS, error_model=em)
+    ocp = ballbot_ocp(SCENARIO.settings(), model, RADIUS, error_model=em)
     k = ocp.parameter_block("K").symbol
     f = ca.Function("f", [ocp.x, ocp.u, k], [ocp.dynamics() - ocp.f_expl])
     K = rng.normal(size=em.n_parameters)
@@ -74,7 +74,7 @@ def test_error_model_with_wrong_outputs_is_rejected():
     comps = [ComponentModel(TrigFeatures(np.ones((1, 13))), prior_var=np.ones(2), noise_var=[0.1])]
     em = ErrorModel(comps, input_names=ERROR_INPUTS, output_names=["a"])
     with pytest.raises(ValueError, match="8 outputs"):
-        ballbot_ocp(SCENARIO.config(), robot("ballbot"), RADIUS, error_model=em)
+        ballbot_ocp(SCENARIO.settings(), robot("ballbot"), RADIUS, error_model=em)
 
 
 def test_ee_position_matches_pinocchio():
@@ -141,9 +141,10 @@ def test_matrix_mode_gives_the_expanded_qp_with_error_model():
     K = rng.normal(size=em.n_parameters)
     data = []
     for expand in ("true", "false"):
-        cfg = SCENARIO.config([f"ocp.expand={expand}", "ocp.N=3", "ocp.T_s=0.15", "solver.codegen.codegen=false"])
-        solver = RTISolver(ballbot_ocp(cfg, robot("ballbot"), RADIUS, error_model=em),
-                           SolverOptions.from_config(cfg.table("solver")))
+        settings = SCENARIO.settings([f"ocp.expand={expand}", "ocp.N=3", "ocp.T_s=0.15",
+                                      "solver.codegen.codegen=false"])
+        solver = RTISolver(ballbot_ocp(settings, robot("ballbot"), RADIUS, error_model=em),
+                           SolverOptions.from_config(settings.solver))
         assert solver.ocp.expand is (expand == "true")
         solver.set_parameter("K", K)
         solver.w[:] = np.random.default_rng(5).normal(scale=0.3, size=solver.layout.nv)

@@ -87,9 +87,9 @@ def test_ocp_dynamics_see_the_bounded_prediction():
     model = _trig_model(amplitude=30.0)
     bounded = BoundedErrorModel(model, np.full(8, -2.0), np.full(8, 2.0), 0.05)
     nominal = robot("ballbot")
-    ocp_raw = ballbot_ocp(SCENARIO.config(), nominal, RADIUS, error_model=model)
-    ocp_b = ballbot_ocp(SCENARIO.config(), nominal, RADIUS, error_model=bounded)
-    ocp_0 = ballbot_ocp(SCENARIO.config(), nominal, RADIUS)
+    ocp_raw = ballbot_ocp(SCENARIO.settings(), nominal, RADIUS, error_model=model)
+    ocp_b = ballbot_ocp(SCENARIO.settings(), nominal, RADIUS, error_model=bounded)
+    ocp_0 = ballbot_ocp(SCENARIO.settings(), nominal, RADIUS)
     k = model.stacked_prior_mean()
     x = np.concatenate([[0, 0, 0, 0.02, -0.01, 0.3, 0.1, -0.4], np.random.default_rng(2).normal(0, 0.5, 8)])
     u = np.zeros(6)
@@ -119,10 +119,10 @@ def test_guard_takes_the_range_of_the_model_s_training_tasks(tmp_path):
     np.testing.assert_allclose(y_min, ys["a"].min(axis=0))
     np.testing.assert_allclose(y_max, ys["a"].max(axis=0))
     model.info["y_range"] = {"min": [0.0] * 8, "max": [2.0] * 8}  # stored at training: preferred
-    cfg = SCENARIO.config(["learning.guard.margin=0.5", "learning.guard.min_width=0.1"])
-    g = guarded(cfg, model, tmp_path)
+    guard = SCENARIO.settings(["learning.guard.margin=0.5", "learning.guard.min_width=0.1"]).learning.guard
+    g = guarded(guard, model, tmp_path)
     np.testing.assert_allclose(g.low, -1.0) and np.testing.assert_allclose(g.high, 3.0)
-    assert guarded(SCENARIO.config(["learning.guard.enabled=false"]), model, tmp_path) is model
+    assert guarded(SCENARIO.settings(["learning.guard.enabled=false"]).learning.guard, model, tmp_path) is model
     model.task_names = ["missing"]
     model.info.pop("y_range")
     with pytest.raises(FileNotFoundError, match="missing"):
@@ -179,18 +179,18 @@ def test_single_task_controller_balances_on_the_test_trajectory(tmp_path):
     from robot_stack.scenarios.ballbot.training import _strided, model_path
     from sim_bridge.plant import Plant
 
-    cfg = SCENARIO.config()
+    settings = SCENARIO.settings()
     folder = tmp_path / "tasks" / "ballbot"
     SCENARIO.collect(CollectOptions(out_dir=str(folder), tasks=["arm_reach"], quiet=True))
     task = TaskData.load(folder / "arm_reach.npz")
-    lrn = cfg.table("learning")
-    model = fit_singletask(_strided(task, lrn.integer("train_stride")), n_frequencies=lrn.integer("n_frequencies"))
+    lrn = settings.learning
+    model = fit_singletask(_strided(task, lrn.train_stride), n_frequencies=lrn.n_frequencies)
     model_path(tmp_path, "singletask").parent.mkdir(parents=True)
     model.save(model_path(tmp_path, "singletask"))
-    controller, nominal = make_controller(cfg, "singletask", "ballbot_perturbed", tmp_path)
+    controller, nominal = make_controller(settings, "singletask", "ballbot_perturbed", tmp_path)
     assert isinstance(controller.error_model, BoundedErrorModel) and controller.error_model.z_low is not None
-    logs = run_lockstep(cfg, controller, Plant("ballbot_perturbed", seed=0), load_trajectory(cfg, "test_mix"), 8.0,
-                        nominal, RADIUS, ee_function(nominal))
+    logs = run_lockstep(settings, controller, Plant("ballbot_perturbed", seed=0),
+                        load_trajectory(settings.trajectories, "test_mix"), 8.0, nominal, RADIUS, ee_function(nominal))
     assert not logs["fell"]
     assert np.max(logs["tilt_deg"]) < 10.0
     assert all(s == "ok" for s in logs["status"])

@@ -26,11 +26,11 @@ def _no_collection(names, folder):
 
 
 def test_offset_model_is_trained_once_cached_and_recovers_the_offset(tmp_path):
-    cfg = SCENARIO.config()
-    names = trajectory_names(cfg)[0]
+    settings = SCENARIO.settings()
+    names = trajectory_names(settings.trajectories)[0]
     offsets = [np.full(8, 0.5) + 0.05 * i for i in range(len(names))]
     _fake_tasks(tmp_path / "tasks" / "ballbot", names, offsets)
-    model = trained_model(cfg, "offset", tmp_path, _no_collection)
+    model = trained_model(settings, "offset", tmp_path, _no_collection)
     assert model.input_dim == 13 and model.n_outputs == 8
     assert model_path(tmp_path, "offset").is_file()
     # adapted online on a few samples of a new offset, it predicts that offset
@@ -42,13 +42,13 @@ def test_offset_model_is_trained_once_cached_and_recovers_the_offset(tmp_path):
     adapter.update(z, np.full((20, 8), 0.65))
     mean, _ = adapter.predict(rng.normal(size=(3, 13)))
     np.testing.assert_allclose(mean, 0.65, atol=0.02)
-    again = trained_model(cfg, "offset", tmp_path, _no_collection)  # from the cache: identical
+    again = trained_model(settings, "offset", tmp_path, _no_collection)  # from the cache: identical
     assert [c.prior_var.tolist() for c in again.components] == [c.prior_var.tolist() for c in model.components]
 
 
 def test_unknown_model_kind_is_rejected(tmp_path):
     with pytest.raises(ValueError, match="kind must be one of"):
-        trained_model(SCENARIO.config(), "nn", tmp_path, _no_collection)
+        trained_model(SCENARIO.settings(), "nn", tmp_path, _no_collection)
 
 
 def test_every_learned_controller_gets_the_guard_and_a_sigma_r_from_the_sensor_noise(tmp_path):
@@ -58,22 +58,21 @@ def test_every_learned_controller_gets_the_guard_and_a_sigma_r_from_the_sensor_n
     from robot_stack.scenarios.ballbot.controllers import make_controller
     from robot_stack.scenarios.ballbot.prediction_guard import BoundedErrorModel, prediction_bounds
 
-    cfg = SCENARIO.config(["solver.codegen.codegen=false", "closed_loop.state_source=sensors"])
-    names = trajectory_names(cfg)[0]
+    settings = SCENARIO.settings(["solver.codegen.codegen=false", "closed_loop.state_source=sensors"])
+    names = trajectory_names(settings.trajectories)[0]
     _fake_tasks(tmp_path / "tasks" / "ballbot", names, [np.full(8, 0.1 * i) for i in range(len(names))])
-    controller, _ = make_controller(cfg, "offset", "ballbot_perturbed", tmp_path)
+    controller, _ = make_controller(settings, "offset", "ballbot_perturbed", tmp_path)
     model = controller.error_model
     assert isinstance(model, BoundedErrorModel)
     ys = np.vstack([TaskData.load(tmp_path / "tasks" / "ballbot" / f"{n}.npz").y for n in names])
-    g = cfg.table("learning").table("guard")
-    low, high = prediction_bounds(ys.min(axis=0), ys.max(axis=0), g.number("margin"), g.number("min_width"))
+    g = settings.learning.guard
+    low, high = prediction_bounds(ys.min(axis=0), ys.max(axis=0), g.margin, g.min_width)
     np.testing.assert_allclose(model.low, low)
     np.testing.assert_allclose(model.high, high)
     zs = np.vstack([TaskData.load(tmp_path / "tasks" / "ballbot" / f"{n}.npz").z for n in names])
-    z_low, z_high = prediction_bounds(zs.min(axis=0), zs.max(axis=0), g.number("domain_margin"),
-                                      g.number("domain_min_width"))
+    z_low, z_high = prediction_bounds(zs.min(axis=0), zs.max(axis=0), g.domain_margin, g.domain_min_width)
     np.testing.assert_allclose(model.z_low, z_low)
     np.testing.assert_allclose(model.z_high, z_high)
     residual = np.array([c.default_noise_var for c in model.components])
-    np.testing.assert_allclose(controller.adapter.sigma_r, sampler_noise_var(cfg, "ballbot_perturbed") + residual)
+    np.testing.assert_allclose(controller.adapter.sigma_r, sampler_noise_var(settings, "ballbot_perturbed") + residual)
     assert min(controller.adapter.sigma_r) > 0.4  # sensors: 0.44 (m/s^2)^2 from 0.01 velocity noise
