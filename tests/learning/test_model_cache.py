@@ -152,3 +152,18 @@ def test_task_data_of_a_changed_task_config_is_collected_again(tmp_path: Path):
     model = trained_model("offset", cfg, tmp_path, collect, said.append)
     assert collected == [["door_free"]] and any("older config" in s for s in said)
     assert sum("training on" in s for s in said) == 2          # retrained on the new data
+
+
+def test_models_are_cached_per_training_seed_whatever_the_run_seed(tmp_path: Path):
+    from robot_stack.scenarios.b1_z1.controllers import model_path, trained_model
+
+    (tmp_path / "tasks").mkdir()
+    for t in _tasks():
+        t.save(tmp_path / "tasks" / f"{t.name}.npz")
+    said = []
+    for training_seed in (0, 1, 0, 1):
+        settings = _scenario_settings(["task0", "task1"], "task0", (f"training.seed={training_seed}",))
+        trained_model("offset", settings, tmp_path, lambda names: None, said.append)
+        assert model_path(settings, tmp_path, "offset").name == f"offset_seed{training_seed}.json"
+    assert sum("training on" in s for s in said) == 2          # once per training seed
+    assert sorted(p.name for p in (tmp_path / "models").iterdir()) == ["offset_seed0.json", "offset_seed1.json"]

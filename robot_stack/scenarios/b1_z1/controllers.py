@@ -59,14 +59,21 @@ def stale_task_data(tasks_dir: Path, names: list[str]) -> list[str]:
     return stale
 
 
+def model_path(settings: B1Z1ScenarioSettings, root: Path, name: str) -> Path:
+    """<root>/<models_dir>/<name>_seed<training seed>.json: one cached model per training seed."""
+    return Path(root) / settings.models_dir / f"{name}_seed{settings.training.seed}.json"
+
+
 def trained_model(name: str, settings: B1Z1ScenarioSettings, root: Path, collect: Callable[[list[str]], list[str]],
-                  say: Callable[[str], None], seed: int = 0) -> ErrorModel:
-    """The cached artifact <models_dir>/<name>.json if it was trained on the current task data and
-    [training] settings, else collect missing (or stale) task data, train and cache it. A cached
-    model whose task data were deleted is used as it is."""
+                  say: Callable[[str], None]) -> ErrorModel:
+    """The cached model (model_path) if it was trained on the current task data and [training]
+    settings, else collect missing (or stale) task data, train it with the training seed
+    ([training] seed: the same model for every noise seed of a sweep) and cache it. A cached model
+    whose task data were deleted is used as it is."""
     if name not in LEARNED:
         raise ValueError(f"controller {name!r} is not a learned one ({', '.join(LEARNED)})")
-    path = root / settings.models_dir / f"{name}.json"
+    seed = settings.training.seed
+    path = model_path(settings, root, name)
     tasks_dir = root / settings.tasks_dir
     names = list(settings.training_tasks)
     missing = [n for n in names if not (tasks_dir / f"{n}.npz").exists()]
@@ -101,12 +108,12 @@ def trained_model(name: str, settings: B1Z1ScenarioSettings, root: Path, collect
 
 
 def make_controller(name: str, obj: ManipulatedObject, task: str, root: Path, collect: Callable[[list[str]], list[str]],
-                    say: Callable[[str], None], seed: int = 0) -> Controller:
+                    say: Callable[[str], None]) -> Controller:
     """The controller `name` for a run on `task` (a learned model trained on first use)."""
     check_controller(obj.name, name)
     if name == "nominal":
         return Controller(name, *nominal_model(obj.input_names, obj.output_names), adapt=False)
     if name == "ground_truth":
         return Controller(name, *obj.ground_truth_model(task), adapt=False)
-    model = trained_model(name, obj.settings, root, collect, say, seed)
+    model = trained_model(name, obj.settings, root, collect, say)
     return Controller(name, model, model.stacked_prior_mean(), adapt=True)

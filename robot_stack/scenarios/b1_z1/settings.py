@@ -88,6 +88,7 @@ class TrainingSettings:
     nn_features: int = setting(min=1)                     # the neural network's linear features
     nn_iter: int = setting(min=1)                         # its training iterations
     multitask: dict[str, Any] = setting(default_factory=dict, keys=multitask_option_names)  # fit_multitask options
+    seed: int = setting(0, min=0)                         # the training seed (a run's --seed is its noise seed)
 
 
 @dataclass(frozen=True, kw_only=True)

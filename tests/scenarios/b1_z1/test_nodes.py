@@ -176,7 +176,9 @@ def test_controllers_through_node_params(tmp_path, monkeypatch):
 
     model = ErrorModel([ComponentModel(ConstantFeatures(1), prior_var=[1.0], noise_var=[1.0], prior_mean=[-0.5])],
                        input_names=["load_z"], output_names=["load_acc_z"], method="offset")
-    path = tmp_path / LOAD.settings().models_dir / "offset.json"
+    from robot_stack.scenarios.b1_z1.controllers import model_path
+
+    path = model_path(LOAD.settings(), tmp_path, "offset")
     path.parent.mkdir(parents=True)
     model.save(path)
     node = ManipulationMpcNode(_node_params(controller="offset"), rng, 70.0)

@@ -115,7 +115,9 @@ def test_lockstep_node_set_adapts_k_like_the_single_process_loop(tmp_path, monke
     settings = LOAD.settings(STEP)
     model = ErrorModel([ComponentModel(ConstantFeatures(1), prior_var=[1.0], noise_var=[1.0])],
                        input_names=["load_z"], output_names=["load_acc_z"], method="offset")
-    path = tmp_path / settings.models_dir / "offset.json"
+    from robot_stack.scenarios.b1_z1.controllers import model_path
+
+    path = model_path(settings, tmp_path, "offset")
     path.parent.mkdir(parents=True)
     model.save(path)
     offset = Controller("offset", model, model.stacked_prior_mean(), adapt=True)

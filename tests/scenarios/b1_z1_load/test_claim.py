@@ -34,7 +34,7 @@ def costs(tmp_path_factory):
                                   overrides=overrides, quiet=True, plots=str(root / "plots"))).summary
             assert not s["fell"] and s["mpc_failures"] == 0, (controller, seed)
             out[controller, seed] = s["closed_loop_cost"]
-    assert (root / "out" / "models" / "multitask.json").is_file()   # trained here
+    assert (root / "out" / "models" / "multitask_seed0.json").is_file()   # trained here, training seed 0
     return out
 
 
