@@ -19,7 +19,8 @@ from robot_stack.experiments.protocol import ExperimentOptions, RunKey, with_ref
 
 NAME = "ballbot-sigma-q"
 SCENARIO = "ballbot"
-# every seed trains its own models into the same cache files: its runs go one by one
+# a run that finds its seed's ground-truth joint trajectory missing writes it (ballbot_reference.py):
+# two workers could write one file at once, so its runs go one by one
 PARALLEL_SAFE = False
 DEFAULT_SEEDS = 1
 DEFAULT_DURATION_S = None          # the config's [closed_loop] duration_s

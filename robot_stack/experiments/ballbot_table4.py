@@ -21,7 +21,8 @@ from robot_stack.experiments.protocol import ExperimentOptions, RunKey, chosen, 
 
 NAME = "ballbot-table4"
 SCENARIO = "ballbot"
-# every seed trains its own models into the same cache files: its runs go one by one
+# a run that finds its seed's ground-truth joint trajectory missing writes it (ballbot_reference.py):
+# two workers could write one file at once, so its runs go one by one
 PARALLEL_SAFE = False
 DEFAULT_SEEDS = 10
 DEFAULT_DURATION_S = None          # the config's [closed_loop] duration_s (8 s)

@@ -126,6 +126,7 @@ class LearningSettings:
     accel_window: int = setting(min=2)                    # plant steps per error sample
     guard: GuardSettings
     multitask: dict[str, Any] = setting(default_factory=dict, keys=multitask_option_names)  # fit_multitask options
+    seed: int = setting(0, min=0)                         # the training seed (a run's --seed is its noise seed)
 
 
 @dataclass(frozen=True, kw_only=True)

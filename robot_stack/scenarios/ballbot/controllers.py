@@ -21,16 +21,16 @@ CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask")
 LEARNED = ("offset", "singletask", "multitask")
 
 
-def learned_model(settings: BallbotScenarioSettings, name: str, out_dir: Path, seed: int = 0, progress=None):
-    """The learned error model `name` (trained on first use; its training data collected under
-    the nominal MPC on the settings' default task)."""
+def learned_model(settings: BallbotScenarioSettings, name: str, out_dir: Path, progress=None):
+    """The learned error model `name` (trained on first use with the training seed; its training
+    data collected under the nominal MPC on the settings' default task, noise seed = the training seed)."""
     def collect(names: list[str], folder: Path) -> None:
-        collect_trajectories(settings, names, settings.default_task, folder, seed, progress)
+        collect_trajectories(settings, names, settings.default_task, folder, settings.learning.seed, progress)
 
-    return trained_model(settings, name, out_dir, collect, seed=seed, progress=progress)
+    return trained_model(settings, name, out_dir, collect, progress=progress)
 
 
-def make_controller(settings: BallbotScenarioSettings, name: str, task_name: str, out_dir: Path, seed: int = 0,
+def make_controller(settings: BallbotScenarioSettings, name: str, task_name: str, out_dir: Path,
                     progress=None, measurement_var: np.ndarray | None = None):
     """(the controller `name` for a run on plant task `task_name`, the nominal Pinocchio model).
 
@@ -50,8 +50,7 @@ def make_controller(settings: BallbotScenarioSettings, name: str, task_name: str
         truth = robot("ballbot", perturbation=perturbation)
         suffix = "_gt" if perturbation is not None else ""
         return build_controller(settings, name, truth, radius, name_suffix=suffix), nominal
-    model = guarded(settings.learning.guard, learned_model(settings, name, out_dir, seed=seed, progress=progress),
-                    out_dir)
+    model = guarded(settings.learning.guard, learned_model(settings, name, out_dir, progress=progress), out_dir)
     if measurement_var is None:
         measurement_var = sampler_noise_var(settings, task_name)
     return build_controller(settings, name, nominal, radius, error_model=model, name_suffix=f"_{name}",

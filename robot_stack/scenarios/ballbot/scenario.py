@@ -60,7 +60,7 @@ class BallbotScenario:
             return RunResult(run_realtime(settings, options), None)
         task_name = options.task or settings.default_task
         say = None if options.quiet else print
-        controller, nominal = make_controller(settings, options.controller, task_name, OUT_DIR, options.seed, say)
+        controller, nominal = make_controller(settings, options.controller, task_name, OUT_DIR, say)
         traj_name = settings.run_trajectory
         trajectory = load_trajectory(settings.trajectories, traj_name)
         duration = options.duration_s or settings.closed_loop.duration_s
@@ -106,7 +106,7 @@ def run_realtime(settings: BallbotScenarioSettings, options: RunOptions) -> dict
     task_name = options.task or settings.default_task
     traj_name = settings.run_trajectory
     if options.controller in LEARNED:  # train before the processes start (startup timeout)
-        learned_model(settings, options.controller, OUT_DIR, seed=options.seed)
+        learned_model(settings, options.controller, OUT_DIR)
     duration = options.duration_s or settings.closed_loop.duration_s
     source = settings.closed_loop.state_source
     sets = [f"nodes.mpc.params.controller={options.controller}", f"nodes.plant.params.task={task_name}",

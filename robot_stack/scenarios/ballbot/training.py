@@ -22,8 +22,9 @@ from robot_stack.scenarios.ballbot.trajectories import trajectory_names
 KINDS = ("offset", "singletask", "multitask")
 
 
-def model_path(out_dir: Path, kind: str) -> Path:
-    return Path(out_dir) / "models" / f"ballbot_{kind}.json"
+def model_path(out_dir: Path, kind: str, seed: int) -> Path:
+    """<out_dir>/models/ballbot_<kind>_seed<training seed>.json: one cached model per training seed."""
+    return Path(out_dir) / "models" / f"ballbot_{kind}_seed{seed}.json"
 
 
 Collect = Callable[[list[str], Path], object]   # (trajectory names, folder) -> writes <folder>/<name>.npz
@@ -50,14 +51,16 @@ def _strided(task: TaskData, stride: int) -> TaskData:
                     input_names=task.input_names, output_names=task.output_names)
 
 
-def trained_model(settings: BallbotScenarioSettings, kind: str, out_dir: Path, collect: Collect, seed: int = 0,
+def trained_model(settings: BallbotScenarioSettings, kind: str, out_dir: Path, collect: Collect,
                   progress=None) -> ErrorModel:
     """The cached model of `kind` if it was trained on the current task files and [learning]
-    settings (robot_stack.learning.model_cache), else trained and cached (ValueError for an
-    unknown kind). A cached model whose task files were deleted is used as it is."""
+    settings (robot_stack.learning.model_cache), else trained with the training seed ([learning]
+    seed: the same model for every noise seed of a sweep) and cached (ValueError for an unknown
+    kind). A cached model whose task files were deleted is used as it is."""
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {list(KINDS)}, got {kind!r}")
-    path = model_path(out_dir, kind)
+    seed = settings.learning.seed
+    path = model_path(out_dir, kind, seed)
     folder = Path(out_dir) / "tasks" / "ballbot"
     if path.is_file() and not all((folder / f"{n}.npz").is_file() for n in trajectory_names(settings.trajectories)[0]):
         return ErrorModel.load(path)  # nothing to check it against

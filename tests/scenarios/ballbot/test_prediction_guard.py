@@ -185,8 +185,8 @@ def test_single_task_controller_balances_on_the_test_trajectory(tmp_path):
     task = TaskData.load(folder / "arm_reach.npz")
     lrn = settings.learning
     model = fit_singletask(_strided(task, lrn.train_stride), n_frequencies=lrn.n_frequencies)
-    model_path(tmp_path, "singletask").parent.mkdir(parents=True)
-    model.save(model_path(tmp_path, "singletask"))
+    model_path(tmp_path, "singletask", 0).parent.mkdir(parents=True)
+    model.save(model_path(tmp_path, "singletask", 0))
     controller, nominal = make_controller(settings, "singletask", "ballbot_perturbed", tmp_path)
     assert isinstance(controller.error_model, BoundedErrorModel) and controller.error_model.z_low is not None
     logs = run_lockstep(settings, controller, Plant("ballbot_perturbed", seed=0),

@@ -32,7 +32,7 @@ def test_offset_model_is_trained_once_cached_and_recovers_the_offset(tmp_path):
     _fake_tasks(tmp_path / "tasks" / "ballbot", names, offsets)
     model = trained_model(settings, "offset", tmp_path, _no_collection)
     assert model.input_dim == 13 and model.n_outputs == 8
-    assert model_path(tmp_path, "offset").is_file()
+    assert model_path(tmp_path, "offset", 0).is_file()
     # adapted online on a few samples of a new offset, it predicts that offset
     from robot_stack.learning import KalmanAdapter
 
