@@ -13,8 +13,9 @@ fixture run trains nothing: the model cache finds them by their training key.
 
 Regenerate (only in a commit of its own, whose message gives the largest change and why):
 
-    python -m tests.scenarios.scenario_fixtures            # every fixture
-    python -m tests.scenarios.scenario_fixtures b1_z1_door  # one scenario
+    python -m tests.scenarios.scenario_fixtures                      # every fixture
+    python -m tests.scenarios.scenario_fixtures ballbot --controllers offset multitask
+    python -m tests.scenarios.scenario_fixtures b1_z1_door --retrain  # its small models trained again
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ import contextlib
 import json
 import os
 import shutil
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -172,26 +172,28 @@ def fixture_paths(scenario: str, controller: str, state_source: str) -> tuple[Pa
     return FIXTURES / scenario / f"{name}.npz", FIXTURES / scenario / f"{name}.json"
 
 
-def write_fixtures(scenarios: list[str]) -> None:
-    """Train the small models of `scenarios` (the first run of each learned controller collects
-    and trains in a working root; its out/tasks and out/models are kept under fixtures/), then
-    run and write every case from a fresh copy of them, as the test does."""
+def write_fixtures(scenarios: list[str], controllers: list[str] | None = None, retrain: bool = False) -> None:
+    """Write the cases of `scenarios` (only `controllers` if given), each run from a fresh copy of
+    the committed task data and models, as the test runs it. With `retrain` (or when a scenario has
+    none committed) the small models are trained first: the first run of each learned controller
+    collects and trains in a working root whose out/tasks and out/models are kept under fixtures/."""
     import tempfile
 
     for scenario in scenarios:
         fs = FIXTURE_SETS[scenario]
         keep = FIXTURES / scenario / "out"
-        shutil.rmtree(keep, ignore_errors=True)
         with tempfile.TemporaryDirectory(prefix=f"fixture_{scenario}_") as tmp:
-            train_root = Path(tmp) / "train"
-            for controller in fs.controllers:
-                if controller not in ("nominal", "ground_truth"):
-                    print(f"fixture: training {scenario} {controller}", flush=True)
-                    run_case(scenario, controller, fs.state_sources[0], train_root)
-            for sub in ("tasks", "models"):
-                if (train_root / "out" / sub).is_dir():
-                    shutil.copytree(train_root / "out" / sub, keep / sub)
-            for controller in fs.controllers:
+            if retrain or not keep.is_dir():
+                shutil.rmtree(keep, ignore_errors=True)
+                train_root = Path(tmp) / "train"
+                for controller in fs.controllers:
+                    if controller not in ("nominal", "ground_truth"):
+                        print(f"fixture: training {scenario} {controller}", flush=True)
+                        run_case(scenario, controller, fs.state_sources[0], train_root)
+                for sub in ("tasks", "models"):
+                    if (train_root / "out" / sub).is_dir():
+                        shutil.copytree(train_root / "out" / sub, keep / sub)
+            for controller in (controllers or fs.controllers):
                 for source in fs.state_sources:
                     print(f"fixture: {scenario} {controller} {source}", flush=True)
                     summary, arrays = run_case(scenario, controller, source, Path(tmp) / case_name(
@@ -202,4 +204,11 @@ def write_fixtures(scenarios: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    write_fixtures(sys.argv[1:] or list(FIXTURE_SETS))
+    import argparse
+
+    parser = argparse.ArgumentParser(description="regenerate the scenario fixtures (see the module docstring)")
+    parser.add_argument("scenarios", nargs="*", default=list(FIXTURE_SETS))
+    parser.add_argument("--controllers", nargs="+", default=None, help="only these controllers' cases")
+    parser.add_argument("--retrain", action="store_true", help="train the small models again first")
+    a = parser.parse_args()
+    write_fixtures(a.scenarios, a.controllers, a.retrain)
