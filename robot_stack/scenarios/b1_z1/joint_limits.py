@@ -75,9 +75,20 @@ def joint_limits_at(model: pin.Model, q0: np.ndarray, torque_limit_scale: float,
                     base_box_search: tuple[float, ...]) -> JointLimits:
     """JointLimits at the standing configuration q0 (Pinocchio order): |tau| <= torque_limit_scale *
     the URDF effort, the base-pose box that keeps every leg joint leg_joint_margin_rad inside its
-    range, searched up to base_box_search (dx, dy, dz m, dtheta_x, y, z rad)."""
-    lo, hi = base_pose_box(model, q0, leg_joint_margin_rad, np.array(base_box_search, float))
-    return JointLimits(torque_limits(model, torque_limit_scale), lo, hi)
+    range, searched up to base_box_search (dx, dy, dz m, dtheta_x, y, z rad).
+
+    The box search (a few hundred inverse-kinematics solves, ~0.4 s) is done once per process for
+    each (model, q0, settings): every run of a sweep starts from the same posture."""
+    key = (model.name, model.nq, model.nv, np.asarray(q0, float).tobytes(), float(torque_limit_scale),
+           float(leg_joint_margin_rad), tuple(float(v) for v in base_box_search))
+    if key not in _LIMITS_CACHE:
+        lo, hi = base_pose_box(model, q0, leg_joint_margin_rad, np.array(base_box_search, float))
+        _LIMITS_CACHE[key] = JointLimits(torque_limits(model, torque_limit_scale), lo, hi)
+    cached = _LIMITS_CACHE[key]
+    return JointLimits(cached.tau_max.copy(), cached.base_box_lo.copy(), cached.base_box_hi.copy())
+
+
+_LIMITS_CACHE: dict[tuple, JointLimits] = {}
 
 
 def _frame_id(model: pin.Model, name: str) -> int:
