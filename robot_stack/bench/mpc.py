@@ -2,9 +2,17 @@
 
 For each problem (the 1 kg load, a 12-state quadrotor, a 32-state / 33-input
 problem of the quadruped manipulator's size) and horizon N, a closed loop runs on
-the OCP's own discrete model: RTI with HPIPM and with proxsuite (timed per phase),
-then CasADi's Ipopt and sqpmethod solving the same discretised NLP, each solve
-warm-started from the previous one. Prints the machine, the configuration and a
+the OCP's own discrete model: RTI with each QP back-end of the config (HPIPM
+through CasADi, proxsuite) and with 'hpipm-ocp' (HPIPM's own AVX2 build called
+directly, added beside 'hpipm' when the config does not list it; its rows are left
+out, with a line saying why, where it would fall back to 'hpipm'), timed per
+phase, then CasADi's Ipopt and sqpmethod solving the same discretised NLP, each
+solve warm-started from the previous one. Then the scenarios' MPCs: the B1 + Z1
+load and door OCPs (SCENARIO_PROBLEMS, at N = 15 and 20; N = 15 with --quick),
+built as their planner builds them (nominal error model, the start posture, the
+scenario's [solver] table with the benchmark's [solver.codegen]), solved to
+convergence at the start state, then RTI on their own model with the start
+parameters held (no NLP solvers). Prints the machine, the configuration and a
 table of median / p99 milliseconds; `--json` prints the records instead (the
 machine and configuration then go to stderr). Compiled functions are cached, so
 a rerun compiles nothing.
@@ -20,6 +28,10 @@ import time
 from pathlib import Path
 
 DEFAULT_CONFIG = "mpc/bench.toml"
+# the scenarios' MPC problems and their horizons (--quick: the first)
+SCENARIO_PROBLEMS = ("b1_z1_load", "b1_z1_door")
+SCENARIO_SIZES = (15, 20)
+NEW_QP = "hpipm-ocp"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,6 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a smoke run: few sizes and steps")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value, e.g. --set solver.codegen.codegen=false")
+    parser.add_argument("--no-scenarios", action="store_true",
+                        help=f"skip the scenario OCPs ({', '.join(SCENARIO_PROBLEMS)})")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,20 +55,31 @@ def run(args: argparse.Namespace) -> int:
     if args.set:
         cfg = cfg.with_overrides(args.set)
     plan = _bench_plan(cfg, args.quick)
+    if args.no_scenarios:
+        plan["scenarios"] = []
     out = sys.stderr if args.json else sys.stdout
     print(machine_line(), file=out)
     print(f"config: {cfg.source}{' (--quick)' if args.quick else ''} | problems {plan['problems']} | "
-          f"N {plan['sizes']} | RTI steps {plan['rti_steps']} (+{plan['warmup_steps']} warm-up) | "
+          f"N {plan['sizes']} | scenarios {plan['scenarios']} at N {plan['scenario_sizes']} | "
+          f"QP back-ends {plan['qp_solvers']} | RTI steps {plan['rti_steps']} (+{plan['warmup_steps']} warm-up) | "
           f"NLP solves {plan['nlp_steps']} | solver {cfg.table('solver').to_dict()}", file=out)
+    print(f"{NEW_QP}: {_new_qp_line()}", file=out)
+    for problem in plan["scenarios"]:
+        print(f"scenario {problem}: solver {_scenario_solver_table(problem)} "
+              f"(codegen from the benchmark's [solver.codegen])", file=out)
     records = []
-    for problem in plan["problems"]:
-        pcfg = Config.load(path.parent / cfg.table("bench").table("configs").string(problem))
-        for N in plan["sizes"]:
-            records += _bench_case(cfg, pcfg, problem, N, plan, np)
-            if not args.json:
-                for r in records:
-                    if r["problem"] == problem and r["N"] == N:
-                        print(_row(r), flush=True)
+    cases = [(problem, N) for problem in plan["problems"] for N in plan["sizes"]]
+    cases += [(problem, N) for problem in plan["scenarios"] for N in plan["scenario_sizes"]]
+    for problem, N in cases:
+        if problem in SCENARIO_PROBLEMS:
+            new = _bench_case(cfg, None, problem, N, plan, np)
+        else:
+            pcfg = Config.load(path.parent / cfg.table("bench").table("configs").string(problem))
+            new = _bench_case(cfg, pcfg, problem, N, plan, np)
+        records += new
+        if not args.json:
+            for r in new:
+                print(_row(r), flush=True)
     if args.json:
         print(json.dumps(records, indent=1))
     else:
@@ -73,11 +98,25 @@ def _bench_plan(cfg, quick: bool) -> dict:
 
     ints = lambda t, k: t.integer(k, min=1)  # noqa: E731
     lists = lambda t, k: list(t.get(k, type=list))  # noqa: E731
+    qp_solvers = list(pick("qp_solvers", lists))
+    if NEW_QP not in qp_solvers:   # the new back-end beside today's
+        at = qp_solvers.index("hpipm") + 1 if "hpipm" in qp_solvers else len(qp_solvers)
+        qp_solvers.insert(at, NEW_QP)
     return {"problems": pick("problems", lists), "sizes": [int(n) for n in pick("sizes", lists)],
-            "qp_solvers": pick("qp_solvers", lists), "nlp_solvers": pick("nlp_solvers", lists),
+            "qp_solvers": qp_solvers, "nlp_solvers": pick("nlp_solvers", lists),
             "warmup_steps": pick("warmup_steps", ints), "rti_steps": pick("rti_steps", ints),
             "nlp_steps": pick("nlp_steps", ints),
-            "nlp_max_N": {k: int(v) for k, v in b.table("nlp_max_N", {}).to_dict().items()}}
+            "nlp_max_N": {k: int(v) for k, v in b.table("nlp_max_N", {}).to_dict().items()},
+            "scenarios": list(SCENARIO_PROBLEMS),
+            "scenario_sizes": list(SCENARIO_SIZES[:1] if quick else SCENARIO_SIZES)}
+
+
+def _new_qp_line() -> str:
+    """Which HPIPM 'hpipm-ocp' runs here, or why it cannot (then its rows are skipped)."""
+    from robot_stack.mpc.qp_backend import hpipm_ocp_library
+
+    reason, lib = hpipm_ocp_library()
+    return lib.describe() if lib is not None else f"unavailable ({reason}); its rows are skipped"
 
 
 def _scenario(problem: str, pcfg, N: int, np):
@@ -102,25 +141,66 @@ def _scenario(problem: str, pcfg, N: int, np):
     raise ValueError(f"unknown benchmark problem {problem!r}; known: load_object, quadrotor, structured")
 
 
+def _scenario_solver_table(problem: str) -> dict:
+    """The [solver] table of a scenario's config (what its MPC runs with)."""
+    from robot_stack.scenarios import scenario
+
+    return scenario(problem).settings().solver.to_dict()
+
+
+def _scenario_solver(cfg, problem: str, N: int, qp: str, np):
+    """(RTISolver, x0, build seconds) of a scenario's MPC at horizon N, solved to convergence at
+    its start state (parameters set as the planner sets them, then held)."""
+    from robot_stack.codegen import CodegenOptions
+    from robot_stack.mpc.solver_options import SolverOptions
+    from robot_stack.scenarios import scenario
+    from robot_stack.scenarios.b1_z1.controllers import nominal_model
+    from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
+
+    sc = scenario(problem)
+    settings = sc.settings([f"ocp.N={N}"])
+    obj = sc.object_type(settings, "run")
+    q0 = obj.start_configuration()
+    model, k0 = nominal_model(obj.input_names, obj.output_names)
+    options = SolverOptions.from_config(settings.solver)
+    options.qp_solver = qp
+    options.codegen = CodegenOptions.from_config(cfg.table("solver").table("codegen", {}))
+    t0 = time.perf_counter()
+    planner = ObjectPlanner(obj, model, q0, options)
+    build_s = time.perf_counter() - t0
+    planner.warm_up_at_start(q0, np.asarray(k0, float))
+    solver = planner.solver
+    return solver, solver.w[solver.layout.x_index(0)].copy(), build_s
+
+
 def _bench_case(cfg, pcfg, problem: str, N: int, plan: dict, np) -> list[dict]:
     from robot_stack.mpc.rti_solver import RTISolver
     from robot_stack.mpc.solver_options import SolverOptions
 
-    ocp, x0, params = _scenario(problem, pcfg, N, np)
+    is_scenario = problem in SCENARIO_PROBLEMS
     records = []
-    base = {"problem": problem, "nx": ocp.nx, "nu": ocp.nu, "N": N}
     nlp_solver_obj = None
+    ocp = x0 = params = None
+    if not is_scenario:
+        ocp, x0, params = _scenario(problem, pcfg, N, np)
     for qp in plan["qp_solvers"]:
-        options = SolverOptions.from_config(cfg.table("solver"))
-        options.qp_solver = qp
-        t0 = time.perf_counter()
-        solver = RTISolver(ocp, options)
-        build_s = time.perf_counter() - t0
-        for name, value in params.items():
-            solver.set_parameter(name, value)
+        if qp == NEW_QP and _new_qp_unavailable():
+            continue
+        if is_scenario:
+            solver, x0, build_s = _scenario_solver(cfg, problem, N, qp, np)
+            ocp = solver.ocp
+        else:
+            options = SolverOptions.from_config(cfg.table("solver"))
+            options.qp_solver = qp
+            t0 = time.perf_counter()
+            solver = RTISolver(ocp, options)
+            build_s = time.perf_counter() - t0
+            for name, value in params.items():
+                solver.set_parameter(name, value)
+            solver.set_initial_guess(x0, _hover_guess(solver, np))
+        base = {"problem": problem, "nx": ocp.nx, "nu": ocp.nu, "N": N}
         prep, fb, total, failures, qp_iters = [], [], [], 0, []
         x = x0.copy()
-        solver.set_initial_guess(x0, _hover_guess(solver, np))
         gc.disable()
         try:
             for i in range(plan["warmup_steps"] + plan["rti_steps"]):
@@ -137,15 +217,22 @@ def _bench_case(cfg, pcfg, problem: str, N: int, plan: dict, np) -> list[dict]:
             gc.enable()
         extra = {"ns": solver.layout.ns, "ng": solver.layout.ng, "failures": failures,
                  "qp_iterations_median": float(np.median(qp_iters)), "build_s": round(build_s, 3),
-                 "compilations": solver.n_compilations}
+                 "compilations": solver.n_compilations, "qp_backend": solver.qp.solver,
+                 "hpipm_mode": str(solver.options.hpipm.get("mode", "")) if "hpipm" in qp else ""}
         for phase, samples in (("preparation", prep), ("feedback", fb), ("total", total)):
             records.append({**base, "solver": f"rti-{qp}", "phase": phase, **_stats(samples, np), **extra})
         nlp_solver_obj = solver
-    if N <= plan["nlp_max_N"].get(problem, N) and nlp_solver_obj is not None:
+    if not is_scenario and N <= plan["nlp_max_N"].get(problem, N) and nlp_solver_obj is not None:
         for nlp in plan["nlp_solvers"]:
             records.append({**base, "solver": nlp, "phase": "total",
                             **_nlp_loop(nlp_solver_obj, nlp, x0, plan["nlp_steps"], np)})
     return records
+
+
+def _new_qp_unavailable() -> bool:
+    from robot_stack.mpc.qp_backend import hpipm_ocp_library
+
+    return hpipm_ocp_library()[1] is None
 
 
 def _hover_guess(solver, np):
@@ -187,7 +274,7 @@ def _stats(samples, np) -> dict:
 
 
 def _row(r: dict) -> str:
-    return (f"{r['problem']:<12} nx {r['nx']:>3} nu {r['nu']:>3} N {r['N']:>3}  {r['solver']:<11} "
+    return (f"{r['problem']:<12} nx {r['nx']:>3} nu {r['nu']:>3} N {r['N']:>3}  {r['solver']:<15} "
             f"{r['phase']:<12} median {r['median_ms']:>9.3f} ms  p99 {r['p99_ms']:>9.3f} ms"
             f"  (n={r['samples']}, failures {r.get('failures', 0)})")
 
@@ -209,4 +296,9 @@ def _checks(records: list[dict]) -> list[str]:
     if fb is not None and tot is not None:
         lines.append(f"check quadrotor N=20: feedback median {fb:.3f} ms (want < 1), "
                      f"RTI total median {tot:.3f} ms (want < 3)")
+    for problem, N in sorted({(r["problem"], r["N"]) for r in records}):
+        old, new = get(problem, "rti-hpipm", "feedback", N), get(problem, f"rti-{NEW_QP}", "feedback", N)
+        if old and new:
+            lines.append(f"{NEW_QP} {problem} N={N}: feedback median {new:.3f} ms vs hpipm {old:.3f} ms "
+                         f"(ratio {new / old:.2f})")
     return lines

@@ -6,8 +6,8 @@ One RTI update is split in two phases (Diehl 2005):
   whole horizon's QP (dynamics and constraint Jacobians, Gauss-Newton Hessian,
   gradients, bounds) straight into the QP solver's input buffers;
 - `feedback(x0)`: fixes the first state's step to x0 - x_0, solves the QP (HPIPM
-  or proxsuite), takes the full step, returns the plan, then shifts the iterate
-  one interval (warm start of the next update).
+  through CasADi or its own binding, or proxsuite), takes the full step, returns the
+  plan, then shifts the iterate one interval (warm start of the next update).
 
 `step(x0)` = prepare (if not yet done for the current iterate and parameters) +
 feedback. `solve_to_convergence(x0)` iterates full SQP steps; `ipopt_solve(x0)`
@@ -91,7 +91,7 @@ class RTISolver:
         L = self.layout = self.tr.layout
         self._prep_fun = codegen.load_function(self.tr.prep, self.options.codegen)
         self.n_compilations = codegen.COMPILATIONS - compiled_before
-        qp_options = self.options.hpipm if self.options.qp_solver == "hpipm" else self.options.proxqp
+        qp_options = self.options.hpipm if self.options.qp_solver in ("hpipm", "hpipm-ocp") else self.options.proxqp
         bounded = np.isfinite(self.tr.lbw) | np.isfinite(self.tr.ubw)
         self.qp = make_qp(L, self.tr.prep.sparsity_out("h"), self.tr.prep.sparsity_out("a"),
                           self.options.qp_solver, qp_options, bounded)

@@ -11,9 +11,11 @@ from robot_stack.mpc.qp_backend import QP_SOLVERS
 
 @dataclass
 class SolverOptions:
-    """qp_solver: 'hpipm' | 'proxqp'; shift: warm start by shifting the plan after each feedback.
+    """qp_solver: 'hpipm' | 'proxqp' | 'proxqp-casadi' | 'hpipm-ocp' (qp_backend.py); shift: warm
+    start by shifting the plan after each feedback.
 
-    hpipm / proxqp: options handed to the QP solver (see CasADi's conic plugins);
+    hpipm / proxqp: options handed to the QP solver (see CasADi's conic plugins; 'hpipm-ocp'
+        takes the hpipm table, the same option names);
     sqp_max_iter, sqp_tol: full-SQP mode stops when max |dw| < sqp_tol;
     ipopt: options for the Ipopt reference solve (nlpsol keys, e.g. 'ipopt.tol'; a config's
         [ipopt] table holds Ipopt's own option names, prefixed on load);
