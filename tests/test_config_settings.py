@@ -217,7 +217,9 @@ def test_ballbot_settings_values_and_nested_tables():
     assert s.trajectories.test == "test_mix" and set(s.trajectories.training) < set(s.trajectories.named)
     assert s.trajectories.named["move_x"].targets[1] == (1.0, 0.55, 0.0, 1.05)
     assert s.learning.guard.enabled is True and s.learning.guard.smoothness == 0.05
-    assert s.learning.sigma_q_per_model == {"offset": 1e-4, "singletask": 1e-5, "multitask": 1e-6}
+    assert s.learning.sigma_q_per_model == {} and s.learning.sigma_q == 1e-5   # one sigma_q (the protocol)
+    per_model, _ = BallbotScenarioSettings.load(["learning.sigma_q_per_model.multitask=1e-6"])
+    assert per_model.learning.sigma_q_per_model == {"multitask": 1e-6}          # the named option
     assert s.learning.multitask == {"n_restarts": 1}
     assert s.run_trajectory == "test_mix" and len(s.closed_loop.q0) == 8
 
