@@ -55,11 +55,13 @@ class ManipulationScenario:
         return repo_configs_dir() / "launch" / f"{self.name}.toml"
 
     # -- controllers and training data ------------------------------------------------
-    def controller(self, name: str, settings: B1Z1ScenarioSettings, task: str, root: Path, say) -> Controller:
+    def controller(self, name: str, settings: B1Z1ScenarioSettings, task: str, root: Path, say,
+                   obj: ManipulatedObject | None = None) -> Controller:
         """The controller `name` (a learned model trained on first use, its data collected under
-        the nominal MPC into the config's tasks_dir below root)."""
+        the nominal MPC into the config's tasks_dir below root); `obj` an object of these settings
+        if the caller has one."""
         tasks_dir = root / settings.tasks_dir
-        return make_controller(name, self.object_type(settings), task, root,
+        return make_controller(name, obj or self.object_type(settings), task, root,
                                lambda names: self.collect_tasks(settings, names, tasks_dir, 0, say), say)
 
     def collect_tasks(self, settings: B1Z1ScenarioSettings, tasks: list[str], out_dir: Path, seed: int,
@@ -104,8 +106,9 @@ class ManipulationScenario:
         say = say_function(options.quiet)
         task = options.task or settings.default_task
         duration = options.duration_s if options.duration_s is not None else settings.duration_s
+        obj = self.object_type(settings)   # for the controller, the summary and the plots
         # (a learned model is trained here, before any node process starts)
-        controller = self.controller(options.controller, settings, task, Path.cwd(), say)
+        controller = self.controller(options.controller, settings, task, Path.cwd(), say, obj)
         say(f"{self.name}: controller {options.controller}, task {task}, {duration:.1f} s, mode {options.mode}")
         extra = {}
         if options.mode == "realtime" or options.record:
@@ -116,15 +119,16 @@ class ManipulationScenario:
             log = ManipulationLoop(settings, self.object_type, task, controller, seed=options.seed).run(duration, say)
         summary = {"scenario": self.name, "controller": options.controller, "task": task, "seed": options.seed,
                    "mode": options.mode, "model_key": controller.error_model.info.get("training_key"),
-                   **self.summarise(settings, log), **extra}
+                   **self.summarise(settings, log, obj), **extra}
         suffix = "" if not extra else f"_{options.mode}_nodes"   # the node set's runs beside the loop's
         folder = options.plots or os.path.join(settings.plots_dir, f"{options.controller}_{task}{suffix}")
-        summary["plots"] = save_plots(self.object_type(settings), log, folder, f"{options.controller} on {task}")
+        summary["plots"] = save_plots(obj, log, folder, f"{options.controller} on {task}")
         return RunResult(summary, log)
 
-    def summarise(self, settings: B1Z1ScenarioSettings, log: LoopLog) -> dict:
-        """The object's tracking and cost figures, the base height, the fall verdict and the loop statistics."""
+    def summarise(self, settings: B1Z1ScenarioSettings, log: LoopLog, obj: ManipulatedObject | None = None) -> dict:
+        """The object's tracking and cost figures, the base height, the fall verdict and the loop
+        statistics (`obj` an object of these settings if the caller has one)."""
         dz_base = np.abs(log.base_height_m - log.base_height0_m)
         tol = settings.closed_loop.fall_height_tolerance_m
-        return {**self.object_type(settings).summarise(log), "fell": bool(log.fell or dz_base.max() > tol),
+        return {**(obj or self.object_type(settings)).summarise(log), "fell": bool(log.fell or dz_base.max() > tol),
                 "base_height_error_max": float(dz_base.max()), **loop_statistics(log)}

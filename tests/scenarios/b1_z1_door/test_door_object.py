@@ -15,6 +15,7 @@ from robot_stack.scenarios.b1_z1_door import door_object as dm
 from robot_stack.scenarios.b1_z1_door.door_object import (DoorObject, DoorPassiveFeatures, door_reference,
                                                           reference_points, task_passive_coefficients)
 from robot_stack.scenarios.b1_z1_load import load_object
+from ..ocp_support import parameter_vector
 
 HANDLE0 = np.array([0.74, 0.0, 1.10])
 
@@ -26,14 +27,6 @@ def _settings(overrides=()):
 def _body(rng) -> RigidBody:
     a = rng.normal(size=(3, 3))
     return RigidBody(mass=60.0, inertia=a @ a.T + np.eye(3))
-
-
-def _parameters(ocp, values: dict) -> np.ndarray:
-    p = ocp.default_parameters().copy()
-    for name, v in values.items():
-        b = ocp.parameter_block(name)
-        p[b.offset: b.offset + b.size] = v
-    return p
 
 
 def _ocp_dynamics(ocp):
@@ -53,7 +46,7 @@ def test_door_rows_equal_the_nominal_door_hinge_and_robot_rows_equal_the_load_mo
     assert ref_door.damping == door.damping == 0.0 and door.stiffness == 0.0 and door.coulomb_torque == 0.0
     door_f = ref_door.function("dynamics")
     feet, c = rng.normal(size=12), 0.1 * rng.normal(size=3)
-    p = _parameters(ocp, {"feet": feet, "com_offset": c, "K": [0.0]})
+    p = parameter_vector(ocp, {"feet": feet, "com_offset": c, "K": [0.0]})
     for _ in range(5):
         x, u = rng.normal(size=dm.NX), 20.0 * rng.normal(size=dm.NU)
         got = np.array(f(x, u, p)).reshape(-1)
@@ -84,8 +77,8 @@ def test_error_model_enters_the_alpha_ddot_row_only():
     ocp = dm.build_ocp(settings, _body(rng), door, model)
     f = _ocp_dynamics(ocp)
     x, u = rng.normal(size=dm.NX), 10.0 * rng.normal(size=dm.NU)
-    p0 = _parameters(ocp, {"K": np.zeros(3)})
-    p1 = _parameters(ocp, {"K": k_true})
+    p0 = parameter_vector(ocp, {"K": np.zeros(3)})
+    p1 = parameter_vector(ocp, {"K": k_true})
     diff = np.array(f(x, u, p1) - f(x, u, p0)).reshape(-1)
     stiffness, damping, tau_c = task_passive_coefficients("door_spring")
     want = (-stiffness * x[12] - damping * x[13] - tau_c * np.tanh(x[13] / 0.05)) / 2.81808

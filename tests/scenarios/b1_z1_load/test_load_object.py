@@ -10,6 +10,7 @@ from robot_stack.scenarios.b1_z1.controllers import nominal_model
 from robot_stack.scenarios.b1_z1.rigid_body import RigidBody
 from robot_stack.scenarios.b1_z1_load import load_object as lo
 from robot_stack.scenarios.b1_z1_load.load_object import ground_truth_model
+from ..ocp_support import parameter_vector
 
 
 def _settings():
@@ -23,14 +24,6 @@ def _random_body(rng) -> RigidBody:
 
 def _dynamics_function(ocp):
     return ca.Function("f", [ocp.x, ocp.u, ocp.p], [ocp.dynamics()])
-
-
-def _parameters(ocp, values: dict) -> np.ndarray:
-    p = ocp.default_parameters().copy()
-    for name, v in values.items():
-        b = ocp.parameter_block(name)
-        p[b.offset: b.offset + b.size] = v
-    return p
 
 
 def _hand_dynamics(x, u, feet, c, body, m, g, e):
@@ -58,7 +51,7 @@ def test_dynamics_match_hand_computation_with_a_sinusoidal_error():
     f = _dynamics_function(ocp)
     x, u = rng.normal(size=lo.NX), np.concatenate([20.0 * rng.normal(size=lo.NU), np.zeros(2)])
     feet, c, k = rng.normal(size=12), 0.1 * rng.normal(size=3), rng.normal(size=2)
-    p = _parameters(ocp, {"feet": feet, "com_offset": c, "K": k})
+    p = parameter_vector(ocp, {"feet": feet, "com_offset": c, "K": k})
     got = np.array(f(x, u, p)).reshape(-1)
     z = x[14]
     e = k[0] * np.sin(2 * np.pi * 2.0 * z) + k[1] * np.cos(2 * np.pi * 2.0 * z)
@@ -84,7 +77,7 @@ def test_nominal_model_at_rest_is_an_equilibrium():
     b = np.array([(body.mass + m) * g, 0.0, m * g * 0.5])
     fz = np.linalg.lstsq(A, b, rcond=None)[0]
     u[2:12:3] = fz
-    p = _parameters(ocp, {"feet": feet.reshape(-1), "com_offset": np.zeros(3), "K": k})
+    p = parameter_vector(ocp, {"feet": feet.reshape(-1), "com_offset": np.zeros(3), "K": k})
     xdot = np.array(f(x, u, p)).reshape(-1)
     np.testing.assert_allclose(xdot, 0.0, atol=1e-9)
 
