@@ -10,7 +10,10 @@ One RTI update is split in two phases (Diehl 2005):
   plan, then shifts the iterate one interval (warm start of the next update).
 
 `step(x0)` = prepare (if not yet done for the current iterate and parameters) +
-feedback. `solve_to_convergence(x0)` iterates full SQP steps; `ipopt_solve(x0)`
+feedback. The real-time scheme prepares right after a feedback instead, for the next
+measurement: `prepare()` then, at the next tick, `feedback(x0, reuse_preparation=True)`,
+which solves the QP prepared at this iterate even if parameters were set since (they act
+from the next preparation on), so that the latency from measurement to plan is the QP alone. `solve_to_convergence(x0)` iterates full SQP steps; `ipopt_solve(x0)`
 and `sqpmethod_solve(x0)` solve the same discretised NLP with CasADi's Ipopt and
 sqpmethod (validation, benchmarks). Parameters (error-model coefficients K,
 references, weights) are values in `parameters` (n_p, N+1), set through
@@ -120,7 +123,8 @@ class RTISolver:
             buf.set_res(i, memoryview(self.qp.inputs[name]))
         self._ix0 = L.x_index(0)
         self._initialised = False
-        self._prepared = False
+        self._prepared = False           # QP built at the current iterate with the current parameters
+        self._prepared_iterate = False   # QP built at the current iterate (parameters may have changed since)
         self._restart = False
         self._last_prep_ms = 0.0
         self._nlp_solvers: dict[str, ca.Function] = {}
@@ -189,7 +193,7 @@ class RTISolver:
             raise ValueError("initial guess x, u must be finite")
         self.w[:] = L.join(X, U)
         self._initialised = True
-        self._prepared = False
+        self._prepared = self._prepared_iterate = False
 
     def plan(self, status: str = STATUS_OK) -> Plan:
         """The current iterate as a Plan (copies)."""
@@ -202,12 +206,16 @@ class RTISolver:
         t0 = time.perf_counter()
         if np.all(np.isfinite(self._p_flat)):
             self._prep_trigger()
-            self._prepared = True
+            self._prepared = self._prepared_iterate = True
         self._last_prep_ms = (time.perf_counter() - t0) * 1e3
         return self._last_prep_ms
 
-    def feedback(self, x0: np.ndarray) -> Plan:
-        """Feedback phase for the measured state x0 (nx,): solve the prepared QP, step, shift."""
+    def feedback(self, x0: np.ndarray, reuse_preparation: bool = False) -> Plan:
+        """Feedback phase for the measured state x0 (nx,): solve the prepared QP, step, shift.
+
+        Prepares first if the QP is not prepared for the current iterate and parameters; with
+        `reuse_preparation`, a QP prepared at the current iterate is solved even if parameters
+        or bounds were set after it (the real-time scheme: see the module docstring)."""
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         if x0.shape != (self.layout.nx,):
             raise ValueError(f"x0 must have {self.layout.nx} entries, got shape {x0.shape}")
@@ -219,7 +227,7 @@ class RTISolver:
         if not self._initialised or self._restart:
             self.set_initial_guess(x0, self.plan().u if self._initialised else None)
             self._restart = False
-        if not self._prepared:
+        if not (self._prepared or (reuse_preparation and self._prepared_iterate)):
             prep_ms = self.prepare()
         else:
             prep_ms = self._last_prep_ms
@@ -259,7 +267,7 @@ class RTISolver:
         return plan
 
     def _after_feedback(self) -> None:
-        self._prepared = False
+        self._prepared = self._prepared_iterate = False   # the iterate moved
         if self.options.shift:
             self.shift()
 
@@ -270,7 +278,7 @@ class RTISolver:
         if N > 1:
             self.w[: (N - 1) * nvk] = self.w[nvk: N * nvk].copy()
         self.w[L.x_index(N - 1)] = self.w[L.x_index(N)]
-        self._prepared = False
+        self._prepared = self._prepared_iterate = False
 
     # -- full SQP and reference solves -----------------------------------------------------
     def solve_to_convergence(self, x0: np.ndarray, max_iter: int | None = None, tol: float | None = None) -> Plan:
@@ -295,7 +303,7 @@ class RTISolver:
             if step < tol:
                 status = STATUS_OK
                 break
-        self._prepared = False
+        self._prepared = self._prepared_iterate = False
         plan = self.plan(status)
         plan.qp_status, plan.qp_iterations, plan.sqp_iterations, plan.step_norm = qp_status, qp_iter, it, step
         plan.feedback_ms = (time.perf_counter() - t0) * 1e3

@@ -19,11 +19,17 @@ scenario's `--set KEY=VALUE` strings).
   counted (scalar `rejected_readings`), the filters unchanged.
 - `ManipulationMpcNode`: the Kalman adapter takes the estimate's error sample (after settle_s),
   K goes to the OCP, one RTI step from the estimate; the plan (knots from the estimate's
-  stamp, and K) is published. The reference is anchored at the first estimate; before the node
+  stamp, and K) is published. Param `prepare`: `with_measurement` (default: the parameters
+  from this estimate, then preparation and QP, as the lockstep loop does) or `after_publish`
+  (the real-time scheme: the tick solves the QP prepared after the previous tick, whose
+  parameters (feet, CoM offset, object parameters, K) come from the previous estimate and
+  its reference from the time this tick was expected; the next QP is prepared once the plan
+  is out, so the estimate-to-plan latency is the QP alone). The reference is anchored at the first estimate; before the node
   is ready the OCP is solved to convergence at the start posture (a warm first tick).
   Fallback: no fresh estimate -> no plan this tick (the WBC's plan goes stale -> its fallback).
   Scalars per tick: object_q_i, object_v_i, object_ref_i, f_ee_plan_{x,y,z}, f_ee_applied_{x,y,z},
-  error_y, error_z<i>, e_pred, k_i, rti_ms, qp_iterations, plan_ok, base_plan_z, state_t.
+  error_y, error_z<i>, e_pred, k_i, rti_ms (prep_ms + feedback_ms: the last preparation and
+  this tick's QP), qp_iterations, plan_ok, base_plan_z, state_t.
 - `ManipulationWbcNode`: the plan interpolated at the tick time as a WholeBodyPlan, the proxsuite
   QP's torques. Before the node is ready, `warm_up_ticks` (param, default 20) QP solves at the
   start posture, then forgotten. Fallbacks: no fresh plan -> the WBC's posture hold (counted
@@ -155,16 +161,23 @@ class ManipulationMpcNode:
         self.adapter = make_adapter(settings, self.error_model)
         self.settle_s = settings.closed_loop.settle_s
         self.rest = self.obj.rest_input()
+        self.prepare_after_publish = params.string("prepare", "with_measurement",
+                                                   choices=("with_measurement", "after_publish")) == "after_publish"
+        self.period_s = 1.0 / rate_hz
         self._anchored = False
         self._last_plan: tuple[np.ndarray, float] | None = None   # (u, t0) of the previous plan
+        self._last_state: tuple[float, np.ndarray, np.ndarray] | None = None   # (ts, q, v) of this tick
         n_ref = self.planner.ocp.nx - 12
-        self._scalar_names = ([f"object_q_{i}" for i in range(self.obj.n_object_q)]
-                              + [f"object_v_{i}" for i in range(self.obj.n_object_q)]
-                              + [f"object_ref_{i}" for i in range(n_ref)]
-                              + [f"f_ee_plan_{a}" for a in "xyz"] + [f"f_ee_applied_{a}" for a in "xyz"]
-                              + ["error_y", "e_pred", "rti_ms", "qp_iterations", "plan_ok", "base_plan_z", "state_t"]
-                              + [f"error_z{i}" for i in range(self.error_model.input_dim)]
-                              + [f"k_{i}" for i in range(self.k.size)])
+        nq = self.obj.n_object_q
+        self._object_keys = [(f"object_q_{i}", f"object_v_{i}") for i in range(nq)]
+        self._ref_keys = [f"object_ref_{i}" for i in range(n_ref)]
+        self._force_keys = [(f"f_ee_plan_{a}", f"f_ee_applied_{a}") for a in "xyz"]
+        self._z_keys = [f"error_z{i}" for i in range(self.error_model.input_dim)]
+        self._k_keys = [f"k_{i}" for i in range(self.k.size)]
+        self._scalar_names = ([p[0] for p in self._object_keys] + [p[1] for p in self._object_keys]
+                              + self._ref_keys + [p[0] for p in self._force_keys] + [p[1] for p in self._force_keys]
+                              + ["error_y", "e_pred", "rti_ms", "prep_ms", "feedback_ms", "qp_iterations", "plan_ok",
+                                 "base_plan_z", "state_t"] + self._z_keys + self._k_keys)
         self._s: dict[str, float] = dict.fromkeys(self._scalar_names, np.nan)
         # Before the node reports ready: the OCP converged at the start posture, so that the
         # first real-time tick is a warm RTI step (~4 QP iterations) and not a cold one (~35).
@@ -173,40 +186,52 @@ class ManipulationMpcNode:
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         msg = inputs.get("estimate")
         if msg is None:
+            self._last_state = None
             return {}
         ts = float(msg.stamp_s)  # the time the state was measured (plan x[0])
-        q, v = np.asarray(msg["q"]), np.asarray(msg["v"])
-        obj_q, obj_v = np.asarray(msg["object_q"]), np.asarray(msg["object_v"])
+        data = msg.data
+        q, v = np.asarray(data["q"]), np.asarray(data["v"])
+        obj_q, obj_v = np.asarray(data["object_q"]), np.asarray(data["object_v"])
         if not self._anchored:
             self.planner.set_origin(q, v, obj_q)
             self._anchored = True
-        z, y = np.asarray(msg["error_z"]), np.asarray(msg["error_y"])
+        z, y = np.asarray(data["error_z"]), np.asarray(data["error_y"])
         if self.controller.adapt and ts >= self.settle_s:
             self.adapter.update(z, y)
             self.k = self.adapter.stacked_mean()
         f_now = self.rest if self._last_plan is None else applied_input(
             self._last_plan[0], self._last_plan[1], self.planner.dt, ts, self.rest)
-        plan, ref = self.planner.step(ts, q, v, obj_q, obj_v, self.k)
+        solve = self.planner.feedback if self.prepare_after_publish else self.planner.step
+        plan, ref = solve(ts, q, v, obj_q, obj_v, self.k)
         self._last_plan = (plan.u, ts)
+        self._last_state = (ts, q, v)
         s = self._s
-        for i in range(self.obj.n_object_q):
-            s[f"object_q_{i}"], s[f"object_v_{i}"] = float(obj_q[i]), float(obj_v[i])
-        for i, r in enumerate(ref[0, 12:]):
-            s[f"object_ref_{i}"] = float(r)
-        for i, a in enumerate("xyz"):
-            s[f"f_ee_plan_{a}"] = plan.u[0, IDX_EE_FORCE][i]
-            s[f"f_ee_applied_{a}"] = float(f_now[i])
-        for i in range(self.error_model.input_dim):
-            s[f"error_z{i}"] = float(z[i])
+        for (kq, kv), a, b in zip(self._object_keys, obj_q, obj_v):
+            s[kq], s[kv] = float(a), float(b)
+        for key, r in zip(self._ref_keys, ref[0, 12:]):
+            s[key] = float(r)
+        f_plan = plan.u[0, IDX_EE_FORCE]
+        for (kp, ka), fp, fa in zip(self._force_keys, f_plan, f_now):
+            s[kp], s[ka] = float(fp), float(fa)
+        for key, zi in zip(self._z_keys, z):
+            s[key] = float(zi)
         s["error_y"] = float(y[0])
         s["e_pred"] = error_mean(self.error_model, z, self.k)
         s["rti_ms"], s["plan_ok"], s["base_plan_z"] = plan.total_ms, float(plan.status == "ok"), plan.x[1, 2]
+        s["prep_ms"], s["feedback_ms"] = plan.preparation_ms, plan.feedback_ms
         s["qp_iterations"] = float(plan.qp_iterations)
         s["state_t"] = ts
-        for i, k in enumerate(self.k):
-            s[f"k_{i}"] = float(k)
+        for key, k in zip(self._k_keys, self.k):
+            s[key] = float(k)
         return {"plan": {"t0": np.array([ts]), "dt": np.array([self.planner.dt]), "x": plan.x, "u": plan.u,
                          "k": self.k}}
+
+    def after_publish(self, t: float) -> None:
+        """With `prepare = after_publish`: prepare the next tick's QP now that the plan is out."""
+        if not self.prepare_after_publish or self._last_state is None:
+            return
+        ts, q, v = self._last_state
+        self.planner.prepare_next(ts + self.period_s, q, v, self.k)
 
     def scalars(self) -> dict[str, float]:
         return self._s

@@ -5,6 +5,12 @@ object's part of the MPC state and of the reference (object_model.py), any objec
 (e.g. the joint-torque maps at this q), K, then one RTI step. Before the first tick the OCP is
 solved to convergence at the start posture (`warm_up_at_start`): a cold first RTI step takes
 ~35 QP iterations, a warm one ~4.
+
+Two schemes: `step` sets the parameters from the measurement and prepares, then solves (the
+lockstep loop's default). The real-time scheme `feedback` + `prepare_next` solves at once
+the QP prepared after the previous tick (its feet, CoM offset, object parameters and K from
+the previous measurement, its reference at the predicted time of this one) and prepares the
+next QP after the plan has gone out; its first tick, with nothing prepared, is a `step`.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ class ObjectPlanner:
         self.horizon_t = np.arange(self.n_stages) * self.dt
         self.stage_parameters: dict[str, np.ndarray] | None = None   # the object's blocks of the last step
         self.x_ref_base = np.zeros(N_BASE)
+        self._prepared_next = False   # a QP prepared by prepare_next awaits its feedback
         self.set_origin(q0, np.zeros(self.model.nv), obj.start_object_state(q0)[0])
 
     def set_origin(self, q: np.ndarray, v: np.ndarray, object_q: np.ndarray) -> None:
@@ -58,6 +65,25 @@ class ObjectPlanner:
         """(Plan, x_ref) of one RTI step at t from the Pinocchio state (q, v) and the object's, with K = k."""
         return self._solve(self.solver.step, t, q, v, object_q, object_v, k)
 
+    def feedback(self, t: float, q: np.ndarray, v: np.ndarray, object_q: np.ndarray, object_v: np.ndarray,
+                 k: np.ndarray) -> tuple[Plan, np.ndarray]:
+        """(Plan, x_ref) from the QP prepared by `prepare_next` (a `step` if none is prepared):
+        only the measured state x0 enters now."""
+        if not self._prepared_next:
+            return self.step(t, q, v, object_q, object_v, k)
+        self._prepared_next = False
+        x_base, _, _ = base_state(self.model, self.data, q, v, self.foot_ids)
+        x0 = self.object.mpc_state(x_base, object_q, object_v)
+        return self.solver.feedback(x0, reuse_preparation=True), self.reference(t)
+
+    def prepare_next(self, t_next: float, q: np.ndarray, v: np.ndarray, k: np.ndarray) -> float:
+        """Set the parameters for the tick expected at t_next (s) from the latest state (q, v)
+        and K, and prepare its QP; returns the preparation time in ms."""
+        _, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
+        self._set_parameters(t_next, q, feet, com_offset, k)
+        self._prepared_next = True
+        return self.solver.prepare()
+
     def warm_up_at_start(self, q0: np.ndarray, k: np.ndarray) -> Plan:
         """Re-anchor at the start posture q0 (at rest, the object at its start state) and solve the
         OCP there to convergence (no shift): the Plan. The caller re-anchors at the first measured state."""
@@ -67,8 +93,15 @@ class ObjectPlanner:
         return self._solve(self.solver.solve_to_convergence, 0.0, q0, v0, obj_q, obj_v, k)[0]
 
     def _solve(self, solve, t, q, v, object_q, object_v, k) -> tuple[Plan, np.ndarray]:
+        self._prepared_next = False
         x_base, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
         x0 = self.object.mpc_state(x_base, object_q, object_v)
+        ref = self._set_parameters(t, q, feet, com_offset, k)
+        return solve(x0), ref
+
+    def _set_parameters(self, t: float, q: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
+                        k: np.ndarray) -> np.ndarray:
+        """Every per-tick parameter of the OCP for a tick at t (s); returns x_ref."""
         ref = self.reference(t)
         self.stage_parameters = self.object.stage_parameters(q, self.x_ref_base)
         s = self.solver
@@ -78,4 +111,4 @@ class ObjectPlanner:
         s.set_parameter("com_offset", com_offset)
         s.set_parameter("x_ref", ref)
         s.set_parameter("K", k)
-        return solve(x0), ref
+        return ref

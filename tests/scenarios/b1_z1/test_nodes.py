@@ -209,3 +209,38 @@ def test_a_plant_node_below_the_physics_rate_steps_the_physics_to_each_tick():
     for i in range(8):
         fast.step(i * 0.001, tau)
     np.testing.assert_array_equal(slow.plant.data.qpos, fast.plant.data.qpos)
+
+
+def test_mpc_node_prepares_after_publish_and_solves_that_qp_at_the_next_tick():
+    """prepare = after_publish: the first tick prepares and solves (nothing prepared yet); after
+    it, after_publish prepares the next QP with that tick's parameters and the reference at the
+    next tick's expected time; the next tick only solves it. With prepare = with_measurement the
+    tick prepares itself and after_publish does nothing."""
+    rng = np.random.default_rng(0)
+    sensors = ManipulationPlantNode(_params("plant"), rng, 1000.0).step(0.0, {})["sensors"]
+    est = ManipulationEstimatorNode(_params("estimator"), rng, 1000.0)
+    out = est.step(0.0, {"sensors": _msg(B1Z1_SENSORS, sensors, 0.0)})["estimate"]
+    params = _params("mpc")
+    assert params.string("prepare") == "after_publish"            # the launch configs' real-time scheme
+    mpc = ManipulationMpcNode(params, rng, 70.0)
+    calls = []
+    prepare = mpc.planner.solver.prepare
+    mpc.planner.solver.prepare = lambda: calls.append(1) or prepare()
+    dt = 1.0 / 70.0
+    mpc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, out, 0.0)})
+    assert len(calls) == 1
+    mpc.after_publish(0.0)
+    assert len(calls) == 2
+    np.testing.assert_allclose(mpc.planner.solver.get_parameter("x_ref"), mpc.planner.reference(dt), atol=0.0)
+    mpc.step(dt, {"estimate": _msg(B1Z1_ESTIMATE, out, dt)})
+    assert len(calls) == 2 and mpc.scalars()["plan_ok"] == 1.0
+    assert mpc.scalars()["prep_ms"] > 0.0 and mpc.scalars()["feedback_ms"] > 0.0
+    # the other scheme
+    same = ManipulationMpcNode(Config.from_dict({**params.to_dict(), "prepare": "with_measurement"}), rng, 70.0)
+    n = []
+    prepare2 = same.planner.solver.prepare
+    same.planner.solver.prepare = lambda: n.append(1) or prepare2()
+    for t in (0.0, dt):
+        same.step(t, {"estimate": _msg(B1Z1_ESTIMATE, out, t)})
+        same.after_publish(t)
+    assert len(n) == 2
