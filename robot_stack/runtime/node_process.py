@@ -64,9 +64,11 @@ def stack_dump_path(run_json: str | os.PathLike, node: str) -> str:
 
 
 def _die_with_parent(parent_pid: int) -> None:
+    """SIGKILL this process when its launcher dies: with no launcher, no one records what a node
+    would flush, and SIGKILL (unlike SIGTERM) also ends a node that is stopped (SIGSTOP)."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
     except OSError:
         pass
     if os.getppid() != parent_pid:

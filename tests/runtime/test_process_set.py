@@ -130,6 +130,7 @@ def test_realtime_run_records_four_processes_at_their_rates_and_survives_bad_mes
 def test_a_dead_or_frozen_process_is_noticed_within_100_ms_and_the_set_stops_cleanly(tmp_path, how):
     rrd = tmp_path / "fault.rrd"
     launcher = LauncherProcess(str(DEMO), "--duration", "30", "--record", str(rrd))
+    victim = None
     try:
         ready = launcher.ready()
         time.sleep(0.8)
@@ -143,6 +144,8 @@ def test_a_dead_or_frozen_process_is_noticed_within_100_ms_and_the_set_stops_cle
         assert launcher.finish(timeout=30) == 1
     finally:
         launcher.kill()
+        if how == "freeze" and victim is not None and pid_alive(victim):
+            os.kill(victim, signal.SIGKILL)   # never leave a stopped node behind a failed test
     assert not any(pid_alive(p) for p in ready["pids"].values())
     stopped = launcher.wait_for("stopped: exit codes", 1)
     for name in ("plant", "mpc", "controller"):
