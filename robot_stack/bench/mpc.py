@@ -12,10 +12,15 @@ load and door OCPs (SCENARIO_PROBLEMS, at N = 15 and 20; N = 15 with --quick),
 built as their planner builds them (nominal error model, the start posture, the
 scenario's [solver] table with the benchmark's [solver.codegen]), solved to
 convergence at the start state, then RTI on their own model with the start
-parameters held (no NLP solvers). Prints the machine, the configuration and a
-table of median / p99 milliseconds; `--json` prints the records instead (the
-machine and configuration then go to stderr). Compiled functions are cached, so
-a rerun compiles nothing.
+parameters held (no NLP solvers). Beside them, acados' SQP-RTI (its defaults:
+Gauss-Newton, PARTIAL_CONDENSING_HPIPM, ERK; rows 'rti-acados') on the same exported
+OCP, run in acados' own environment (`robot-stack setup acados`; one line says it was
+skipped where that is not set up, and --quick runs it only with --acados): the x0
+sequence of our closed loop, the same initial iterate and parameters, timed per phase
+(robot_stack/mpc/acados_comparison.py); a line per case gives ours / acados. Prints the
+machine, the configuration and a table of median / p99 milliseconds; `--json` prints
+the records instead (the machine and configuration then go to stderr). Compiled
+functions (ours and acados' solvers) are cached, so a rerun compiles nothing.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ DEFAULT_CONFIG = "mpc/bench.toml"
 SCENARIO_PROBLEMS = ("b1_z1_load", "b1_z1_door")
 SCENARIO_SIZES = (15, 20)
 NEW_QP = "hpipm-ocp"
+ACADOS = "rti-acados"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,6 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override a config value, e.g. --set solver.codegen.codegen=false")
     parser.add_argument("--no-scenarios", action="store_true",
                         help=f"skip the scenario OCPs ({', '.join(SCENARIO_PROBLEMS)})")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--acados", action="store_true", help="run acados' rows with --quick too")
+    group.add_argument("--no-acados", action="store_true", help="do not run acados' rows")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     plan = _bench_plan(cfg, args.quick)
     if args.no_scenarios:
         plan["scenarios"] = []
+    plan["acados"], acados_line = _acados_plan(args)
     out = sys.stderr if args.json else sys.stdout
     print(machine_line(), file=out)
     print(f"config: {cfg.source}{' (--quick)' if args.quick else ''} | problems {plan['problems']} | "
@@ -64,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
           f"QP back-ends {plan['qp_solvers']} | RTI steps {plan['rti_steps']} (+{plan['warmup_steps']} warm-up) | "
           f"NLP solves {plan['nlp_steps']} | solver {cfg.table('solver').to_dict()}", file=out)
     print(f"{NEW_QP}: {_new_qp_line()}", file=out)
+    print(f"acados: {acados_line}", file=out)
     for problem in plan["scenarios"]:
         print(f"scenario {problem}: solver {_scenario_solver_table(problem)} "
               f"(codegen from the benchmark's [solver.codegen])", file=out)
@@ -109,6 +120,22 @@ def _bench_plan(cfg, quick: bool) -> dict:
             "nlp_max_N": {k: int(v) for k, v in b.table("nlp_max_N", {}).to_dict().items()},
             "scenarios": list(SCENARIO_PROBLEMS),
             "scenario_sizes": list(SCENARIO_SIZES[:1] if quick else SCENARIO_SIZES)}
+
+
+def _acados_plan(args) -> tuple[bool, str]:
+    """(run acados' rows?, the one line saying which acados runs or why it is skipped)."""
+    from robot_stack.mpc import acados_environment as acados
+
+    if getattr(args, "no_acados", False):
+        return False, "skipped (--no-acados)"
+    if getattr(args, "quick", False) and not getattr(args, "acados", False):
+        return False, "skipped with --quick (add --acados to run it)"
+    reason = acados.unavailable_reason()
+    if reason is not None:
+        return False, f"skipped: {reason}"
+    m = acados.read_manifest() or {}
+    return True, (f"{acados.WHEEL_NAME} {m.get('version')} (its CasADi {m.get('casadi')}) in its own environment; "
+                  "SQP-RTI with its defaults, rows 'rti-acados'")
 
 
 def _new_qp_line() -> str:
@@ -181,6 +208,7 @@ def _bench_case(cfg, pcfg, problem: str, N: int, plan: dict, np) -> list[dict]:
     records = []
     nlp_solver_obj = None
     ocp = x0 = params = None
+    loop = None   # (solver, initial iterate, x0 sequence, u0 sequence) of the closed loop acados replays
     if not is_scenario:
         ocp, x0, params = _scenario(problem, pcfg, N, np)
     for qp in plan["qp_solvers"]:
@@ -201,11 +229,14 @@ def _bench_case(cfg, pcfg, problem: str, N: int, plan: dict, np) -> list[dict]:
         base = {"problem": problem, "nx": ocp.nx, "nu": ocp.nu, "N": N}
         prep, fb, total, failures, qp_iters = [], [], [], 0, []
         x = x0.copy()
+        w_start, xs, us = solver.w.copy(), [], []
         gc.disable()
         try:
             for i in range(plan["warmup_steps"] + plan["rti_steps"]):
                 p_ms = solver.prepare()
+                xs.append(x.copy())
                 result = solver.feedback(x)
+                us.append(result.u0)
                 if i >= plan["warmup_steps"]:
                     prep.append(p_ms)
                     fb.append(result.feedback_ms)
@@ -222,11 +253,33 @@ def _bench_case(cfg, pcfg, problem: str, N: int, plan: dict, np) -> list[dict]:
         for phase, samples in (("preparation", prep), ("feedback", fb), ("total", total)):
             records.append({**base, "solver": f"rti-{qp}", "phase": phase, **_stats(samples, np), **extra})
         nlp_solver_obj = solver
+        if loop is None or qp == NEW_QP:
+            loop = (solver, w_start, np.array(xs), np.array(us))
+    if plan.get("acados") and loop is not None:
+        records += _acados_case(loop, base, plan, np)
     if not is_scenario and N <= plan["nlp_max_N"].get(problem, N) and nlp_solver_obj is not None:
         for nlp in plan["nlp_solvers"]:
             records.append({**base, "solver": nlp, "phase": "total",
                             **_nlp_loop(nlp_solver_obj, nlp, x0, plan["nlp_steps"], np)})
     return records
+
+
+def _acados_case(loop, base: dict, plan: dict, np) -> list[dict]:
+    """acados' RTI rows of one case: our closed loop's x0 sequence from the same start iterate."""
+    from robot_stack.mpc import acados_comparison
+
+    solver, w_start, xs, us = loop
+    r = acados_comparison.rti_sequence(solver, xs, initial_w=w_start, warmup=plan["warmup_steps"],
+                                       shift=solver.options.shift)
+    u0 = np.asarray(r["u0"])[:, : solver.ocp.nu]
+    extra = {"failures": int(sum(st != 0 for st in r["status"])),
+             "qp_iterations_median": float(np.median(r["qp_iterations"])), "build_s": r["build_s"],
+             "compilations": int(r["compiled"]), "qp_backend": r["options"]["qp_solver"],
+             "hpipm_mode": str(r["options"].get("hpipm_mode") or ""), "acados_options": r["options"],
+             "acados_internal_total_median_ms": round(float(np.median(r["internal_total_ms"])), 4),
+             "u0_max_abs_diff": float(np.max(np.abs(u0 - us)))}
+    return [{**base, "solver": ACADOS, "phase": phase, **_stats(r[f"{phase}_ms"], np), **extra}
+            for phase in ("preparation", "feedback", "total")]
 
 
 def _new_qp_unavailable() -> bool:
@@ -301,4 +354,23 @@ def _checks(records: list[dict]) -> list[str]:
         if old and new:
             lines.append(f"{NEW_QP} {problem} N={N}: feedback median {new:.3f} ms vs hpipm {old:.3f} ms "
                          f"(ratio {new / old:.2f})")
+    lines += _acados_lines(records, get)
+    return lines
+
+
+def _acados_lines(records: list[dict], get) -> list[str]:
+    """Ours / acados per case: RTI total median and p99, our 'hpipm-ocp' rows (else 'hpipm')."""
+    lines = []
+    for problem, N in sorted({(r["problem"], r["N"]) for r in records if r["solver"] == ACADOS}):
+        ours = next((qp for qp in (f"rti-{NEW_QP}", "rti-hpipm") if get(problem, qp, "total", N)), None)
+        if ours is None:
+            continue
+        row = {(r["solver"], r["phase"]): r for r in records if (r["problem"], r["N"]) == (problem, N)}
+        a, b = row[(ours, "total")], row[(ACADOS, "total")]
+        pa, pb = row[(ours, "preparation")]["median_ms"], row[(ACADOS, "preparation")]["median_ms"]
+        fa, fb = row[(ours, "feedback")]["median_ms"], row[(ACADOS, "feedback")]["median_ms"]
+        lines.append(f"ours/acados {problem} N={N}: {ours} / rti-acados total median {a['median_ms']:.3f} / "
+                     f"{b['median_ms']:.3f} ms = {a['median_ms'] / b['median_ms']:.2f}, p99 {a['p99_ms']:.3f} / "
+                     f"{b['p99_ms']:.3f} ms = {a['p99_ms'] / b['p99_ms']:.2f} (preparation {pa / pb:.2f}, "
+                     f"feedback {fa / fb:.2f}); max |u0 ours - u0 acados| {b['u0_max_abs_diff']:.1e}")
     return lines
