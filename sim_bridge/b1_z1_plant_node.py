@@ -47,9 +47,11 @@ class B1Z1PlantNode:
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         msg = inputs.get("tau")
-        tau = np.asarray(msg["tau"], float) if msg is not None else np.zeros(N_JOINTS)
-        self.tau = tau if np.all(np.isfinite(tau)) else np.zeros(N_JOINTS)
-        out = self.plant.step(t, {"tau": self.tau})
+        tau = np.asarray(msg.data["tau"], float) if msg is not None else None
+        self.tau = tau if tau is not None and np.isfinite(tau).all() else np.zeros(N_JOINTS)
+        self.plant.advance_to(t)
+        self.plant.latch(self.tau)
+        out = self.plant.outputs()
         s, gt = out["sensors"], out["ground_truth"]
         self._truth = gt
         empty = np.zeros(0)

@@ -29,6 +29,7 @@ import numpy as np
 
 from robot_stack.config import Config, ConfigError
 
+_BODY = mujoco.mjtObj.mjOBJ_BODY
 DISTURBANCE_TYPES = ("load_force_constant", "load_force_sine", "load_force_sine_exp", "door_human_pulses")
 
 
@@ -36,6 +37,7 @@ class LoadForce:
     """Base of the z-force disturbances on the `load` body."""
 
     kind = "load_force"
+    uses_rate = True   # whether `force` reads z0dot (else the load's velocity is not computed)
 
     def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
         self.body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "load")
@@ -43,11 +45,25 @@ class LoadForce:
             raise ConfigError(f"{cfg.source}: table '{cfg.path}' ({cfg.string('type')}) needs a scene with a load")
         self.height_offset = cfg.number("height_offset", 0.0)
         self._vel = np.zeros(6)
+        self._data: mujoco.MjData | None = None
+
+    def _bind(self, data: mujoco.MjData) -> None:
+        """Views of the load's rows of `data`'s buffers (an attribute of MjData builds a new array
+        each time; its buffers live as long as the data)."""
+        self._data = data
+        self._xipos = data.xipos[self.body_id]
+        self._xfrc = data.xfrc_applied[self.body_id]
 
     def load_height(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float]:
-        """(z0, z0dot): load CoM height above `height_offset` [m] and its rate [m/s]."""
-        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, self.body_id, self._vel, 0)
-        return float(data.xipos[self.body_id, 2]) - self.height_offset, float(self._vel[5])
+        """(z0, z0dot): load CoM height above `height_offset` [m] and its rate [m/s] (0 if the
+        force does not use it)."""
+        if data is not self._data:
+            self._bind(data)
+        z0 = float(self._xipos[2]) - self.height_offset
+        if not self.uses_rate:
+            return z0, 0.0
+        mujoco.mj_objectVelocity(model, data, _BODY, self.body_id, self._vel, 0)
+        return z0, float(self._vel[5])
 
     def force(self, z0: float, z0dot: float) -> float:
         raise NotImplementedError
@@ -57,11 +73,13 @@ class LoadForce:
         f = self.force(z0, z0dot)
         if not math.isfinite(f):
             raise FloatingPointError(f"{type(self).__name__}: non-finite force at z0={z0}, z0dot={z0dot}")
-        data.xfrc_applied[self.body_id, 2] += f
+        self._xfrc[2] += f
         return f
 
 
 class LoadForceConstant(LoadForce):
+    uses_rate = False
+
     def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
         super().__init__(cfg, model)
         self.value = cfg.number("value")
@@ -71,6 +89,8 @@ class LoadForceConstant(LoadForce):
 
 
 class LoadForceSine(LoadForce):
+    uses_rate = False
+
     def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
         super().__init__(cfg, model)
         self.amplitude = cfg.number("amplitude")

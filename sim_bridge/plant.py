@@ -10,7 +10,10 @@ interval that starts now, and returns the readings of the state at `outputs[...]
 (= the plant time, t rounded down to the physics grid).
 
 Each substep: disturbances are computed from the current state (kinematics up to date,
-MuJoCo's mj_step1/mj_step2 split) and held over the substep.
+MuJoCo's mj_step1/mj_step2 split) and held over the substep. The readings are computed once,
+by `step` / `outputs` at the state the physics left: during the stepping only the velocities
+the IMU and object accelerations difference are read (on its last two substeps).
+`latch(tau)` holds a command without stepping or reading (what `step` does with inputs["tau"]).
 
 `plant.io_spec()` gives the keys below with their shapes and units.
 
@@ -54,12 +57,13 @@ import math
 import mujoco
 import numpy as np
 
-from robot_stack.models.state_conversion import (BallbotMap, FreeFlyerMap, quat_wxyz_from_rotation)
+from robot_stack.models.state_conversion import BallbotMap, FreeFlyerMap
 from sim_bridge import scenes
 from sim_bridge.disturbances import make_disturbance
 from sim_bridge.sensor_noise import SensorNoise
 from sim_bridge.tasks import Task, load_task
 
+_SITE, _BODY = mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_BODY
 _TIME_TOLERANCE = 1e-9  # fraction of a physics step: t this close below a grid point counts as on it
 
 
@@ -109,7 +113,66 @@ class Plant:
         self.disturbances = [make_disturbance(c, m, dist_rng) for c in self.task.disturbance_tables()]
         self.noise = SensorNoise(self.task.noise_table(), self.sensor_channels(), noise_rng)
         self._vel6 = np.zeros(6)
+        self._reading_layout()
         self.reset()
+
+    def _reading_layout(self) -> None:
+        """Index maps of one reading, fixed for the plant (see `outputs`), and views of the
+        MjData / MjModel buffers it reads (they live as long as the plant's data)."""
+        m, d = self.model, self.data
+        n_j = len(self.joint_names)
+        sizes = {"imu_gyro_body": 3, "imu_accel_body": 3, "joint_q": n_j, "joint_v": n_j}
+        if self.object is not None:
+            n_obj = 3 if self.object == "load" else 1
+            sizes.update(object_q=n_obj, object_v=n_obj)
+        if self.scene == "ballbot":
+            sizes.update(ball_xy=2, ball_vel_xy=2)
+        self._noise_layout = layout = self.noise.layout(sizes)
+        self._packed = layout.packed
+        n_packed = sum(sl.stop - sl.start for sl in layout.packed.values())
+        # One reading is gathered from [qpos, qvel] with one index into one buffer: the packed
+        # additive channels (see SensorNoise) first, then (free flyer) q_pin and v_pin. Entries
+        # that are not plain copies (IMU, load, v_pin[0:3]) gather a placeholder and are written after.
+        nq = m.nq
+        gather = np.zeros(n_packed, dtype=np.intp)
+        gather[layout.packed["joint_q"]] = self._joint_qadr
+        gather[layout.packed["joint_v"]] = nq + self._joint_dadr
+        if self.object == "door":
+            gather[layout.packed["object_q"]] = self._door_qadr
+            gather[layout.packed["object_v"]] = nq + self._door_dadr
+        if self.scene == "ballbot":
+            b = self.map.ball_dof_adr
+            gather[layout.packed["ball_xy"]] = np.arange(self.map.ball_qpos_adr, self.map.ball_qpos_adr + 2)
+            gather[layout.packed["ball_vel_xy"]] = nq + np.arange(b, b + 2)
+        self._free_flyer = isinstance(self.map, FreeFlyerMap)
+        if self._free_flyer:
+            fa, fd = self.map.free_qpos_adr, self.map.free_dof_adr
+            # q = (position, quat_xyzw, joints); v = (R^T v_world, omega_local, joint rates)
+            q_index = np.concatenate([np.arange(fa, fa + 3), [fa + 4, fa + 5, fa + 6, fa + 3], self.map.qpos_adr])
+            v_index = nq + np.concatenate([np.arange(fd, fd + 6), self.map.dof_adr])
+            gather = np.concatenate([gather, q_index, v_index]).astype(np.intp)
+            self._q_pin_slice = slice(n_packed, n_packed + self.map.nq)
+            self._v_pin_slice = slice(n_packed + self.map.nq, n_packed + self.map.nq + self.map.nv)
+            self._v_world = slice(n_packed + self.map.nq, n_packed + self.map.nq + 3)
+            self._base_quat = slice(fa + 3, fa + 7)
+        self._gather = gather
+        self._n_packed = n_packed
+        self._qpos_slice, self._qvel_slice = slice(0, nq), slice(nq, nq + m.nv)
+        gyro, accel = layout.packed["imu_gyro_body"], layout.packed["imu_accel_body"]
+        if gyro.stop != accel.start:
+            raise AssertionError("the gyro and the accelerometer must be neighbours in the packed reading")
+        self._imu_slice = slice(gyro.start, accel.stop)
+        if self.object is not None:
+            self._obj_q_slice = layout.packed["object_q"]
+            if self._obj_q_slice.stop != layout.packed["object_v"].start:
+                raise AssertionError("object_q and object_v must be neighbours in the packed reading")
+            self._obj_slice = slice(self._obj_q_slice.start, layout.packed["object_v"].stop)
+        self._xfrc, self._qfrc, self._ctrl = d.xfrc_applied, d.qfrc_applied, d.ctrl
+        self._qpos, self._qvel, self._actuator_force = d.qpos, d.qvel, d.actuator_force
+        self._imu_xmat = d.site_xmat[self._imu_site]           # (9,) world <- IMU, row-major
+        self._gravity = m.opt.gravity
+        if self.object == "load":
+            self._load_xipos = d.xipos[self._load_body]
 
     # -- state -------------------------------------------------------------------------
     def sensor_channels(self) -> list[str]:
@@ -162,10 +225,10 @@ class Plant:
         self._command = np.zeros(len(self.input_names))
         self._tau_applied = np.zeros(len(self.input_names))
         mujoco.mj_step1(self.model, self.data)
-        self._imu_vel_prev = self._imu_velocity_world()
-        self._imu_acc_world = np.zeros(3)
-        self._obj_v_prev = self._object_state()[1] if self.object else None
-        self._obj_acc = None if self.object is None else np.zeros_like(self._obj_v_prev)
+        self._read_velocities(last=False)
+        self._imu_ang = tuple(self._vel6[0:3].tolist())
+        self._imu_acc_world = (0.0, 0.0, 0.0)
+        self._obj_acc = None if self.object is None else (0.0,) * len(self._obj_v_prev)
         self._disturbance_values = self._apply_disturbances()
 
     @property
@@ -173,22 +236,20 @@ class Plant:
         """Plant time [s] (0 before the first step)."""
         return (self._time0 or 0.0) + self._steps * self.dt
 
-    def _imu_velocity_world(self) -> np.ndarray:
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._imu_site, self._vel6, 0)
-        return self._vel6.copy()  # (angular, linear), world orientation, at the site
-
-    def _object_state(self) -> tuple[np.ndarray, np.ndarray]:
+    def _object_velocity(self) -> list[float]:
+        """The object's velocity now: load CoM [m/s] (world) or door hinge rate [rad/s]."""
         if self.object == "load":
-            mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, self._load_body, self._vel6, 0)
-            return self.data.xipos[self._load_body].copy(), self._vel6[3:6].copy()
-        return (self.data.qpos[self._door_qadr:self._door_qadr + 1].copy(),
-                self.data.qvel[self._door_dadr:self._door_dadr + 1].copy())
+            mujoco.mj_objectVelocity(self.model, self.data, _BODY, self._load_body, self._vel6, 0)
+            return self._vel6[3:6].tolist()
+        return [float(self._qvel[self._door_dadr])]
 
-    def _apply_disturbances(self) -> np.ndarray:
-        self.data.xfrc_applied[:] = 0.0
-        self.data.qfrc_applied[:] = 0.0
+    def _apply_disturbances(self) -> list[float]:
+        self._xfrc.fill(0.0)
+        self._qfrc.fill(0.0)
+        if not self.disturbances:
+            return []
         t = self.time
-        return np.array([d.apply(t, self.model, self.data) for d in self.disturbances])
+        return [d.apply(t, self.model, self.data) for d in self.disturbances]
 
     # -- the node ----------------------------------------------------------------------
     def step(self, t: float, inputs: dict[str, np.ndarray] | None = None) -> dict[str, dict[str, np.ndarray]]:
@@ -199,14 +260,19 @@ class Plant:
             if unknown:
                 raise ValueError(f"unknown plant inputs {sorted(unknown)}; the plant takes 'tau'")
         if inputs and "tau" in inputs:
-            tau = np.asarray(inputs["tau"], dtype=float)
-            if tau.shape != (len(self.input_names),):
-                raise ValueError(f"inputs['tau'] must have shape ({len(self.input_names)},) "
-                                 f"(order: plant.input_names), got {tau.shape}")
-            if not np.all(np.isfinite(tau)):
-                raise ValueError(f"inputs['tau'] must be finite, got {tau}")
-            self._command = tau.copy()
+            self.latch(inputs["tau"])
         return self.outputs()
+
+    def latch(self, tau: np.ndarray) -> None:
+        """Hold the torque command tau (n_u,) [N m] from now on (`step`'s inputs["tau"]);
+        ValueError for a wrong shape or a non-finite value."""
+        tau = np.array(tau, dtype=float)
+        if tau.shape != (len(self.input_names),):
+            raise ValueError(f"inputs['tau'] must have shape ({len(self.input_names)},) "
+                             f"(order: plant.input_names), got {tau.shape}")
+        if not np.isfinite(tau).all():
+            raise ValueError(f"inputs['tau'] must be finite, got {tau}")
+        self._command = tau
 
     def advance_to(self, t: float) -> None:
         """Step the physics with the held command to the last physics step at or before t [s]
@@ -219,55 +285,96 @@ class Plant:
         n = math.floor((t - self.time) / self.dt + _TIME_TOLERANCE)
         if n < 0 and t < self.time - _TIME_TOLERANCE * self.dt:
             raise ValueError(f"t = {t} s is before the plant time {self.time} s (time must not go back)")
-        for _ in range(max(n, 0)):
-            self._substep()
-
-    def _substep(self) -> None:
+        if n <= 0:
+            return
         m, d = self.model, self.data
-        d.ctrl[self._actuator_ids] = self._command
-        mujoco.mj_step2(m, d)
-        self._steps += 1
-        self._tau_applied = d.actuator_force[self._actuator_ids].copy()
-        mujoco.mj_step1(m, d)
-        vel = self._imu_velocity_world()
-        self._imu_acc_world = (vel[3:6] - self._imu_vel_prev[3:6]) / self.dt
-        self._imu_vel_prev = vel
+        self._ctrl[self._actuator_ids] = self._command   # (MuJoCo clamps a copy: ctrl stays as written)
+        for i in range(n):
+            mujoco.mj_step2(m, d)
+            self._steps += 1
+            mujoco.mj_step1(m, d)
+            if i >= n - 2:   # the readings' velocities: only the last substep's difference is read
+                self._read_velocities(last=i == n - 1)
+            self._disturbance_values = self._apply_disturbances()
+        self._tau_applied = self._actuator_force[self._actuator_ids]   # (fancy indexing: a copy)
+
+    def _read_velocities(self, last: bool) -> None:
+        """The IMU's velocity (world orientation, at the site) and the object's after a substep;
+        on the last substep of a stepping also the IMU's angular velocity (the gyro reading) and
+        their mean acceleration over that substep (the difference to the substep before).
+        On floats: a few 3-vectors, where each numpy call would cost more than its arithmetic."""
+        mujoco.mj_objectVelocity(self.model, self.data, _SITE, self._imu_site, self._vel6, 0)
+        w0, w1, w2, v0, v1, v2 = self._vel6.tolist()
+        dt = self.dt
+        if last:
+            p0, p1, p2 = self._imu_lin_prev
+            self._imu_ang = (w0, w1, w2)
+            self._imu_acc_world = ((v0 - p0) / dt, (v1 - p1) / dt, (v2 - p2) / dt)
+        self._imu_lin_prev = (v0, v1, v2)
         if self.object is not None:
-            v_obj = self._object_state()[1]
-            self._obj_acc = (v_obj - self._obj_v_prev) / self.dt
+            v_obj = self._object_velocity()
+            if last:
+                self._obj_acc = tuple((v - p) / dt for v, p in zip(v_obj, self._obj_v_prev))
             self._obj_v_prev = v_obj
-        self._disturbance_values = self._apply_disturbances()
 
     def outputs(self) -> dict[str, dict[str, np.ndarray]]:
-        """Readings of the current state (see module docstring)."""
-        m, d = self.model, self.data
+        """Readings of the current state (see module docstring); each call draws new noise.
+
+        The IMU and object velocities are those read after the last physics step (the state
+        the physics left; `reset` reads them too). The IMU's rotations R^T x are written out on
+        floats in numpy's order of the sums (r0i x0 + r1i x1) + r2i x2."""
         stamp = np.array(self.time)
-        R = d.site_xmat[self._imu_site].reshape(3, 3)
-        vel = self._imu_vel_prev
-        sensors = {
-            "stamp": stamp,
-            "imu_quat_wxyz": quat_wxyz_from_rotation(R),
-            "imu_gyro_body": R.T @ vel[0:3],
-            "imu_accel_body": R.T @ (self._imu_acc_world - m.opt.gravity),
-            "joint_q": d.qpos[self._joint_qadr].copy(),
-            "joint_v": d.qvel[self._joint_dadr].copy(),
-        }
-        truth = {
-            "stamp": stamp.copy(),
-            "qpos_mj": d.qpos.copy(),
-            "qvel_mj": d.qvel.copy(),
-            "q_pin": self.map.q_from_mj(d.qpos),
-            "v_pin": self.map.v_from_mj(d.qpos, d.qvel),
-            "tau_applied": self._tau_applied.copy(),
-            "disturbance": self._disturbance_values.copy(),
-        }
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self._imu_xmat)
+        if not quat[0] >= 0:
+            quat = -quat
+        state = np.concatenate((self._qpos, self._qvel))
+        buf = state[self._gather]             # a new array: the packed channels, then q_pin, v_pin
+        raw = buf[:self._n_packed]
+        w0, w1, w2 = self._imu_ang
+        g0, g1, g2 = self._gravity.tolist()
+        a0, a1, a2 = self._imu_acc_world
+        a0, a1, a2 = a0 - g0, a1 - g1, a2 - g2
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._imu_xmat.tolist()
+        raw[self._imu_slice] = (r00 * w0 + r10 * w1 + r20 * w2, r01 * w0 + r11 * w1 + r21 * w2,
+                                r02 * w0 + r12 * w1 + r22 * w2,
+                                r00 * a0 + r10 * a1 + r20 * a2, r01 * a0 + r11 * a1 + r21 * a2,
+                                r02 * a0 + r12 * a1 + r22 * a2)
+        truth = {"stamp": stamp.copy(), "qpos_mj": state[self._qpos_slice], "qvel_mj": state[self._qvel_slice]}
+        if self._free_flyer:
+            truth["q_pin"] = buf[self._q_pin_slice]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._base_rotation(state[self._base_quat])
+            v0, v1, v2 = buf[self._v_world].tolist()
+            buf[self._v_world] = (r00 * v0 + r10 * v1 + r20 * v2, r01 * v0 + r11 * v1 + r21 * v2,
+                                  r02 * v0 + r12 * v1 + r22 * v2)
+            truth["v_pin"] = buf[self._v_pin_slice]
+        else:
+            truth["q_pin"] = self.map.q_from_mj(self._qpos)
+            truth["v_pin"] = self.map.v_from_mj(self._qpos, self._qvel)
+        truth["tau_applied"] = self._tau_applied.copy()
+        truth["disturbance"] = np.array(self._disturbance_values, dtype=float)
         if self.object is not None:
-            q_obj, v_obj = self._object_state()
-            sensors["object_q"], sensors["object_v"] = q_obj.copy(), v_obj.copy()
-            truth["object_q"], truth["object_v"], truth["object_acc"] = q_obj, v_obj, self._obj_acc.copy()
-        if self.scene == "ballbot":
-            b = self.map.ball_dof_adr
-            sensors["ball_xy"] = d.qpos[self.map.ball_qpos_adr:self.map.ball_qpos_adr + 2].copy()
-            sensors["ball_vel_xy"] = d.qvel[b:b + 2].copy()
-        self.noise.apply(sensors)
+            if self.object == "load":
+                q_obj = self._load_xipos.tolist()
+                raw[self._obj_slice] = q_obj + self._obj_v_prev
+                q_obj = np.array(q_obj)
+            else:
+                q_obj = raw[self._obj_q_slice].copy()
+            truth["object_q"], truth["object_v"] = q_obj, np.array(self._obj_v_prev)
+            truth["object_acc"] = np.array(self._obj_acc)
+        quat = self.noise.apply_packed(self._noise_layout, quat, raw)
+        sensors = {"stamp": stamp, "imu_quat_wxyz": quat}
+        for name, where in self._packed.items():
+            sensors[name] = raw[where]
         return {"sensors": sensors, "ground_truth": truth}
+
+    @staticmethod
+    def _base_rotation(quat_wxyz: np.ndarray) -> list[float]:
+        """R (9,) row-major of a quaternion, normalised first (`rotation_from_quat_wxyz`, the same arithmetic)."""
+        w, x, y, z = quat_wxyz.tolist()
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        if not n > 0.0:
+            raise ValueError(f"quaternion {[w, x, y, z]} has no direction")
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, np.array([w / n, x / n, y / n, z / n]))
+        return R.tolist()
