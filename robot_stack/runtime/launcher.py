@@ -40,9 +40,9 @@ from robot_stack.runtime.telemetry import TelemetryBatch
 from robot_stack.runtime.zenoh_transport import Keys, endpoint, free_tcp_ports, session_config
 
 START_DELAY_S = 0.2        # the common t0 lies this far after the start command
-MONITOR_PERIOD_S = 0.002   # the launcher's watch loop
+MONITOR_PERIOD_S = 0.005   # the launcher's watch loop (a dead node is noticed within one period plus Zenoh's)
 STACK_DUMP_WAIT_S = 0.05   # a hung node has this long after SIGUSR1 to write its stacks before SIGKILL
-RECORD_FLUSH_PERIOD_S = 1.0
+RECORD_FLUSH_PERIOD_S = 5.0   # telemetry reaches the .rrd every 5 s: each flush costs ~1-2 ms a column
 LOCKSTEP_TICK_TIMEOUT_S = 10.0
 EXIT_FAILED, EXIT_SIGINT, EXIT_SIGTERM = 1, 130, 143
 

@@ -352,7 +352,7 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         batch = runner.record(t, wake - t0, end - start, period if prev_wake is None else wake - prev_wake,
                               wake - scheduled, miss, cpu_end - cpu_start, cpu_end - prev_cpu_end)
         prev_cpu_end = cpu_end
-        if batch is not None or end >= next_ship or runner.events:
+        if batch is not None or end >= next_ship or any(level == "ERROR" for level, _ in runner.events):
             ship(batch if batch is not None else runner.take_batch())
             next_ship = end + tel_period
         if end >= next_hb:

@@ -31,6 +31,9 @@ from robot_stack.runtime.telemetry import TelemetryBatch, TelemetryBuffer
 TIMING_COLUMNS = ["t_s", "wall_s", "compute_ms", "period_ms", "lateness_ms", "deadline_miss", "cpu_ms", "loop_cpu_ms"]
 
 
+STALE_REPORT_PERIOD_S = 1.0   # node time between two stale-input WARNs of one input
+
+
 class NodeRunner:
     """Wraps a node instance with its spec: decodes inputs, steps, encodes outputs, fills telemetry."""
 
@@ -45,6 +48,10 @@ class NodeRunner:
         self._latest: dict[str, Message | None] = {p: None for p in spec.inputs}
         self._last_seen_seq: dict[str, int] = {p: -1 for p in spec.inputs}
         self._was_stale: dict[str, bool] = {p: False for p in spec.inputs}
+        # stale-input reports: at most one WARN per input per STALE_REPORT_PERIOD_S of node time
+        self._stale_reported_t: dict[str, float] = {p: -math.inf for p in spec.inputs}
+        self._stale_unreported: dict[str, int] = {p: 0 for p in spec.inputs}
+        self._episode_reported: dict[str, bool] = {p: False for p in spec.inputs}
         self._out_seq: dict[str, int] = {p: 0 for p in spec.outputs}
         self._ages = {p: math.nan for p in spec.inputs}
         self._fresh = {p: 0.0 for p in spec.inputs}
@@ -145,9 +152,8 @@ class NodeRunner:
             if stale:
                 self.counters[f"in/{inp.topic}/stale_ticks"] += 1
                 if not self._was_stale[port] and msg is not None:
-                    self.events.append(("WARN", f"input {port} ({inp.topic}) stale at t={t:.6f}: age "
-                                                f"{self._ages[port]:.3f} ms > {inp.max_age_s * 1e3:.3f} ms; fallback"))
-            elif self._was_stale[port]:
+                    self._report_stale(port, inp, t)
+            elif self._was_stale[port] and self._episode_reported[port]:
                 self.events.append(("INFO", f"input {port} ({inp.topic}) fresh again at t={t:.6f}"))
             self._was_stale[port] = stale if msg is not None else False
         try:
@@ -156,6 +162,23 @@ class NodeRunner:
             self.counters["errors"] += 1
             self.events.append(("ERROR", f"node {self.spec.name} raised at t={t:.6f}:\n{traceback.format_exc()}"))
             raise
+
+    def _report_stale(self, port: str, inp, t: float) -> None:
+        """A WARN for the start of a stale episode, at most one per input per
+        STALE_REPORT_PERIOD_S (a busy host can toggle an input hundreds of times a second: each
+        event costs the node a put and the launcher a log entry); the episodes in between are
+        counted in the next report, and every stale tick in the input's stale_ticks counter."""
+        if t - self._stale_reported_t[port] < STALE_REPORT_PERIOD_S:
+            self._stale_unreported[port] += 1
+            self._episode_reported[port] = False
+            return
+        more = self._stale_unreported[port]
+        self.events.append(("WARN", f"input {port} ({inp.topic}) stale at t={t:.6f}: age {self._ages[port]:.3f} ms > "
+                                    f"{inp.max_age_s * 1e3:.3f} ms; fallback"
+                                    + (f" ({more} more stale episodes since the last report)" if more else "")))
+        self._stale_reported_t[port] = t
+        self._stale_unreported[port] = 0
+        self._episode_reported[port] = True
 
     def _publish(self, t: float, wall_now: float, fresh: dict[str, Message],
                  outputs: dict | None) -> list[tuple[str, bytes]]:

@@ -191,3 +191,33 @@ def test_inspect_flags_a_recording_that_lost_a_telemetry_batch(tmp_path, monkeyp
     v = verdicts(lossy)
     assert not v["plant"]["ok"] and v["plant"]["limit"] - v["plant"]["value"] == 64
     assert v["controller"]["ok"]
+
+
+def test_a_toggling_stale_input_is_reported_at_most_once_a_second_and_counted_in_full():
+    """An input that goes stale and fresh again every few ticks (a busy host) gives one WARN per
+    second of node time, naming the episodes in between; every stale tick is counted."""
+    from robot_stack.demo_process_set.messages import STATE_ESTIMATE
+
+    spec = load_launch_config(DEMO)
+    r = _runner(spec, "controller")
+    x_hat = np.array([0.1, 0.02, 0.0, 0.0])
+    t, seq, stale_ticks, warns, infos = 0.0, 0, 0, [], []
+    max_age = spec.node("controller").inputs["estimate"].max_age_s
+    for k in range(2500):          # 2.5 s at 1 kHz; the estimate refreshed except in every 10th tick
+        t = 0.001 * k
+        if k % 10 != 0:
+            r.offer("estimate", encode(STATE_ESTIMATE, seq, t, 0.0, {"x_hat": x_hat}))
+            seq += 1
+            r.tick(t, t, 0.0)
+        else:
+            r.tick(t, t + max_age + 0.001, 0.0)   # aged past max_age_s: stale this tick
+            stale_ticks += 1
+        for level, text in r.drain_events():
+            if "estimate" in text and "stale" in text:
+                warns.append((t, text))
+            elif "estimate" in text and "fresh again" in text:
+                infos.append(t)
+    assert r.counters["in/cartpole/estimate/stale_ticks"] == stale_ticks   # tick 0 too (nothing received yet)
+    assert [round(w[0], 3) for w in warns] == [0.01, 1.01, 2.01]
+    assert "99 more stale episodes" in warns[1][1] and "more stale" not in warns[0][1]
+    assert len(infos) == 3                                      # only after a reported episode
