@@ -48,11 +48,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from robot_stack.config import Config
+from robot_stack.estimation.leg_kinematics import LegKinematics
 from robot_stack.estimation.lowpass import LowPass
 from robot_stack.models.state_conversion import quat_wxyz_from_rotation, quat_wxyz_to_xyzw, rotation_from_quat_wxyz
 
@@ -64,6 +66,17 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 INVALID_POLICIES = ("raise", "hold")
 SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
+
+
+class _StanceModel(NamedTuple):
+    """The stance feet's measurement model: H (m, n_state), variances (m,), and H's index form
+    (each row +1 at plus[j]; the first 3k, the foot positions, -1 at minus[j]); diag = arange(m)."""
+
+    H: np.ndarray
+    rvar: np.ndarray
+    plus: np.ndarray
+    minus: np.ndarray
+    diag: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -165,13 +178,18 @@ class FloatingBaseEstimator:
                 raise ValueError(f"model has no foot frame {f!r}")
         self.foot_ids = [model.getFrameId(f) for f in s.feet]
         self.n_feet = len(s.feet)
+        self.kinematics = LegKinematics(model, s.feet)
         self.gravity = np.asarray(model.gravity.linear, dtype=float).copy()
         self.n_state = 6 + 3 * self.n_feet
         self._joint_v_filter = LowPass(s.joint_v_cutoff_hz)
         self._gyro_filter = LowPass(s.gyro_cutoff_hz)
         self.rejected = 0
         self._diag3 = np.arange(3)
-        self._stance_models: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._stance_models: dict[tuple[int, ...], _StanceModel] = {}
+        self._foot_diag = 6 + np.arange(3 * self.n_feet)      # the feet's diagonal entries of P
+        self._eye = np.eye(self.n_state)
+        self._sizes = ((4,), (3,), (3,), (self.n_joints,), (self.n_joints,))
+        self._process_noise: dict[float, np.ndarray] = {}
         self.reset()
 
     @classmethod
@@ -198,7 +216,13 @@ class FloatingBaseEstimator:
     # -- kinematics --------------------------------------------------------------------
     def _leg_kinematics(self, joint_q: np.ndarray, joint_v: np.ndarray,
                         omega_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Foot positions r (n, 3) and velocities dr (n, 3) relative to the base, base frame."""
+        """Foot positions r (n, 3) and velocities dr (n, 3) relative to the base, base frame
+        (one call of the compiled LegKinematics; its buffers, valid until the next call)."""
+        return self.kinematics(joint_q, joint_v, omega_base)
+
+    def leg_kinematics_pinocchio(self, joint_q: np.ndarray, joint_v: np.ndarray,
+                                 omega_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same as `_leg_kinematics` from Pinocchio's forward kinematics (new arrays; tests compare)."""
         q = np.zeros(self.model.nq)
         q[6] = 1.0
         q[7:] = joint_q
@@ -220,6 +244,10 @@ class FloatingBaseEstimator:
             raise ValueError(f"t must be finite, got {t}")
         if self.stamp is not None and t < self.stamp:
             raise ValueError(f"t = {t} s is before the estimator's time {self.stamp} s (time must not go back)")
+        if self.settings.contact_rule != "input":
+            sensors = self._read_fast(inputs)
+            if sensors is not None:
+                return (t, *sensors, None)
         quat = _vector(inputs, "imu_quat_wxyz", 4)
         if not np.linalg.norm(quat) > 0.0:
             raise ValueError("inputs['imu_quat_wxyz'] is zero (no orientation)")
@@ -239,6 +267,24 @@ class FloatingBaseEstimator:
                     raise ValueError(f"inputs['stance_mask'] must be booleans, got {mask}")
                 mask = mask.astype(bool)
         return t, quat, gyro, accel, jq, jv, mask
+
+    def _read_fast(self, inputs: dict) -> tuple | None:
+        """The five sensor arrays if each is already a float array of its shape, all finite and
+        the quaternion nonzero (one check for all); None otherwise (`_read` then checks key by
+        key and names the bad one)."""
+        try:
+            arrays = tuple(inputs[k] for k in SENSOR_KEYS)
+        except KeyError:
+            return None
+        for a, size in zip(arrays, self._sizes):
+            if type(a) is not np.ndarray or a.shape != size or a.dtype != np.float64:
+                return None
+        if not np.isfinite(np.concatenate(arrays)).all():
+            return None
+        q0, q1, q2, q3 = arrays[0].tolist()
+        if not (q0 or q1 or q2 or q3):
+            return None
+        return arrays
 
     # -- the node ----------------------------------------------------------------------
     def step(self, t: float, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -265,8 +311,12 @@ class FloatingBaseEstimator:
             self.stamp = t
         joint_v = self._joint_v_filter(jv, dt)
         omega_out = self._gyro_filter(omega, dt)
-        self._last = self._outputs(R, jq, joint_v, omega_out)
-        return {k: v.copy() for k, v in self._last.items()}
+        out = self._outputs(R, jq, joint_v, omega_out)   # new arrays
+        if self.settings.on_invalid == "hold":
+            self._last = out
+            return {k: v.copy() for k, v in out.items()}
+        self._last = out   # (only read by "hold")
+        return out
 
     def _stance(self, R: np.ndarray, r: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
         s = self.settings
@@ -311,16 +361,26 @@ class FloatingBaseEstimator:
         P = self.covariance
         P[0:3, :] += dt * P[3:6, :]
         P[:, 0:3] += dt * P[:, 3:6]
-        q = s.accel_psd
-        idx = self._diag3
-        P[idx, idx] += q * dt ** 3 / 3.0
-        P[idx, idx + 3] += q * dt ** 2 / 2.0
-        P[idx + 3, idx] += q * dt ** 2 / 2.0
-        P[idx + 3, idx + 3] += q * dt
-        for i in range(self.n_feet):
-            psd = s.stance_foot_psd if self.stance[i] else s.swing_foot_psd
-            j = idx + 6 + 3 * i
-            P[j, j] += psd * dt
+        P[0:6, 0:6] += self._base_noise(dt)
+        psd = np.where(np.repeat(self.stance, 3), s.stance_foot_psd, s.swing_foot_psd)
+        P[self._foot_diag, self._foot_diag] += psd * dt
+
+    def _base_noise(self, dt: float) -> np.ndarray:
+        """Q (6, 6) of the base position / velocity under white acceleration for a step dt
+        (cached per step length: a fixed-rate loop uses one or a few)."""
+        Q = self._process_noise.get(dt)
+        if Q is None:
+            q = self.settings.accel_psd
+            Q = np.zeros((6, 6))
+            idx = self._diag3
+            Q[idx, idx] = q * dt ** 3 / 3.0
+            Q[idx, idx + 3] = q * dt ** 2 / 2.0
+            Q[idx + 3, idx] = q * dt ** 2 / 2.0
+            Q[idx + 3, idx + 3] = q * dt
+            if len(self._process_noise) >= 8:
+                self._process_noise.clear()
+            self._process_noise[dt] = Q
+        return Q
 
     def _correct(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray) -> None:
         s = self.settings
@@ -346,8 +406,8 @@ class FloatingBaseEstimator:
         self.state = T @ self.state + c
         self.covariance = T @ self.covariance @ T.T + np.diag(noise)
 
-    def _stance_model(self, stance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(H, measurement variances, foot index per position/velocity block) for a stance set (cached)."""
+    def _stance_model(self, stance: np.ndarray) -> _StanceModel:
+        """H, the measurement variances and H's index form for a stance set (cached)."""
         key = tuple(int(i) for i in stance)
         if key not in self._stance_models:
             s = self.settings
@@ -366,23 +426,36 @@ class FloatingBaseEstimator:
             rvar[0:3 * k] = s.kinematic_position_var
             rvar[3 * k:6 * k] = s.kinematic_velocity_var
             rvar[6 * k:] = s.foot_height_var
-            self._stance_models[key] = (H, rvar)
+            # every row of H is +1 at plus[j], and the first 3k rows -1 at minus[j]
+            plus = np.array([int(np.flatnonzero(row > 0)[0]) for row in H], dtype=np.intp)
+            minus = np.array([int(np.flatnonzero(row < 0)[0]) for row in H[:3 * k]], dtype=np.intp)
+            self._stance_models[key] = _StanceModel(H, rvar, plus, minus, np.arange(m))
         return self._stance_models[key]
 
     def _correct_stance(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray, stance: np.ndarray) -> None:
         s = self.settings
-        H, rvar = self._stance_model(stance)
+        sm = self._stance_model(stance)
+        H, rvar, plus, minus = sm.H, sm.rvar, sm.plus, sm.minus
         k = stance.size
+        n_pos = 3 * k
         y = np.empty(H.shape[0])
-        y[0:3 * k] = (r[stance] @ R.T).reshape(-1)
-        y[3 * k:6 * k] = -(dr[stance] @ R.T).reshape(-1)
+        y[0:n_pos] = (r[stance] @ R.T).reshape(-1)
+        y[n_pos:6 * k] = -(dr[stance] @ R.T).reshape(-1)
         y[6 * k:] = s.foot_contact_height
         P = self.covariance
-        PHt = P @ H.T
-        S = H @ PHt + np.diag(rvar)
+        # products with H (entries 0, +-1, at most two per row) as column / row picks: the same
+        # sums as the matrix products (x - y rounds once either way)
+        PHt = P[:, plus]
+        PHt[:, 0:n_pos] -= P[:, minus]
+        S = PHt[plus, :]
+        S[0:n_pos] -= PHt[minus, :]
+        S[sm.diag, sm.diag] += rvar
+        x = self.state
+        Hx = x[plus]
+        Hx[0:n_pos] -= x[minus]
         K = np.linalg.solve(S, PHt.T).T
-        self.state = self.state + K @ (y - H @ self.state)
-        I_KH = np.eye(self.n_state) - K @ H
+        self.state = x + K @ (y - Hx)
+        I_KH = self._eye - K @ H
         P = I_KH @ P @ I_KH.T + (K * rvar) @ K.T   # Joseph form
         self.covariance = 0.5 * (P + P.T)
 
