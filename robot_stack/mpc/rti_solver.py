@@ -128,6 +128,7 @@ class RTISolver:
         self._restart = False
         self._last_prep_ms = 0.0
         self._nlp_solvers: dict[str, ca.Function] = {}
+        self._blocks: dict[str, tuple[int, int]] = {}
 
     # -- parameters and initial guess --------------------------------------------------
     @property
@@ -139,23 +140,31 @@ class RTISolver:
 
         Non-finite values are stored and make the next feedback return 'invalid_parameters'.
         """
-        block = self.ocp.parameter_block(name)
+        offset, size = self._block_slice(name)
         sel = slice(None) if stages is None else stages
-        target = self.parameters[block.offset: block.offset + block.size, sel]
+        target = self.parameters[offset: offset + size, sel]
         n_stages = 1 if target.ndim == 1 else target.shape[1]
         value = np.asarray(value, dtype=float)
-        if value.size == block.size and (value.ndim <= 1 or n_stages == 1):
-            column = value.reshape(block.size)
+        if value.size == size and (value.ndim <= 1 or n_stages == 1):
+            column = value.reshape(size)
             if target.ndim == 1:
                 target[:] = column
             else:
                 target[:, :] = column[:, None]
-        elif value.shape == (n_stages, block.size):
+        elif value.shape == (n_stages, size):
             target[...] = value.T
         else:
-            raise ValueError(f"parameter {name!r}: value must have shape ({block.size},) or "
-                             f"({n_stages}, {block.size}), got {value.shape}")
+            raise ValueError(f"parameter {name!r}: value must have shape ({size},) or "
+                             f"({n_stages}, {size}), got {value.shape}")
         self._prepared = False
+
+    def _block_slice(self, name: str) -> tuple[int, int]:
+        """(offset, size) of parameter block `name` (looked up once: it is set every tick)."""
+        found = self._blocks.get(name)
+        if found is None:
+            block = self.ocp.parameter_block(name)   # KeyError naming the blocks if unknown
+            found = self._blocks[name] = (block.offset, block.size)
+        return found
 
     def get_parameter(self, name: str) -> np.ndarray:
         """The values of block `name` per stage, shape (N+1, size)."""

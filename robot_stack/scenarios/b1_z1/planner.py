@@ -22,7 +22,7 @@ from robot_stack.models import robot
 from robot_stack.mpc import RTISolver, SolverOptions
 from robot_stack.mpc.rti_solver import Plan
 from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
-from robot_stack.scenarios.b1_z1.rigid_body import N_BASE, base_state, foot_frame_ids, rigid_body
+from robot_stack.scenarios.b1_z1.rigid_body import N_BASE, base_state, base_vector, foot_frame_ids, rigid_body
 
 
 class ObjectPlanner:
@@ -72,8 +72,7 @@ class ObjectPlanner:
         if not self._prepared_next:
             return self.step(t, q, v, object_q, object_v, k)
         self._prepared_next = False
-        x_base, _, _ = base_state(self.model, self.data, q, v, self.foot_ids)
-        x0 = self.object.mpc_state(x_base, object_q, object_v)
+        x0 = self.object.mpc_state(base_vector(q, v), object_q, object_v)
         return self.solver.feedback(x0, reuse_preparation=True), self.reference(t)
 
     def prepare_next(self, t_next: float, q: np.ndarray, v: np.ndarray, k: np.ndarray) -> float:

@@ -118,11 +118,17 @@ def foot_frame_ids(model: pin.Model) -> list[int]:
             else model.getFrameId(n) for n in FOOT_NAMES]
 
 
+def base_vector(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """x_base (12,): position m, rotation vector rad (log3 of world <- base), world linear and
+    angular velocity, m/s, rad/s, from the Pinocchio state (q, v) (no kinematics)."""
+    R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+    return np.concatenate([q[0:3], pin.log3(R), R @ v[0:3], R @ v[3:6]])
+
+
 def base_state(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
                foot_ids: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x_base (12,), feet (12,) world m, com_offset (3,) m) from the Pinocchio state (q, v)."""
-    R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
-    x = np.concatenate([q[0:3], pin.log3(R), R @ v[0:3], R @ v[3:6]])
+    x = base_vector(q, v)
     pin.forwardKinematics(model, data, q)
     pin.updateFramePlacements(model, data)
     feet = np.concatenate([data.oMf[i].translation for i in foot_ids])
