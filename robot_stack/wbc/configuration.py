@@ -1,7 +1,7 @@
-"""`WbcConfiguration`: the Pinocchio model + data at the current (q, v), with the
-quantities the whole-body QP needs, computed once per tick into preallocated buffers.
+"""`WbcConfiguration`: the model's terms at the current (q, v) that the whole-body QP is built
+from, as CasADi expressions (`model_terms`) and as numbers in preallocated buffers.
 
-After `update(q, v)`:
+The terms (SX, one forward pass of the model's CasADi transcription, `CasadiRobot`):
 - `M` (nv, nv) mass matrix (symmetric), `h` (nv,) bias forces, N / N m: Coriolis + gravity
   (Pinocchio's nle) + the model's joint viscous damping `model.damping * v` (the MJCF's
   joint damping, which the plant applies too; without it the light wrist joints lag).
@@ -13,67 +13,109 @@ After `update(q, v)`:
   force variables follow the same order, so J_points^T maps all of them at once).
 - For the base frame: `J_base` (6, nv) (linear; angular) world aligned, `Jdot_v_base` (6,),
   `base_vel_world` (6,), `base_pos_world` (3,), `R_base` (3, 3) world <- base.
+- `J_world` (6, nv): the world Jacobian of all joints (Pinocchio's `data.J`, WORLD: column k
+  is dof k's motion of the body point at the world origin).
 - For every joint j (row 0: the universe, zero): `joint_velocity_world[j]` (6,) the spatial
   velocity [v_o; w] of its body and `joint_drift_world[j]` (6,) its spatial acceleration at
   zero joint acceleration [a_o; alpha], both in world axes about the world origin
-  (Pinocchio's WORLD convention: the velocity of the body point at the world origin), m/s,
-  rad/s, m/s^2, rad/s^2. With `data.J` (6, nv), the world Jacobian (WORLD) of all joints,
-  they give any body-fixed point's velocity and acceleration without a call per point:
+  (Pinocchio's WORLD convention), m/s, rad/s, m/s^2, rad/s^2. With `J_world` they give any
+  body-fixed point's velocity and acceleration without a call per point:
   `joint_point_acc_offset[j]` (3,) and `joint_point_acc_gain[j]` (3, 3) are the affine map
   a_p = offset + gain p of the classical acceleration (zero joint acceleration) of the body
   point at world position p: offset = a_o + w x v_o, gain = [alpha]x + w w^T - |w|^2 I.
-- `data`: Pinocchio's Data after computeAllTerms at (q, v) (joint placements, world-frame
-  joint Jacobians, joint velocities and accelerations at zero joint acceleration) and
-  updateFramePlacements: what the self-collision rows and the fallback read.
 
-M and h come from Pinocchio. The frame terms come from one CasADi function of (q, v)
-(`frame_terms_function`, built on the model's CasADi transcription and compiled once
-through robot_stack.codegen, cached on disk): one call instead of some 25 Pinocchio
-getters a tick (~10 us against ~130 us of Python calls on this project's machines), the
-same numbers to rounding (tests/wbc compare them with Pinocchio's). With
-`CodegenOptions(codegen=False)` CasADi's virtual machine evaluates it (~30 us).
+`WbcConfiguration` holds these as numpy buffers, `q` and `v` (the inputs they were computed
+at) and Pinocchio's `data` with the joint placements (`data.oMi`, what the self-collision
+distances read). `update(q, v)` fills all of them: one call of the terms compiled to C
+(robot_stack.codegen, cached on disk; compiled at the first update) and Pinocchio's
+forwardKinematics for the placements. The controller does not call it: its one generated
+QP function (robot_stack.wbc.qp_data) writes the same buffers (`outputs()`), and
+`update_placements()` then refreshes `data`. The numbers are Pinocchio's to rounding
+(tests/wbc compare them). With `CodegenOptions(codegen=False)` CasADi's virtual machine
+evaluates the functions.
 """
 
 from __future__ import annotations
 
 import hashlib
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 
 from robot_stack import codegen
-from robot_stack.models.numeric_function import NumericFunction
-
-# (model fingerprint, base frame, point frames) -> the SX Function (building it takes ~0.3 s)
-_FRAME_TERMS: dict[tuple[str, str, tuple[str, ...]], ca.Function] = {}
+from robot_stack.wbc.bound_function import BoundFunction
 
 
-def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[str]) -> ca.Function:
-    """casadi.Function (q, v) -> (J_points^T (nv, 3P), Jdot_v_points (3P,), pos_points (3P,),
-    vel_points (3P,), J_base^T (nv, 6), Jdot_v_base (6,), base_vel_world (6,), base_pos_world (3,),
-    R_base^T (3, 3)), world aligned (LOCAL_WORLD_ALIGNED), point frames in the given order, then
-    the joints' spatial velocities and accelerations at zero joint acceleration (6, njoints)
-    each, WORLD, and their point-acceleration maps (3, njoints), (3, 3 njoints) (column block 0:
-    the universe, zero).
-    The matrices come transposed so that CasADi's column-major buffers read row-major.
-    Cached per model (by its serialised content) and frames."""
+@dataclass(frozen=True)
+class ModelTerms:
+    """The terms as SX expressions of the symbols `q` (nq,), `v` (nv,) (module docstring), and
+    `outputs`: (name, expression, buffer shape) with the expression laid out so that its
+    column-major entries fill a row-major buffer of that shape."""
+
+    q: ca.SX
+    v: ca.SX
+    M: ca.SX
+    h: ca.SX
+    J_points: ca.SX          # (3 P, nv)
+    Jdot_v_points: ca.SX     # (3 P, 1)
+    pos_points: ca.SX
+    vel_points: ca.SX
+    J_base: ca.SX            # (6, nv)
+    Jdot_v_base: ca.SX
+    base_vel_world: ca.SX
+    base_pos_world: ca.SX
+    R_base: ca.SX            # (3, 3)
+    point_frames: tuple[str, ...]
+    outputs: tuple[tuple[str, ca.SX, tuple[int, ...]], ...]
+
+    def point_rows(self, frame: str) -> slice:
+        """The 3 rows of point frame `frame` in J_points, Jdot_v_points, pos_points, vel_points."""
+        i = self.point_frames.index(frame)
+        return slice(3 * i, 3 * i + 3)
+
+    def function(self) -> ca.Function:
+        """(q, v) -> every output, in `outputs` order."""
+        return ca.Function("wbc_model_terms", [self.q, self.v], [e for _, e, _ in self.outputs], ["q", "v"],
+                           [n for n, _, _ in self.outputs], {"cse": True})
+
+
+# (model fingerprint, base frame, point frames) -> terms (building them takes ~0.3 s)
+_TERMS: dict[tuple[str, str, tuple[str, ...]], ModelTerms] = {}
+
+
+def model_fingerprint(model: pin.Model) -> str:
+    """sha256 of the model's serialised content."""
+    return hashlib.sha256(model.saveToString().encode()).hexdigest()
+
+
+def model_terms(model: pin.Model, base_frame: str, point_frames: list[str]) -> ModelTerms:
+    """The terms of `model` for the base frame and point frames (in that order), from one
+    forward pass of its CasADi transcription. Cached per model content and frames."""
     from robot_stack.models.casadi_robot import CasadiRobot
     from robot_stack.models.casadi_spatial import skew
 
-    key = (hashlib.sha256(model.saveToString().encode()).hexdigest(), base_frame, tuple(point_frames))
-    fn = _FRAME_TERMS.get(key)
-    if fn is not None:
-        return fn
+    key = (model_fingerprint(model), base_frame, tuple(point_frames))
+    terms = _TERMS.get(key)
+    if terms is not None:
+        return terms
     robot = CasadiRobot(model)
-    q, v = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nv)
+    nv, nj = model.nv, model.njoints
+    q, v = ca.SX.sym("q", model.nq), ca.SX.sym("v", nv)
     *points, base = robot.frame_motions(q, v, [*point_frames, base_frame])
     J = ca.vertcat(*[f.jacobian[0:3, :] for f in points])
     Jdv = ca.vertcat(*[f.classical_drift[0:3] for f in points])
     pos = ca.vertcat(*[f.translation for f in points])
     vel = ca.vertcat(*[f.velocity[0:3] for f in points])
-    joint_frames = [model.getFrameId(model.names[j], pin.FrameType.JOINT) for j in range(1, model.njoints)]
+    joint_frames = [model.getFrameId(model.names[j], pin.FrameType.JOINT) for j in range(1, nj)]
     joints = robot.frame_motions(q, v, joint_frames, "WORLD")
+    # the world Jacobian: each dof's column is its motion subspace, in the Jacobian of any
+    # frame on its body or below (the frame of the dof's own joint has it)
+    J_world = ca.SX.zeros(6, nv)
+    for j in range(1, nj):
+        cols = slice(model.joints[j].idx_v, model.joints[j].idx_v + model.joints[j].nv)
+        J_world[:, cols] = joints[j - 1].jacobian[:, cols]
     joint_vel = ca.horzcat(ca.SX.zeros(6, 1), *[f.velocity for f in joints])      # column 0: the universe
     joint_drift = ca.horzcat(ca.SX.zeros(6, 1), *[f.drift for f in joints])
     offsets, gains = [ca.SX.zeros(3, 1)], [ca.SX.zeros(3, 3)]
@@ -81,14 +123,23 @@ def frame_terms_function(model: pin.Model, base_frame: str, point_frames: list[s
         v_o, w, a_o, alpha = f.velocity[0:3], f.velocity[3:6], f.drift[0:3], f.drift[3:6]
         offsets.append(a_o + ca.cross(w, v_o))
         gains.append((skew(alpha) + ca.mtimes(w, w.T) - ca.dot(w, w) * ca.SX.eye(3)).T)   # transposed: row-major
-    fn = ca.Function("wbc_frame_terms", [q, v],
-                     [J.T, Jdv, pos, vel, base.jacobian.T, base.classical_drift, base.velocity, base.translation,
-                      base.rotation.T, joint_vel, joint_drift, ca.horzcat(*offsets), ca.horzcat(*gains)],
-                     ["q", "v"], ["J_points_T", "Jdot_v_points", "pos_points", "vel_points", "J_base_T",
-                                  "Jdot_v_base", "base_vel", "base_pos", "R_base_T", "joint_velocity",
-                                  "joint_drift", "joint_point_acc_offset", "joint_point_acc_gain"], {"cse": True})
-    _FRAME_TERMS[key] = fn
-    return fn
+    M = robot.crba(q)
+    h = robot.nle(q, v) + ca.SX(np.asarray(model.damping, dtype=float).reshape(-1, 1)) * v
+    n_p = 3 * len(point_frames)
+    d = ca.densify
+    outputs = (("M", d(M), (nv, nv)), ("h", d(h), (nv,)),
+               ("J_points", d(J.T), (n_p, nv)), ("Jdot_v_points", d(Jdv), (n_p,)),
+               ("pos_points", d(pos), (n_p,)), ("vel_points", d(vel), (n_p,)),
+               ("J_base", d(base.jacobian.T), (6, nv)), ("Jdot_v_base", d(base.classical_drift), (6,)),
+               ("base_vel_world", d(base.velocity), (6,)), ("base_pos_world", d(base.translation), (3,)),
+               ("R_base", d(base.rotation.T), (3, 3)), ("J_world", d(J_world.T), (6, nv)),
+               ("joint_velocity_world", d(joint_vel), (nj, 6)), ("joint_drift_world", d(joint_drift), (nj, 6)),
+               ("joint_point_acc_offset", d(ca.horzcat(*offsets)), (nj, 3)),
+               ("joint_point_acc_gain", d(ca.horzcat(*gains)), (nj, 3, 3)))
+    terms = ModelTerms(q, v, M, h, J, Jdv, pos, vel, base.jacobian, base.classical_drift, base.velocity,
+                       base.translation, base.rotation, tuple(point_frames), outputs)
+    _TERMS[key] = terms
+    return terms
 
 
 class WbcConfiguration:
@@ -101,42 +152,44 @@ class WbcConfiguration:
         self.nq, self.nv = model.nq, model.nv
         for name in [base_frame, *point_frames]:
             self._check_frame(name)
-        self.M = np.zeros((self.nv, self.nv))
-        self._lower = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
-        self.h = np.zeros(self.nv)
+        self.base_frame = base_frame
         self.point_frames = list(point_frames)
+        self.codegen_options = codegen_options if codegen_options is not None else codegen.CodegenOptions()
+        self.terms = model_terms(model, base_frame, self.point_frames)
         self.q = np.zeros(self.nq)
-        self.damping = np.asarray(model.damping, dtype=float).copy()
         self.v = np.zeros(self.nv)
-        fn = frame_terms_function(model, base_frame, self.point_frames)
-        options = codegen_options if codegen_options is not None else codegen.CodegenOptions()
-        self._frame_terms = NumericFunction(codegen.load_function(fn, options), copy=False)
-        # The frame terms are views of the function's result buffers (written in place by every
-        # call: no copies a tick), shaped as documented (column-major outputs read row-major).
-        n_p, n_j = 3 * len(point_frames), model.njoints
-        shapes = [(n_p, self.nv), (n_p,), (n_p,), (n_p,), (6, self.nv), (6,), (6,), (3,), (3, 3),
-                  (n_j, 6), (n_j, 6), (n_j, 3), (n_j, 3, 3)]
-        buffers = self._frame_terms(self.q, self.v)
-        (self.J_points, self.Jdot_v_points, self.pos_points, self.vel_points, self.J_base, self.Jdot_v_base,
-         self.base_vel_world, self.base_pos_world, self.R_base, self.joint_velocity_world, self.joint_drift_world,
-         self.joint_point_acc_offset, self.joint_point_acc_gain) = [b.reshape(sh) for b, sh in zip(buffers, shapes)]
-        self.J_point = {name: self.J_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
-        self.Jdot_v_point = {name: self.Jdot_v_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
-        self.pos_point_world = {name: self.pos_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
-        self.vel_point_world = {name: self.vel_points[3 * i:3 * i + 3] for i, name in enumerate(point_frames)}
+        self.buffers = {name: np.zeros(shape) for name, _, shape in self.terms.outputs}
+        b = self.buffers
+        (self.M, self.h, self.J_points, self.Jdot_v_points, self.pos_points, self.vel_points, self.J_base,
+         self.Jdot_v_base, self.base_vel_world, self.base_pos_world, self.R_base, self.J_world,
+         self.joint_velocity_world, self.joint_drift_world, self.joint_point_acc_offset,
+         self.joint_point_acc_gain) = [b[name] for name, _, _ in self.terms.outputs]
+        P = self.point_frames
+        self.J_point = {name: self.J_points[3 * i:3 * i + 3] for i, name in enumerate(P)}
+        self.Jdot_v_point = {name: self.Jdot_v_points[3 * i:3 * i + 3] for i, name in enumerate(P)}
+        self.pos_point_world = {name: self.pos_points[3 * i:3 * i + 3] for i, name in enumerate(P)}
+        self.vel_point_world = {name: self.vel_points[3 * i:3 * i + 3] for i, name in enumerate(P)}
+        self._function: BoundFunction | None = None
 
     def _check_frame(self, name: str) -> None:
         if not self.model.existFrame(name):
             raise ValueError(f"the model {self.model.name!r} has no frame {name!r}")
 
+    def outputs(self) -> list[tuple[str, ca.SX, np.ndarray]]:
+        """(name, SX expression of (terms.q, terms.v), buffer) for each term: what a larger
+        generated function includes to fill these buffers."""
+        return [(name, expr, self.buffers[name]) for name, expr, _ in self.terms.outputs]
+
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Run Pinocchio at (q, v) and fill every buffer (q: (nq,), v: (nv,), Pinocchio convention)."""
-        m, d = self.model, self.data
+        """Fill every buffer and the placements at (q: (nq,), v: (nv,), Pinocchio convention)."""
         self.q[:] = q
         self.v[:] = v
-        pin.computeAllTerms(m, d, self.q, self.v)  # M (upper), nle, J, and data.a at zero acceleration
-        pin.updateFramePlacements(m, d)
-        self.M[:] = d.M                              # upper triangle filled by crba
-        np.copyto(self.M, self.M.T, where=self._lower)  # mirror it (~4 us; np.triu + .T ~13 us)
-        self.h[:] = d.nle + self.damping * self.v
-        self._frame_terms(self.q, self.v)           # refills J_points ... joint_point_acc_gain in place
+        if self._function is None:
+            fn = codegen.load_function(self.terms.function(), self.codegen_options)
+            self._function = BoundFunction(fn, [self.q, self.v], [b for _, _, b in self.outputs()])
+        self._function()
+        self.update_placements()
+
+    def update_placements(self) -> None:
+        """data.oMi (joint placements) at the current `q` (Pinocchio's forwardKinematics)."""
+        pin.forwardKinematics(self.model, self.data, self.q)

@@ -1,25 +1,56 @@
 """Hard constraints of the whole-body QP, one small class per constraint.
 
-Each writes its rows into views of the solver's preallocated matrices, given at
-construction: equalities `A x = b`, inequalities `l <= C x <= u` (proxsuite's form).
-Shapes never change; rows of feet that are not in stance are zeroed, not removed.
+Each is written once, symbolically (robot_stack.wbc.qp_symbols): `terms(sym)` returns its
+rows as CasADi SX expressions, equalities `A x = b` (`EqualityTerms`) or inequalities
+`l <= C x <= u` (`InequalityTerms`, proxsuite's form), compiled with the tasks into the QP
+function (robot_stack.wbc.qp_data). Shapes never change: rows of feet that are not in
+stance are zero rows (or bounds pinned to zero), not removed.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import casadi as ca
 import numpy as np
 
-from robot_stack.wbc.configuration import WbcConfiguration
-from robot_stack.wbc.plan import WholeBodyPlan
 from robot_stack.wbc.qp_layout import QP_INFINITY, QpLayout
+from robot_stack.wbc.qp_symbols import QpSymbols
 
 N_BASE = 6  # floating-base rows of the dynamics (free-flyer)
 
 
-def _check_stack_order(cfg: WbcConfiguration, feet: list[str], ee_frame: str) -> None:
-    """The QP's force variables x[nv:] are (feet..., ee) in the order of cfg.J_points' rows."""
-    if cfg.point_frames != [*feet, ee_frame]:
-        raise ValueError(f"configuration point frames {cfg.point_frames} must be feet + [ee] = {[*feet, ee_frame]}")
+@dataclass(frozen=True)
+class EqualityTerms:
+    """A (rows, n_x), b (rows, 1), SX."""
+
+    A: ca.SX
+    b: ca.SX
+
+
+@dataclass(frozen=True)
+class InequalityTerms:
+    """C (rows, n_x), l (rows, 1), u (rows, 1), SX."""
+
+    C: ca.SX
+    l: ca.SX
+    u: ca.SX
+
+
+def check_stack_order(point_frames, feet: list[str], ee_frame: str) -> None:
+    """The QP's force variables x[nv:] are (feet..., ee) in the order of the model terms'
+    point frames (the rows of J_points)."""
+    if list(point_frames) != [*feet, ee_frame]:
+        raise ValueError(f"configuration point frames {list(point_frames)} must be feet + [ee] = {[*feet, ee_frame]}")
+
+
+def _actuation_rows(sym: QpSymbols, rows: slice) -> ca.SX:
+    """[M[rows], -J_points[:, rows]^T] (len(rows), n_x): the rows of M a + h - J^T f on x."""
+    L, m = sym.layout, sym.model
+    C = ca.SX(rows.stop - rows.start, L.n_x)
+    C[:, L.a] = m.M[rows, :]
+    C[:, L.nv:] = -m.J_points[:, rows].T   # all foot forces, then f_ee
+    return C
 
 
 class FloatingBaseDynamics:
@@ -27,38 +58,32 @@ class FloatingBaseDynamics:
 
     n_rows = N_BASE
 
-    def __init__(self, layout: QpLayout, feet: list[str], ee_frame: str, A: np.ndarray, b: np.ndarray) -> None:
-        self.layout, self.feet, self.ee_frame, self.A, self.b = layout, feet, ee_frame, A, b
+    def __init__(self, layout: QpLayout, feet: list[str], ee_frame: str) -> None:
+        self.layout, self.feet, self.ee_frame = layout, feet, ee_frame
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        L = self.layout
-        _check_stack_order(cfg, self.feet, self.ee_frame)
-        self.A[:, L.a] = cfg.M[:N_BASE]
-        self.A[:, L.nv:] = -cfg.J_points[:, :N_BASE].T   # all foot forces, then f_ee
-        self.b[:] = -cfg.h[:N_BASE]
+    def terms(self, sym: QpSymbols) -> EqualityTerms:
+        check_stack_order(sym.model.point_frames, self.feet, self.ee_frame)
+        return EqualityTerms(_actuation_rows(sym, slice(0, N_BASE)), -sym.model.h[0:N_BASE])
 
 
 class StanceContacts:
-    """Stance feet do not accelerate: J_i a + J̇_i v = 0 (world aligned, 3 rows per foot)."""
+    """Stance feet do not accelerate: J_i a + J̇_i v = 0 (world aligned, 3 rows per foot);
+    the rows of a foot out of stance are zero (plan.stance[i] = 0 multiplies them)."""
 
-    def __init__(self, layout: QpLayout, feet: list[str], A: np.ndarray, b: np.ndarray) -> None:
-        self.layout, self.feet, self.A, self.b = layout, feet, A, b
+    def __init__(self, layout: QpLayout, feet: list[str]) -> None:
+        self.layout, self.feet = layout, feet
         self.n_rows = 3 * len(feet)
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        n = 3 * len(self.feet)
-        if plan.stance.all():
-            self.A[:, self.layout.a] = cfg.J_points[:n]   # feet come first in the stack
-            self.b[:] = -cfg.Jdot_v_points[:n]
-            return
+    def terms(self, sym: QpSymbols) -> EqualityTerms:
+        L, m = self.layout, sym.model
+        stance = sym.plan("stance")
+        A = ca.SX(self.n_rows, L.n_x)
+        b = ca.SX(self.n_rows, 1)
         for i, name in enumerate(self.feet):
-            rows = slice(3 * i, 3 * i + 3)
-            if plan.stance[i]:
-                self.A[rows, self.layout.a] = cfg.J_point[name]
-                self.b[rows] = -cfg.Jdot_v_point[name]
-            else:
-                self.A[rows, :] = 0.0
-                self.b[rows] = 0.0
+            rows, src = slice(3 * i, 3 * i + 3), m.point_rows(name)
+            A[rows, L.a] = stance[i] * m.J_points[src, :]
+            b[rows] = -stance[i] * m.Jdot_v_points[src]
+        return EqualityTerms(A, b)
 
 
 class FrictionPyramids:
@@ -69,53 +94,55 @@ class FrictionPyramids:
 
     ROWS_PER_FOOT = 5
 
-    def __init__(self, layout: QpLayout, mu: float, fz_min: float, fz_max: float,
-                 C: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
+    def __init__(self, layout: QpLayout, mu: float, fz_min: float, fz_max: float) -> None:
         if mu <= 0.0 or fz_min < 0.0 or fz_max <= fz_min:
             raise ValueError(f"friction pyramid needs mu > 0 and 0 <= fz_min < fz_max, got {mu}, {fz_min}, {fz_max}")
-        self.layout, self.mu, self.fz_min, self.fz_max, self.C, self.l, self.u = layout, mu, fz_min, fz_max, C, l, u
+        self.layout, self.mu, self.fz_min, self.fz_max = layout, mu, fz_min, fz_max
         self.n_rows = self.ROWS_PER_FOOT * layout.n_feet
-        for i in range(layout.n_feet):
-            r = self.ROWS_PER_FOOT * i
-            fx, fy, fz = layout.foot(i).start, layout.foot(i).start + 1, layout.foot(i).start + 2
-            for k, ft in enumerate((fx, fy)):
-                self.C[r + 2 * k, ft], self.C[r + 2 * k, fz] = 1.0, -mu    # f_t - mu f_z <= 0
-                self.l[r + 2 * k], self.u[r + 2 * k] = -QP_INFINITY, 0.0
-                self.C[r + 2 * k + 1, ft], self.C[r + 2 * k + 1, fz] = 1.0, mu  # f_t + mu f_z >= 0
-                self.l[r + 2 * k + 1], self.u[r + 2 * k + 1] = 0.0, QP_INFINITY
-            self.C[r + 4, fz] = 1.0
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        for i in range(self.layout.n_feet):
-            r = self.ROWS_PER_FOOT * i + 4
-            if plan.stance[i]:
-                self.l[r], self.u[r] = self.fz_min, self.fz_max
-            else:
-                self.l[r], self.u[r] = 0.0, 0.0
+    def terms(self, sym: QpSymbols) -> InequalityTerms:
+        L, s = self.layout, sym.settings
+        mu, fz_min, fz_max = s.add("contact.mu", self.mu), s.add("contact.fz_min", self.fz_min), \
+            s.add("contact.fz_max", self.fz_max)
+        stance = sym.plan("stance")
+        C, l, u = ca.SX(self.n_rows, L.n_x), ca.SX(self.n_rows, 1), ca.SX(self.n_rows, 1)
+        for i in range(L.n_feet):
+            r = self.ROWS_PER_FOOT * i
+            fx, fy, fz = L.foot(i).start, L.foot(i).start + 1, L.foot(i).start + 2
+            for k, ft in enumerate((fx, fy)):
+                C[r + 2 * k, ft], C[r + 2 * k, fz] = 1.0, -mu          # f_t - mu f_z <= 0
+                l[r + 2 * k], u[r + 2 * k] = -QP_INFINITY, 0.0
+                C[r + 2 * k + 1, ft], C[r + 2 * k + 1, fz] = 1.0, mu   # f_t + mu f_z >= 0
+                l[r + 2 * k + 1], u[r + 2 * k + 1] = 0.0, QP_INFINITY
+            C[r + 4, fz] = 1.0
+            l[r + 4], u[r + 4] = stance[i] * fz_min, stance[i] * fz_max
+        return InequalityTerms(C, l, u)
 
 
 class TorqueLimits:
     """-tau_max <= M_j a + h_j - J_c,j^T f - J_ee,j^T f_ee <= tau_max on the actuated rows."""
 
-    def __init__(self, layout: QpLayout, feet: list[str], ee_frame: str, tau_max: np.ndarray,
-                 C: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
-        self.layout, self.feet, self.ee_frame, self.C, self.l, self.u = layout, feet, ee_frame, C, l, u
+    def __init__(self, layout: QpLayout, feet: list[str], ee_frame: str, tau_max: np.ndarray) -> None:
+        self.layout, self.feet, self.ee_frame = layout, feet, ee_frame
         self.tau_max = np.asarray(tau_max, dtype=float)
         if self.tau_max.shape != (layout.nv - N_BASE,) or np.any(self.tau_max <= 0.0):
             raise ValueError(f"tau_max must be ({layout.nv - N_BASE},) positive, got {self.tau_max}")
         self.n_rows = layout.nv - N_BASE
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        L = self.layout
-        _check_stack_order(cfg, self.feet, self.ee_frame)
-        self.C[:, L.a] = cfg.M[N_BASE:]
-        self.C[:, L.nv:] = -cfg.J_points[:, N_BASE:].T
-        self.l[:] = -self.tau_max - cfg.h[N_BASE:]
-        self.u[:] = self.tau_max - cfg.h[N_BASE:]
+    def terms(self, sym: QpSymbols) -> InequalityTerms:
+        check_stack_order(sym.model.point_frames, self.feet, self.ee_frame)
+        tau_max = sym.settings.add("limits.tau_max", self.tau_max)
+        h_j = sym.model.h[N_BASE:]
+        return InequalityTerms(_actuation_rows(sym, slice(N_BASE, self.layout.nv)), -tau_max - h_j, tau_max - h_j)
+
+    @staticmethod
+    def torque_offset(sym: QpSymbols) -> ca.SX:
+        """h_j (nv - 6, 1): tau = C_tau x + h_j for the rows C_tau of `terms` (the actuated
+        rows of the dynamics, tau from a QP solution x)."""
+        return sym.model.h[N_BASE:]
 
 
-def joint_torques(cfg: WbcConfiguration, layout: QpLayout, feet: list[str], ee_frame: str,
-                  x: np.ndarray) -> np.ndarray:
-    """tau (nv - 6,) N m from a QP solution x (the actuated rows of the dynamics)."""
-    _check_stack_order(cfg, feet, ee_frame)
-    return cfg.M[N_BASE:] @ x[layout.a] + cfg.h[N_BASE:] - cfg.J_points[:, N_BASE:].T @ x[layout.nv:]
+def joint_torques(C_tau: np.ndarray, tau_offset: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """tau (nv - 6,) N m from a QP solution x: C_tau x + h_j, with C_tau the torque-limit
+    rows and tau_offset = h_j (TorqueLimits.torque_offset) evaluated at the same state."""
+    return C_tau @ x + tau_offset

@@ -5,9 +5,13 @@ q[3:7] = quat_xyzw, v[0:6] = local base twist), t in s (the caller's clock: the 
 has none). tau (n_joints,) N m in the model's joint order (`joint_names`, = the plant's
 `input_names`), gripper joint last. `gripper_command` is the plan's gripper set-point.
 
-Per tick: Pinocchio terms (WbcConfiguration.update), the tasks' and constraints' rows,
-the self-collision rows, one warm-started dense proxsuite solve (cold retry on failure),
-tau from the actuated dynamics rows.
+Per tick: the plan packed into the QP function's parameter vector (WholeBodyPlan.pack,
+which also finds what is wrong with it), one call of the generated QP-data function
+(robot_stack.wbc.qp_data: the model terms at (q, v), every task's and constraint's rows,
+H and g, written into the QP's buffers), with self-collision on the joint placements
+(Pinocchio's forwardKinematics) and the self-collision rows (coal distances), one
+warm-started dense proxsuite solve (cold retry on failure), tau from the actuated
+dynamics rows (tau = C_tau x + h_j).
 
 Fallback (PostureHold: joint PD toward the last posture the QP controlled, plus the arm
 joints' gravity torques, exact for the arm rows) when: no plan ("no_plan"), a plan with
@@ -38,9 +42,10 @@ from robot_stack.codegen import CodegenOptions
 from robot_stack.config import Config, ConfigError, repo_configs_dir
 from robot_stack.wbc.configuration import WbcConfiguration
 from robot_stack.wbc.constraints import (N_BASE, FloatingBaseDynamics, FrictionPyramids, StanceContacts,
-                                         TorqueLimits, joint_torques)
+                                         TorqueLimits, check_stack_order, joint_torques)
 from robot_stack.wbc.fallback import PostureHold
 from robot_stack.wbc.plan import FOOT_NAMES, N_FEET, WholeBodyPlan
+from robot_stack.wbc.qp_data import QpData
 from robot_stack.wbc.qp_layout import QpLayout
 from robot_stack.wbc.qp_solver import SolveResult, WholeBodyQP
 from robot_stack.wbc import tasks as T
@@ -55,7 +60,10 @@ def default_config_path(robot_name: str = "b1_z1"):
 
 @dataclass
 class WbcTimings:
-    """Compute time of the last tick, s."""
+    """Compute time of the last tick, s: `pinocchio` the model terms and the QP data from
+    them (the generated function's call, and the joint placements when self-collision is on),
+    `build` the rest of the QP (the self-collision distances and rows), `solve` proxsuite
+    (warm solve, cold retry, the violation check), `total` the whole step."""
 
     pinocchio: float = 0.0
     build: float = 0.0
@@ -95,8 +103,9 @@ class WholeBodyController:
         if tuple(self.feet) != FOOT_NAMES:
             raise ConfigError(f"{cfg.source}: key 'frames.feet' must be {list(FOOT_NAMES)} (WholeBodyPlan's order)")
         self.ee_frame = frames.string("end_effector")
-        self.cfg_pin = WbcConfiguration(m, frames.string("base"), self.feet + [self.ee_frame],
-                                        CodegenOptions.from_config(cfg.table("codegen", {})))
+        codegen_options = CodegenOptions.from_config(cfg.table("codegen", {}))
+        self.cfg_pin = WbcConfiguration(m, frames.string("base"), self.feet + [self.ee_frame], codegen_options)
+        check_stack_order(self.cfg_pin.point_frames, self.feet, self.ee_frame)
         self.layout = QpLayout(m.nv, N_FEET)
         L = self.layout
 
@@ -153,20 +162,22 @@ class WholeBodyController:
         self.qp = WholeBodyQP(L.n_x, n_eq, n_fric + n_tau + n_sc, s.positive("eps_abs"),
                               s.integer("max_iter", min=1), s.positive("feasibility_tolerance"))
         qp = self.qp
-        self.dynamics = FloatingBaseDynamics(L, self.feet, self.ee_frame, qp.A[0:N_BASE], qp.b[0:N_BASE])
-        self.contacts = StanceContacts(L, self.feet, qp.A[N_BASE:n_eq], qp.b[N_BASE:n_eq])
+        self.dynamics = FloatingBaseDynamics(L, self.feet, self.ee_frame)
+        self.contacts = StanceContacts(L, self.feet)
         c = cfg.table("contact")
-        r0, r1, r2 = 0, n_fric, n_fric + n_tau
-        self.friction = FrictionPyramids(L, c.positive("mu"), c.number("fz_min", min=0.0), c.positive("fz_max"),
-                                         qp.C[r0:r1], qp.l[r0:r1], qp.u[r0:r1])
+        r1, r2 = n_fric, n_fric + n_tau
+        self.friction = FrictionPyramids(L, c.positive("mu"), c.number("fz_min", min=0.0), c.positive("fz_max"))
         scale = cfg.table("limits").positive("torque_limit_scale")
         self.tau_max = np.asarray(m.effortLimit[N_BASE:], dtype=float) * scale
-        self.torque_limits = TorqueLimits(L, self.feet, self.ee_frame, self.tau_max,
-                                          qp.C[r1:r2], qp.l[r1:r2], qp.u[r1:r2])
+        self.torque_limits = TorqueLimits(L, self.feet, self.ee_frame, self.tau_max)
         self.self_collision = None
         if self.self_collision_enabled:
             self.self_collision = _build_self_collision(m, sc_cfg, L, qp.C[r2:], qp.l[r2:], qp.u[r2:])
         self.constraints = [self.dynamics, self.contacts, self.friction, self.torque_limits]
+        # the QP's data (all but the self-collision rows) as one generated function
+        self.qp_data = QpData(self.cfg_pin, L, self.tasks, [self.dynamics, self.contacts],
+                              [self.friction, self.torque_limits], self.torque_limits, qp, codegen_options)
+        self._C_tau = qp.C[r1:r2]                   # tau = C_tau x + h_j (the torque-limit rows)
 
         # fallback (clipped to the model's own limits, not the QP's scaled ones)
         f = cfg.table("fallback")
@@ -249,10 +260,11 @@ class WholeBodyController:
 
     @staticmethod
     def _check_vector(name: str, x, n: int) -> np.ndarray:
-        arr = np.asarray(x, dtype=float)
+        arr = x if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, dtype=float)
         if arr.shape != (n,):
             raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-        if not np.isfinite(arr).all():
+        # one dot product: NaN / inf anywhere (or |x| > 1e154, then checked entry by entry)
+        if not math.isfinite(float(arr @ arr)) and not np.isfinite(arr).all():
             raise ValueError(f"{name} must be finite")
         return arr
 
@@ -260,7 +272,7 @@ class WholeBodyController:
     def step(self, t: float, q: np.ndarray, v: np.ndarray, plan: WholeBodyPlan | None) -> np.ndarray:
         """Joint torques (n_joints,) N m for state (q, v) at time t [s] following `plan`."""
         t0 = time.perf_counter()
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise ValueError(f"t must be finite, got {t}")
         q = self._check_vector("q", q, self.model.nq)
         v = self._check_vector("v", v, self.model.nv)
@@ -279,14 +291,14 @@ class WholeBodyController:
         if plan is None:
             reason, detail = "no_plan", "no plan received"
         else:
-            problem = plan.problem()
-            status.plan_age = t - plan.stamp if np.isfinite(plan.stamp) else float("nan")
+            problem = plan.pack(self.qp_data.plan)      # the QP function's parameters, checked
+            status.plan_age = t - plan.stamp if math.isfinite(plan.stamp) else float("nan")
             if problem is not None:
                 reason, detail = "invalid_plan", problem
             elif status.plan_age > self.max_plan_age:
                 reason, detail = "stale_plan", f"plan age {status.plan_age:.4f} s > {self.max_plan_age} s"
         if not reason:
-            result = self._solve(q, v, plan, status)
+            result = self._solve(q, v, status)
             if not result.ok:
                 reason = "qp_failed"
                 detail = f"{result.status}, violation {result.max_violation:.3g}"
@@ -295,7 +307,7 @@ class WholeBodyController:
             status.mode, status.reason, status.detail = "fallback", reason, detail
         else:
             tau = self.tau_qp
-            self._q_good = q[self._q_joints].copy()
+            self._q_good = q[self._q_joints]
             self._in_fallback = False
             self.gripper_command = plan.gripper_q
             status.mode = "qp"
@@ -304,19 +316,20 @@ class WholeBodyController:
         self.status = status
         return self.tau.copy()
 
-    def _solve(self, q: np.ndarray, v: np.ndarray, plan: WholeBodyPlan, status: WbcStatus) -> SolveResult:
+    def _solve(self, q: np.ndarray, v: np.ndarray, status: WbcStatus) -> SolveResult:
+        """The QP at (q, v) for the plan already packed into qp_data.plan."""
         t0 = time.perf_counter()
         cp = self.cfg_pin
-        cp.update(q, v)
+        cp.q[:] = q
+        cp.v[:] = v
+        self.qp_data.update()                          # model terms, H, g, A, b, C, l, u (but self-collision)
+        sc = self.self_collision
+        if sc is not None:
+            cp.update_placements()
         t1 = time.perf_counter()
-        for task in self.tasks:
-            task.update(cp, plan)
-        for con in self.constraints:
-            con.update(cp, plan)
-        if self.self_collision is not None:
-            self.self_collision.update(cp)
-            status.min_collision_distance = self.self_collision.minimum_distance()
-        self.qp.assemble_cost(self.tasks)
+        if sc is not None:
+            sc.update(cp)
+            status.min_collision_distance = sc.minimum_distance()
         t2 = time.perf_counter()
         result = self.qp.solve()
         t3 = time.perf_counter()
@@ -324,14 +337,15 @@ class WholeBodyController:
         self.cold_restarts += int(result.cold_restart)
         status.qp_status, status.qp_iterations = result.status, result.iterations
         status.cold_restart, status.max_violation = result.cold_restart, result.max_violation
-        status.timings.pinocchio, status.timings.build, status.timings.solve = t1 - t0, t2 - t1, t3 - t2
+        timings = status.timings
+        timings.pinocchio, timings.build, timings.solve = t1 - t0, t2 - t1, t3 - t2
         if result.ok:
             x = self.qp.x
             L = self.layout
-            tau = joint_torques(cp, L, self.feet, self.ee_frame, x)
-            self.tau_qp = np.clip(tau, -self.tau_max, self.tau_max)
+            np.clip(joint_torques(self._C_tau, self.qp_data.tau_offset, x), -self.tau_max, self.tau_max,
+                    out=self.tau_qp)
             self.a[:] = x[L.a]
-            self.contact_forces_world[:] = x[L.forces].reshape(N_FEET, 3)
+            self.contact_forces_world.reshape(-1)[:] = x[L.forces]
             self.ee_force_on_robot_world[:] = x[L.ee_force]
         return result
 

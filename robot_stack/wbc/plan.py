@@ -95,27 +95,63 @@ class WholeBodyPlan:
 
     def problem(self) -> str | None:
         """Why this plan cannot be used (non-finite field, wrong shape, bad quaternion), or None."""
+        return self.pack(np.empty(N_PARAMETERS))
+
+    def pack(self, out: np.ndarray) -> str | None:
+        """Write the plan into the QP's parameter vector `out` (N_PARAMETERS,) (layout:
+        PARAMETER_FIELDS) and return why it cannot be used (what `problem` returns), or None.
+        `out` holds garbage when a problem is returned."""
         if not math.isfinite(self.stamp):
             return "stamp is not finite"
         if not math.isfinite(self.gripper_q):
             return "gripper_q is not finite"
-        flats = []
-        for name, shape in self._SHAPES.items():
-            value = getattr(self, name)
+        fields = self.__dict__
+        for name, shape, where in _ARRAY_FIELDS:
+            value = fields[name]
             if value is None:
+                if name not in _OPTIONAL:
+                    return f"{name} must have shape {shape}"
+                out[where] = 0.0
                 continue
             if not isinstance(value, np.ndarray) or value.shape != shape:
                 return f"{name} must have shape {shape}"
-            flats.append(value.reshape(-1))
-        flat = np.concatenate(flats)
-        if not math.isfinite(float(flat @ flat)):  # NaN / inf anywhere (or |x| > 1e154): one BLAS call
-            for name, value in zip([n for n in self._SHAPES if getattr(self, n) is not None], flats):
-                if not math.isfinite(float(value @ value)):
+            out[where] = value.reshape(-1) if len(shape) > 1 else value
+        floats = out[_FLOATS]
+        if not math.isfinite(float(floats @ floats)):  # NaN / inf anywhere (or |x| > 1e154): one BLAS call
+            for name, _, where in _ARRAY_FIELDS:
+                value = out[where]
+                if fields[name] is not None and not math.isfinite(float(value @ value)):
                     return f"{name} is not finite"
             return "a field is too large (|x| > 1e154)"
-        if np.asarray(self.stance).shape != (N_FEET,):
+        stance = np.asarray(self.stance)
+        if stance.shape != (N_FEET,):
             return f"stance must have shape ({N_FEET},)"
+        out[_STANCE] = stance if stance.dtype == bool else stance.astype(bool)
         quat = self.base_quat_xyzw
         if abs(math.sqrt(float(quat @ quat)) - 1.0) > _QUAT_NORM_TOLERANCE:
             return "base_quat_xyzw is not a unit quaternion"
+        out[_GRIPPER] = self.gripper_q
+        out[_HAS_LEG_Q] = fields["leg_q"] is not None
+        out[_HAS_EE_POS] = fields["ee_pos_world"] is not None
         return None
+
+
+#: The plan as the parameter vector of the QP's generated function, (name, size) in order:
+#: the array fields (optional ones zero when None), then gripper_q, stance (0/1) and the
+#: flags has_leg_q, has_ee_pos_world (0/1: the optional field is given). ee_vel_world and
+#: ee_acc_world are zero when None (the end-effector task's rate and feedforward).
+PARAMETER_FIELDS: tuple[tuple[str, int], ...] = (
+    *((name, int(np.prod(shape))) for name, shape in WholeBodyPlan._SHAPES.items()),
+    ("gripper_q", 1), ("stance", N_FEET), ("has_leg_q", 1), ("has_ee_pos_world", 1))
+_OFFSETS = np.cumsum([0] + [n for _, n in PARAMETER_FIELDS])
+#: name -> slice of the parameter vector
+PARAMETER_SLICES: dict[str, slice] = {name: slice(int(a), int(a) + n)
+                                      for (name, n), a in zip(PARAMETER_FIELDS, _OFFSETS)}
+N_PARAMETERS = int(_OFFSETS[-1])
+_OPTIONAL = ("leg_q", "ee_pos_world", "ee_vel_world", "ee_acc_world")
+_ARRAY_FIELDS = tuple((name, shape, PARAMETER_SLICES[name]) for name, shape in WholeBodyPlan._SHAPES.items())
+_FLOATS = slice(0, PARAMETER_SLICES["gripper_q"].start)
+_GRIPPER = PARAMETER_SLICES["gripper_q"].start
+_STANCE = PARAMETER_SLICES["stance"]
+_HAS_LEG_Q = PARAMETER_SLICES["has_leg_q"].start
+_HAS_EE_POS = PARAMETER_SLICES["has_ee_pos_world"].start

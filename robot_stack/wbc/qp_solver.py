@@ -1,9 +1,10 @@
-"""`WholeBodyQP`: assemble the tasks and constraints into one dense proxsuite QP and solve it.
+"""`WholeBodyQP`: the whole-body QP's buffers and its dense proxsuite solve.
 
     min_x  1/2 x^T H x + g^T x   s.t.  A x = b,  l <= C x <= u
 
-H = sum_k A_k^T W_k A_k, g = -sum_k A_k^T W_k b_k over the tasks. The QP object is built
-once (fixed sizes) and warm-started from the previous solution every tick. proxsuite
+H, g, A, b, C, l, u are preallocated (fixed sizes) and refilled in place every tick (by the
+generated QP-data function, robot_stack.wbc.qp_data, and the self-collision rows). The QP
+object is built once and warm-started from the previous solution every tick. proxsuite
 warm starts can report a wrong x (PRIMAL_INFEASIBLE at a friction cone's tip;
 docs/platform-notes.md, "Whole-body QP"), so
 every solution is checked here against the constraints and, if it fails, solved again
@@ -14,12 +15,11 @@ change of the bounds alone returns the previous x after 0 iterations with status
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
-
-from robot_stack.wbc.tasks import Task
 
 _pq = proxsuite.proxqp
 _SOLVED = (_pq.QPSolverOutput.PROXQP_SOLVED,)
@@ -52,8 +52,9 @@ class WholeBodyQP:
         self.x = np.zeros(n_x)
         self.feasibility_tolerance = feasibility_tolerance
         self.eps_abs, self.max_iter = eps_abs, max_iter
-        self._constant_H: np.ndarray | None = None
-        self._constant_ids: list[int] = []
+        self._r_eq = np.zeros(n_eq)       # scratch of violation()
+        self._cx = np.zeros(n_in)
+        self._r_in = np.zeros(n_in)
         self.reset()
 
     def reset(self) -> None:
@@ -87,35 +88,21 @@ class WholeBodyQP:
             qp.settings.eps_abs = eps_abs
             qp.settings.max_iter = max_iter
 
-    def assemble_cost(self, tasks: list[Task]) -> None:
-        """H and g from the tasks' current A, b, weight. The constant tasks' part is cached:
-        their A^T W A in H, and their A^T W stacked side by side, so that their share of g
-        is one product with their stacked b."""
-        ids = [id(t) for t in tasks if t.constant]
-        if self._constant_H is None or self._constant_ids != ids:
-            self._constant_ids = ids
-            constant = [t for t in tasks if t.constant]
-            AtW = [(t.A * t.weight[:, None]).T for t in constant]
-            self._constant_H = sum((a @ t.A for a, t in zip(AtW, constant)), np.zeros((self.n_x, self.n_x)))
-            self._constant_AtW = np.hstack(AtW) if AtW else np.zeros((self.n_x, 0))
-        self.H[:] = self._constant_H
-        self.g[:] = -(self._constant_AtW @ np.concatenate([t.b for t in tasks if t.constant] or [np.zeros(0)]))
-        for t in tasks:
-            if not t.constant and t.weight.any():
-                AtW = (t.A * t.weight[:, None]).T
-                self.H += AtW @ t.A
-                self.g -= AtW @ t.b
-
     def violation(self, x: np.ndarray) -> float:
-        """Largest equality or inequality violation of x."""
+        """Largest equality or inequality violation of a finite x."""
         v = 0.0
         if self.n_eq:
-            r = self.A @ x
+            r = self._r_eq
+            np.dot(self.A, x, out=r)
             r -= self.b
-            v = max(v, float(r.max()), -float(r.min()))
+            v = max(float(r.max()), -float(r.min()))
         if self.n_in:
-            Cx = self.C @ x
-            v = max(v, float((self.l - Cx).max()), float((Cx - self.u).max()))
+            cx, r = self._cx, self._r_in
+            np.dot(self.C, x, out=cx)
+            np.subtract(self.l, cx, out=r)
+            v = max(v, float(r.max()))
+            np.subtract(cx, self.u, out=r)
+            v = max(v, float(r.max()))
         return v
 
     def _run(self, qp, first: bool) -> tuple[str, int, float, bool]:
@@ -127,7 +114,7 @@ class WholeBodyQP:
         qp.solve()
         status = qp.results.info.status
         x = qp.results.x
-        finite = bool(np.isfinite(x).all())
+        finite = math.isfinite(float(x @ x)) or bool(np.isfinite(x).all())   # (the dot overflows past 1e154)
         viol = self.violation(x) if finite else float("inf")
         ok = status in _SOLVED and viol <= self.feasibility_tolerance
         if ok:

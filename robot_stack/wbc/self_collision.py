@@ -104,6 +104,7 @@ class SelfCollisionRows:
             raise ValueError("self-collision: no candidate pairs left")
         self.geometry_model = gm
         self.geometry_data = pin.GeometryData(gm)
+        self._reference_data = model.createData()
         # references into geometry_data's result vector (fixed size, written in place by
         # computeDistances): reading through them is 4x cheaper than indexing it each tick
         self._results = list(self.geometry_data.distanceResults)
@@ -124,8 +125,8 @@ class SelfCollisionRows:
         self.u[:] = QP_INFINITY
 
     def compute_distances(self, cfg: WbcConfiguration) -> np.ndarray:
-        """Signed distances (m) of all candidate pairs at cfg's state (placements from cfg.data).
-        Call after every cfg.update."""
+        """Signed distances (m) of all candidate pairs at cfg's state (placements from cfg.data:
+        call after cfg.update, or cfg.update_placements after the QP function's call)."""
         pin.updateGeometryPlacements(self.model, cfg.data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
         self.distances[:] = [r.min_distance for r in self._results]
@@ -139,8 +140,11 @@ class SelfCollisionRows:
         return p1, p2, n
 
     def point_jacobian(self, cfg: WbcConfiguration, joint: int, p_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(J (3, nv), J̇ v (3,)) of the world velocity of point p_world fixed to joint's body."""
-        d = cfg.data
+        """(J (3, nv), J̇ v (3,)) of the world velocity of point p_world fixed to joint's body at
+        cfg's (q, v), from Pinocchio on a Data of its own (a reference for projected_rows)."""
+        d = self._reference_data
+        pin.forwardKinematics(self.model, d, cfg.q, cfg.v, np.zeros(self.model.nv))
+        pin.computeJointJacobians(self.model, d, cfg.q)
         oMi = d.oMi[joint]
         r_world = p_world - oMi.translation
         J6 = pin.getJointJacobian(self.model, d, joint, _LWA)
@@ -159,7 +163,7 @@ class SelfCollisionRows:
         point_jacobian rows of all points at once, from the world Jacobian (a point's velocity
         v_o + w x p: n . v_p = [n, p x n] . [v_o, w]) and the joints' affine point-acceleration
         maps of cfg."""
-        J = cfg.data.J   # (6, nv) WORLD: column k moves the body point at the world origin
+        J = cfg.J_world   # (6, nv) WORLD: column k moves the body point at the world origin
         rows = (normals @ J[0:3] + _cross_rows(points, normals) @ J[3:6]) * self._support[joints]
         # classical acceleration of each point: offset + gain p (WbcConfiguration)
         acc = cfg.joint_point_acc_offset[joints] + (cfg.joint_point_acc_gain[joints] @ points[:, :, None])[:, :, 0]

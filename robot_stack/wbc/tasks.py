@@ -1,143 +1,171 @@
 """Weighted least-squares tasks of the whole-body QP: each is || A x - b ||^2_W.
 
-One small class per task (mink/pink style). Each owns preallocated `A` (rows, n_x),
-`b` (rows,) and `weight` (rows,) and refills them in `update(cfg, plan)`; the solver
-adds A^T W A to the Hessian and -A^T W b to the gradient. Acceleration tasks are PD
-laws: desired acceleration = feedforward + kp (reference - current) + kd (reference
-rate - current rate), SI units throughout.
+One small class per task (mink/pink style), written once, symbolically: `terms(sym)`
+returns its rows `A` (rows, n_x), `b` (rows, 1) and `weight` (rows, 1) as CasADi SX
+expressions of the model terms at (q, v), the plan's parameters and the task's config
+numbers (robot_stack.wbc.qp_symbols). The QP function (robot_stack.wbc.qp_data) adds
+A^T W A to the Hessian and -A^T W b to the gradient and compiles them with everything
+else. Acceleration tasks are PD laws: desired acceleration = feedforward + kp (reference -
+current) + kd (reference rate - current rate), SI units throughout. `constant` tasks have
+a constant A (a selection of x) and constant weights: their Hessian part is a constant
+diagonal.
 """
 
 from __future__ import annotations
 
-import numpy as np
-import pinocchio as pin
+from dataclasses import dataclass
 
-from robot_stack.wbc.configuration import WbcConfiguration
-from robot_stack.wbc.plan import WholeBodyPlan
+import casadi as ca
+import numpy as np
+
+from robot_stack.models.casadi_spatial import rotation_from_quat_xyzw
 from robot_stack.wbc.qp_layout import QpLayout
+from robot_stack.wbc.qp_symbols import QpSymbols
+from robot_stack.wbc.rotation_log import log3
+
+
+@dataclass(frozen=True)
+class TaskTerms:
+    """A task's rows: A (rows, n_x), b (rows, 1), weight (rows, 1), SX."""
+
+    A: ca.SX
+    b: ca.SX
+    weight: ca.SX
+
+
+def _selection(rows: int, n_x: int, columns) -> ca.SX:
+    """(rows, n_x) with a structural 1 at (i, columns[i])."""
+    A = ca.SX(rows, n_x)
+    for i, c in enumerate(columns):
+        A[i, int(c)] = 1.0
+    return A
 
 
 class Task:
-    """Base: preallocated rows of one task. `constant` tasks never change A or weight after
-    construction (the solver caches their Hessian part)."""
+    """Base: a named task of `n_rows` rows. `constant` tasks have a constant A and weight."""
 
     constant = False
 
-    def __init__(self, layout: QpLayout, n_rows: int) -> None:
+    def __init__(self, layout: QpLayout, n_rows: int, name: str) -> None:
         self.layout = layout
-        self.A = np.zeros((n_rows, layout.n_x))
-        self.b = np.zeros(n_rows)
-        self.weight = np.zeros(n_rows)
+        self.n_rows = n_rows
+        self.name = name
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:  # pragma: no cover - interface
+    def terms(self, sym: QpSymbols) -> TaskTerms:  # pragma: no cover - interface
         raise NotImplementedError
-
-    def error(self, x: np.ndarray) -> np.ndarray:
-        """Residual A x - b at a solution x."""
-        return self.A @ x - self.b
 
 
 class BasePoseTask(Task):
-    """Base frame acceleration (world aligned, 6 rows: linear; angular) = PD to the plan's pose."""
+    """Base frame acceleration (world aligned, 6 rows: linear; angular) = PD to the plan's pose:
+    b = base_acc + kp [p_ref - p; log3(R_ref R^T)] + kd (base_vel_ref - base_vel) - J̇v."""
 
     def __init__(self, layout: QpLayout, weight_position: float, weight_orientation: float,
                  kp_position: float, kd_position: float, kp_orientation: float, kd_orientation: float) -> None:
-        super().__init__(layout, 6)
-        self.weight[0:3] = weight_position
-        self.weight[3:6] = weight_orientation
+        super().__init__(layout, 6, "base")
+        self.weight = np.repeat([weight_position, weight_orientation], 3)   # per row: linear; angular
         self.kp_position, self.kd_position = kp_position, kd_position
         self.kp_orientation, self.kd_orientation = kp_orientation, kd_orientation
-        self._kp = np.repeat([kp_position, kp_orientation], 3)   # per row: linear; angular
-        self._kd = np.repeat([kd_position, kd_orientation], 3)
-        self._pose_error = np.zeros(6)
-        self.position_error = self._pose_error[0:3]            # views: (linear; angular) world
-        self.orientation_error_world = self._pose_error[3:6]
+        self.kp = np.repeat([kp_position, kp_orientation], 3)
+        self.kd = np.repeat([kd_position, kd_orientation], 3)
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        self.A[:, self.layout.a] = cfg.J_base
-        R_ref = pin.Quaternion(plan.base_quat_xyzw).normalized().toRotationMatrix()
-        self.position_error[:] = plan.base_pos_world - cfg.base_pos_world
-        self.orientation_error_world[:] = pin.log3(R_ref @ cfg.R_base.T)
-        self.b[:] = (plan.base_acc_world + self._kp * self._pose_error
-                     + self._kd * (plan.base_vel_world - cfg.base_vel_world)) - cfg.Jdot_v_base
+    def terms(self, sym: QpSymbols) -> TaskTerms:
+        L, m, s = self.layout, sym.model, sym.settings
+        A = ca.SX(6, L.n_x)
+        A[:, L.a] = m.J_base
+        quat = sym.plan("base_quat_xyzw")
+        R_ref = rotation_from_quat_xyzw(quat / ca.norm_2(quat))
+        error = ca.vertcat(sym.plan("base_pos_world") - m.base_pos_world, log3(ca.mtimes(R_ref, m.R_base.T)))
+        kp, kd = s.add("base.kp", self.kp), s.add("base.kd", self.kd)
+        b = (sym.plan("base_acc_world") + kp * error + kd * (sym.plan("base_vel_world") - m.base_vel_world)
+             - m.Jdot_v_base)
+        return TaskTerms(A, b, s.add("base.weight", self.weight))
 
 
 class JointTask(Task):
-    """Joint accelerations of a joint group = PD to references (rad)."""
+    """Joint accelerations of a joint group = PD to references (rad): rows select v_indices."""
 
     constant = True
 
-    def __init__(self, layout: QpLayout, q_indices: np.ndarray, v_indices: np.ndarray,
-                 weight: float, kp: float, kd: float) -> None:
-        super().__init__(layout, len(v_indices))
+    def __init__(self, layout: QpLayout, q_indices, v_indices, weight: float, kp: float, kd: float,
+                 name: str) -> None:
+        super().__init__(layout, len(v_indices), name)
         self.q_indices = np.asarray(q_indices, dtype=int)
         self.v_indices = np.asarray(v_indices, dtype=int)
-        self.A[np.arange(len(v_indices)), self.v_indices] = 1.0
-        self.weight[:] = weight
-        self.kp, self.kd = kp, kd
-        self.q_ref = np.zeros(len(v_indices))
-        self.v_ref = np.zeros(len(v_indices))
-        self.acc_ref = np.zeros(len(v_indices))
+        self.weight, self.kp, self.kd = weight, kp, kd
 
-    def set_reference(self, q_ref, v_ref=None, acc_ref=None) -> None:
-        self.q_ref[:] = q_ref
-        self.v_ref[:] = 0.0 if v_ref is None else v_ref
-        self.acc_ref[:] = 0.0 if acc_ref is None else acc_ref
+    def references(self, sym: QpSymbols) -> tuple[ca.SX, ca.SX | float, ca.SX | float]:
+        """(q_ref, v_ref, acc_ref) of the rows."""
+        raise NotImplementedError  # pragma: no cover - interface
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan | None = None) -> None:
-        self.b[:] = (self.acc_ref + self.kp * (self.q_ref - cfg.q[self.q_indices])
-                     + self.kd * (self.v_ref - cfg.v[self.v_indices]))
+    def terms(self, sym: QpSymbols) -> TaskTerms:
+        s, n = sym.settings, self.n_rows
+        q_ref, v_ref, acc_ref = self.references(sym)
+        q = ca.vertcat(*[sym.model.q[int(i)] for i in self.q_indices])
+        v = ca.vertcat(*[sym.model.v[int(i)] for i in self.v_indices])
+        kp, kd = s.add(f"{self.name}.kp", self.kp), s.add(f"{self.name}.kd", self.kd)
+        b = acc_ref + kp * (q_ref - q) + kd * (v_ref - v)
+        weight = ca.repmat(s.add(f"{self.name}.weight", self.weight), n, 1)
+        return TaskTerms(_selection(n, self.layout.n_x, self.v_indices), b, weight)
 
 
 class ArmJointTask(JointTask):
     """joint1..6 to the plan's arm_q / arm_v / arm_acc."""
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        self.set_reference(plan.arm_q, plan.arm_v, plan.arm_acc)
-        super().update(cfg, plan)
+    def __init__(self, layout: QpLayout, q_indices, v_indices, weight: float, kp: float, kd: float) -> None:
+        super().__init__(layout, q_indices, v_indices, weight, kp, kd, "arm")
+
+    def references(self, sym: QpSymbols):
+        return sym.plan("arm_q"), sym.plan("arm_v"), sym.plan("arm_acc")
 
 
 class GripperTask(JointTask):
-    """The gripper joint to the plan's gripper_q."""
+    """The gripper joint to the plan's gripper_q (zero rate and feedforward)."""
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        self.q_ref[0] = plan.gripper_q
-        super().update(cfg, plan)
+    def __init__(self, layout: QpLayout, q_indices, v_indices, weight: float, kp: float, kd: float) -> None:
+        super().__init__(layout, q_indices, v_indices, weight, kp, kd, "gripper")
+
+    def references(self, sym: QpSymbols):
+        return sym.plan("gripper_q"), 0.0, 0.0
 
 
 class PostureTask(JointTask):
-    """All actuated joints toward a nominal posture (legs: plan.leg_q if given), low weight."""
+    """All actuated joints toward a nominal posture (legs: plan.leg_q if given), low weight,
+    zero rate and feedforward."""
 
-    def __init__(self, layout: QpLayout, q_indices, v_indices, q_nominal: np.ndarray, leg_rows: np.ndarray,
-                 weight: float, kp: float, kd: float) -> None:
-        super().__init__(layout, q_indices, v_indices, weight, kp, kd)
+    def __init__(self, layout: QpLayout, q_indices, v_indices, q_nominal, leg_rows, weight: float, kp: float,
+                 kd: float) -> None:
+        super().__init__(layout, q_indices, v_indices, weight, kp, kd, "posture")
         self.q_nominal = np.asarray(q_nominal, dtype=float).copy()
         self.leg_rows = np.asarray(leg_rows, dtype=int)
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        self.q_ref[:] = self.q_nominal
-        if plan.leg_q is not None:
-            self.q_ref[self.leg_rows] = plan.leg_q
-        super().update(cfg, plan)
+    def references(self, sym: QpSymbols):
+        nominal = sym.settings.add("posture.q_nominal", self.q_nominal)
+        given = sym.plan("has_leg_q") > 0.5
+        leg_q = sym.plan("leg_q")
+        rows = [nominal[i] for i in range(self.n_rows)]
+        for k, r in enumerate(self.leg_rows):
+            rows[int(r)] = ca.if_else(given, leg_q[k], nominal[int(r)])
+        return ca.vertcat(*rows), 0.0, 0.0
 
 
 class EndEffectorPositionTask(Task):
-    """Tool-point linear acceleration (world) = PD to plan.ee_pos_world; weight 0 when the plan has none."""
+    """Tool-point linear acceleration (world) = PD to plan.ee_pos_world (rate ee_vel_world,
+    feedforward ee_acc_world, zero when None); weight 0 when the plan has no ee_pos_world."""
 
     def __init__(self, layout: QpLayout, frame: str, weight: float, kp: float, kd: float) -> None:
-        super().__init__(layout, 3)
+        super().__init__(layout, 3, "end_effector")
         self.frame, self.task_weight, self.kp, self.kd = frame, weight, kp, kd
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        if plan.ee_pos_world is None:
-            self.weight[:] = 0.0
-            return
-        self.weight[:] = self.task_weight
-        self.A[:, self.layout.a] = cfg.J_point[self.frame]
-        v_ref = plan.ee_vel_world if plan.ee_vel_world is not None else 0.0
-        acc_ref = plan.ee_acc_world if plan.ee_acc_world is not None else 0.0
-        self.b[:] = (acc_ref + self.kp * (plan.ee_pos_world - cfg.pos_point_world[self.frame])
-                     + self.kd * (v_ref - cfg.vel_point_world[self.frame]) - cfg.Jdot_v_point[self.frame])
+    def terms(self, sym: QpSymbols) -> TaskTerms:
+        L, m, s = self.layout, sym.model, sym.settings
+        rows = m.point_rows(self.frame)
+        A = ca.SX(3, L.n_x)
+        A[:, L.a] = m.J_points[rows, :]
+        kp, kd = s.add("end_effector.kp", self.kp), s.add("end_effector.kd", self.kd)
+        b = (sym.plan("ee_acc_world") + kp * (sym.plan("ee_pos_world") - m.pos_points[rows])
+             + kd * (sym.plan("ee_vel_world") - m.vel_points[rows]) - m.Jdot_v_points[rows])
+        weight = ca.repmat(s.add("end_effector.weight", self.task_weight) * sym.plan("has_ee_pos_world"), 3, 1)
+        return TaskTerms(A, b, weight)
 
 
 class ContactForceTask(Task):
@@ -146,12 +174,14 @@ class ContactForceTask(Task):
     constant = True
 
     def __init__(self, layout: QpLayout, weight: float) -> None:
-        super().__init__(layout, 3 * layout.n_feet)
-        self.A[:, layout.forces] = np.eye(3 * layout.n_feet)
-        self.weight[:] = weight
+        super().__init__(layout, 3 * layout.n_feet, "contact_force")
+        self.weight = weight
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        self.b[:] = plan.contact_forces_world.reshape(-1)
+    def terms(self, sym: QpSymbols) -> TaskTerms:
+        L = self.layout
+        A = _selection(self.n_rows, L.n_x, range(L.forces.start, L.forces.stop))
+        weight = ca.repmat(sym.settings.add("contact_force.weight", self.weight), self.n_rows, 1)
+        return TaskTerms(A, sym.plan("contact_forces_world"), weight)
 
 
 class EndEffectorForceTask(Task):
@@ -160,12 +190,14 @@ class EndEffectorForceTask(Task):
     constant = True
 
     def __init__(self, layout: QpLayout, weight: float) -> None:
-        super().__init__(layout, 3)
-        self.A[:, layout.ee_force] = np.eye(3)
-        self.weight[:] = weight
+        super().__init__(layout, 3, "ee_force")
+        self.weight = weight
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        self.b[:] = plan.ee_force_on_robot_world
+    def terms(self, sym: QpSymbols) -> TaskTerms:
+        L = self.layout
+        A = _selection(3, L.n_x, range(L.ee_force.start, L.ee_force.stop))
+        weight = ca.repmat(sym.settings.add("ee_force.weight", self.weight), 3, 1)
+        return TaskTerms(A, sym.plan("ee_force_on_robot_world"), weight)
 
 
 class AccelerationRegularisation(Task):
@@ -174,9 +206,10 @@ class AccelerationRegularisation(Task):
     constant = True
 
     def __init__(self, layout: QpLayout, weight: float) -> None:
-        super().__init__(layout, layout.nv)
-        self.A[:, layout.a] = np.eye(layout.nv)
-        self.weight[:] = weight
+        super().__init__(layout, layout.nv, "regularisation")
+        self.weight = weight
 
-    def update(self, cfg: WbcConfiguration, plan: WholeBodyPlan) -> None:
-        pass
+    def terms(self, sym: QpSymbols) -> TaskTerms:
+        L = self.layout
+        weight = ca.repmat(sym.settings.add("regularisation.weight", self.weight), L.nv, 1)
+        return TaskTerms(_selection(L.nv, L.n_x, range(L.nv)), ca.SX(L.nv, 1), weight)

@@ -77,7 +77,9 @@ def test_joint_motions_match_pinocchio_world_convention():
         np.testing.assert_allclose(cfg.joint_velocity_world[j], np.concatenate([vel.linear, vel.angular]),
                                    atol=1e-12)
         np.testing.assert_allclose(cfg.joint_drift_world[j], np.concatenate([acc.linear, acc.angular]), atol=1e-10)
-    np.testing.assert_allclose(cfg.data.J, d.J, atol=1e-12)   # the world Jacobian the rows use
+    np.testing.assert_allclose(cfg.J_world, d.J, atol=1e-12)   # the world Jacobian the rows use
+    for j in range(1, model.njoints):                            # the placements the distances use
+        np.testing.assert_allclose(cfg.data.oMi[j].homogeneous, d.oMi[j].homogeneous, atol=1e-12)
 
 
 def test_point_acceleration_map_equals_pinocchio_classical_acceleration():

@@ -82,14 +82,17 @@ def test_base_task_target_is_pd_of_pose_error(make_controller, home_q):
     plan.base_pos_world = plan.base_pos_world + np.array([0.0, 0.0, 0.01])
     R = pin.rpy.rpyToMatrix(0.0, 0.0, 0.1)
     plan.base_quat_xyzw = pin.Quaternion(R).coeffs()
-    ctrl.cfg_pin.update(home_q, np.zeros(ctrl.model.nv))
-    ctrl.base_task.update(ctrl.cfg_pin, plan)
+    ctrl.step(0.0, home_q, np.zeros(ctrl.model.nv), plan)
     t = ctrl.base_task
-    assert np.allclose(t.b[0:3], t.kp_position * np.array([0.0, 0.0, 0.01]), atol=1e-9)
-    assert np.allclose(t.b[3:6], t.kp_orientation * np.array([0.0, 0.0, 0.1]), atol=1e-9)
+    _, b, weight = ctrl.qp_data.task_values()["base"]
+    assert np.allclose(b[0:3], t.kp_position * np.array([0.0, 0.0, 0.01]), atol=1e-9)
+    assert np.allclose(b[3:6], t.kp_orientation * np.array([0.0, 0.0, 0.1]), atol=1e-9)
+    assert np.array_equal(weight, t.weight)
 
 
-def test_cached_hessian_equals_fresh_sum_over_tasks(make_controller, home_q):
+def test_hessian_and_gradient_are_the_sum_over_tasks(make_controller, home_q):
+    """The generated H and g (upper triangle mirrored, constant tasks folded in) equal
+    sum_k A_k^T W_k A_k and -sum_k A_k^T W_k b_k of the tasks' own rows."""
     ctrl = make_controller()
     rng = np.random.default_rng(2)
     for k in range(3):
@@ -97,10 +100,14 @@ def test_cached_hessian_equals_fresh_sum_over_tasks(make_controller, home_q):
         plan = ctrl.hold_plan(0.0025 * k, home_q)
         plan.ee_pos_world = np.array([0.5, 0.0, 0.8]) if k == 1 else None
         ctrl.step(0.0025 * k, home_q, v, plan)
-        H = sum(t.A.T @ (t.A * t.weight[:, None]) for t in ctrl.tasks)
-        g = -sum(t.A.T @ (t.weight * t.b) for t in ctrl.tasks)
+        terms = ctrl.qp_data.task_values()
+        assert list(terms) == [t.name for t in ctrl.tasks]
+        assert terms["end_effector"][2].any() == (k == 1)      # no ee_pos_world: weight 0
+        H = sum(A.T @ (A * w[:, None]) for A, _, w in terms.values())
+        g = -sum(A.T @ (w * b) for A, b, w in terms.values())
         assert np.allclose(ctrl.qp.H, H, rtol=1e-12, atol=1e-9)
         assert np.allclose(ctrl.qp.g, g, rtol=1e-12, atol=1e-9)
+        assert np.array_equal(ctrl.qp.H, ctrl.qp.H.T)
 
 
 def test_contact_force_reference_is_tracked_in_the_internal_force_directions(make_controller, home_q):

@@ -1,0 +1,145 @@
+"""The generated QP data against the numpy assembly they replaced (data/qp_reference.npz,
+recorded by record_qp_data.py from that code), the rotation log against Pinocchio's, the
+plan's parameter vector."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robot_stack import codegen
+from robot_stack.wbc import WholeBodyController, WholeBodyPlan
+from robot_stack.wbc.constraints import joint_torques
+from robot_stack.wbc.plan import N_PARAMETERS, PARAMETER_SLICES
+from robot_stack.wbc.qp_layout import QP_INFINITY
+from robot_stack.wbc.rotation_log import log3
+
+from .record_qp_data import OUTPUTS, load_reference, plan_of
+
+DATA_TOLERANCE = 1e-10    # relative to max(1, the largest finite entry of the matrix)
+TORQUE_TOLERANCE = 1e-8   # N m
+
+
+def _relative_difference(got: np.ndarray, want: np.ndarray) -> float:
+    """Largest |got - want| over the finite entries / max(1, max |want|); the 'no bound'
+    entries (QP_INFINITY) must be the same."""
+    bound = np.abs(want) >= QP_INFINITY
+    assert np.array_equal(np.abs(got) >= QP_INFINITY, bound)
+    assert np.array_equal(got[bound], want[bound])
+    finite = ~bound
+    if not finite.any():
+        return 0.0
+    return float(np.max(np.abs(got[finite] - want[finite])) / max(1.0, float(np.max(np.abs(want[finite])))))
+
+
+@pytest.fixture(scope="module")
+def reference() -> dict[str, np.ndarray]:
+    return load_reference()
+
+
+def test_reference_covers_the_cases(reference):
+    """End-effector target and none, a swing foot, self-collision rows active."""
+    assert reference["has_ee_pos_world"].any() and not reference["has_ee_pos_world"].all()
+    assert (~reference["stance"]).any()
+    assert reference["has_leg_q"].any() and not reference["has_leg_q"].all()
+    n_rows = 20 + 19
+    assert np.any(reference["C"][:, n_rows:] != 0.0)
+
+
+def test_qp_data_and_torques_equal_the_stored_assembly(reference):
+    """Each recorded segment replayed on a new controller (as it was recorded): H, g, A, b,
+    C, l, u to 1e-10 relative, the solution x to 1e-8 relative, tau to 1e-8 N m; and tau
+    from the stored x through the generated torque map."""
+    worst = {name: 0.0 for name in OUTPUTS}
+    worst_tau = worst_tau_of_x = 0.0
+    for segment in np.unique(reference["segment"]):
+        ctrl = WholeBodyController.from_config_file()
+        for i in np.flatnonzero(reference["segment"] == segment):
+            tau = ctrl.step(float(reference["t"][i]), reference["q"][i], reference["v"][i], plan_of(reference, i))
+            assert ctrl.status.mode == "qp", ctrl.status
+            for name in OUTPUTS:
+                worst[name] = max(worst[name], _relative_difference(getattr(ctrl.qp, name), reference[name][i]))
+            worst_tau = max(worst_tau, float(np.max(np.abs(tau - reference["tau"][i]))))
+            tau_of_x = np.clip(joint_torques(ctrl._C_tau, ctrl.qp_data.tau_offset, reference["x"][i]),
+                               -ctrl.tau_max, ctrl.tau_max)
+            worst_tau_of_x = max(worst_tau_of_x, float(np.max(np.abs(tau_of_x - reference["tau"][i]))))
+    for name in ("H", "g", "A", "b", "C", "l", "u"):
+        assert worst[name] < DATA_TOLERANCE, (name, worst[name])
+    assert worst["x"] < 1e-8, worst["x"]
+    assert worst_tau < TORQUE_TOLERANCE and worst_tau_of_x < TORQUE_TOLERANCE, (worst_tau, worst_tau_of_x)
+
+
+def test_virtual_machine_evaluates_the_same_function(reference):
+    """[codegen] codegen = false: CasADi's virtual machine gives the compiled function's numbers."""
+    compiled = WholeBodyController.from_config_file(overrides=["self_collision.enabled=false"])
+    vm = WholeBodyController.from_config_file(overrides=["self_collision.enabled=false", "codegen.codegen=false"])
+    for i in (0, 15, 25):
+        for ctrl in (compiled, vm):
+            ctrl.step(float(reference["t"][i]), reference["q"][i], reference["v"][i], plan_of(reference, i))
+        for name in ("H", "g", "A", "b", "C", "l", "u"):
+            assert _relative_difference(getattr(vm.qp, name), getattr(compiled.qp, name)) < 1e-13, name
+
+
+def test_one_compiled_function_serves_every_config(reference):
+    """Gains, weights and limits are an input of the function: a config that changes them
+    compiles nothing, and its numbers are in the QP."""
+    WholeBodyController.from_config_file()
+    before = codegen.COMPILATIONS
+    ctrl = WholeBodyController.from_config_file(overrides=["contact.mu=0.5", "tasks.arm.weight=3.0",
+                                                           "limits.torque_limit_scale=0.5"])
+    assert codegen.COMPILATIONS == before
+    i = 0
+    ctrl.step(float(reference["t"][i]), reference["q"][i], reference["v"][i], plan_of(reference, i))
+    L = ctrl.layout
+    fz = L.foot(0).start + 2
+    assert ctrl.qp.C[0, fz] == -0.5 and ctrl.qp.C[1, fz] == 0.5
+    arm_v = ctrl.arm_task.v_indices
+    A_arm, _, w_arm = ctrl.qp_data.task_values()["arm"]
+    assert np.all(w_arm == 3.0) and np.array_equal(np.flatnonzero(A_arm.any(axis=0)), np.sort(arm_v))
+    rows = slice(20, 39)
+    h_j = ctrl.qp_data.tau_offset
+    np.testing.assert_allclose(ctrl.qp.u[rows] + h_j, 0.5 * ctrl.model.effortLimit[6:], rtol=1e-12)
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    return pin.exp3(angle * axis / np.linalg.norm(axis))
+
+
+def test_log3_equals_pinocchio_at_every_angle():
+    R = ca.SX.sym("R", 3, 3)
+    f = ca.Function("log3", [R], [log3(R)])
+    rng = np.random.default_rng(4)
+    angles = np.concatenate([rng.uniform(0.0, np.pi - 0.1, 200), [0.0, 1e-12, 1e-8, 1e-5, 1e-4, 2e-4, 0.3]])
+    for angle in angles:
+        Rn = _rotation(rng.normal(size=3), angle)
+        np.testing.assert_allclose(np.array(f(Rn)).reshape(-1), pin.log3(Rn), atol=1e-12, rtol=0)
+    # near pi (Pinocchio's own branch there is accurate to ~1e-8) and at pi
+    for angle in np.concatenate([np.pi - rng.uniform(0.0, 0.4, 100), [np.pi, np.pi - 1e-9]]):
+        for axis in (rng.normal(size=3), np.array([1.0, 0.0, 0.0]), np.array([0.0, -1.0, 1.0])):
+            Rn = _rotation(axis, angle)
+            got, want = np.array(f(Rn)).reshape(-1), pin.log3(Rn)
+            if angle > np.pi - 1e-6:     # theta a = -theta (-a) at pi: either sign
+                got, want = np.abs(got), np.abs(want)
+            np.testing.assert_allclose(got, want, atol=1e-7, rtol=0)
+            np.testing.assert_allclose(pin.exp3(np.array(f(Rn)).reshape(-1)), Rn, atol=1e-9)
+
+
+def test_plan_pack_writes_the_parameter_layout():
+    rng = np.random.default_rng(1)
+    plan = WholeBodyPlan(stamp=0.1, base_pos_world=rng.normal(size=3), base_quat_xyzw=[0.0, 0.0, 0.6, 0.8],
+                         arm_q=rng.normal(size=6), gripper_q=-0.2, stance=[True, False, True, True],
+                         contact_forces_world=rng.normal(size=(4, 3)), ee_pos_world=rng.normal(size=3))
+    p = np.full(N_PARAMETERS, np.nan)
+    assert plan.pack(p) is None
+    S = PARAMETER_SLICES
+    for name in ("base_pos_world", "base_quat_xyzw", "arm_q", "ee_pos_world"):
+        assert np.array_equal(p[S[name]], getattr(plan, name))
+    assert np.array_equal(p[S["contact_forces_world"]], plan.contact_forces_world.reshape(-1))
+    assert np.array_equal(p[S["stance"]], [1.0, 0.0, 1.0, 1.0])
+    assert p[S["gripper_q"]][0] == -0.2 and p[S["has_ee_pos_world"]][0] == 1.0 and p[S["has_leg_q"]][0] == 0.0
+    assert np.all(p[S["leg_q"]] == 0.0) and np.all(p[S["ee_vel_world"]] == 0.0)   # None: zeros
+    assert np.all(np.isfinite(p))
+    plan.base_vel_world = None                    # a required field gone: a problem, not a crash
+    assert plan.pack(p) == "base_vel_world must have shape (6,)"
