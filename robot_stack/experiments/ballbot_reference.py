@@ -54,7 +54,7 @@ def reference_q(out: Path, trajectory: str, seed: int, duration_s: float | None,
     path = reference_path(out, trajectory, seed)
     if not path.is_file():
         log = scenario(SCENARIO).run(RunOptions(controller="ground_truth", seed=seed, duration_s=duration_s,
-                                                overrides=overrides, quiet=True)).log
+                                                overrides=overrides, quiet=True, save_plots=False)).log
         save_reference(out, trajectory, seed, log)
     with np.load(path) as f:
         return f["q"]

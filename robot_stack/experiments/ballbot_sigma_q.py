@@ -69,7 +69,7 @@ def run_one(key: RunKey, options: ExperimentOptions) -> dict:
     sets = overrides(options, key.task, sigma_q, key.controller)
     duration = ref.run_duration_s(sc.config(sets), options.duration_s)
     result = sc.run(RunOptions(controller=key.controller, seed=key.seed, duration_s=duration, overrides=sets,
-                               quiet=True))
+                               quiet=True, save_plots=False))
     if key.controller == REFERENCE:
         ref.save_reference(options.out, key.task, key.seed, result.log)
         rmse = 0.0

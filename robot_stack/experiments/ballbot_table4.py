@@ -59,7 +59,7 @@ def run_one(key: RunKey, options: ExperimentOptions) -> dict:
     sets = overrides(options)
     duration = ref.run_duration_s(sc.config(sets), options.duration_s)
     result = sc.run(RunOptions(controller=key.controller, seed=key.seed, duration_s=duration, overrides=sets,
-                               quiet=True))
+                               quiet=True, save_plots=False))
     q = ref.joint_positions(result.log)
     if key.controller == REFERENCE:
         ref.save_reference(options.out, key.task, key.seed, result.log)

@@ -63,7 +63,7 @@ def run_one(key: RunKey, options: ExperimentOptions) -> dict:
     t0 = time.perf_counter()
     result = scenario(SCENARIO).run(RunOptions(controller=key.controller, task=key.task, seed=key.seed,
                                                duration_s=options.duration_s, overrides=list(options.overrides),
-                                               quiet=True))
+                                               quiet=True, save_plots=False))
     log = result.log
     path = trace_path(options.out, key.id)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -69,7 +69,7 @@ def run_one(key: RunKey, options: ExperimentOptions) -> dict:
     t0 = time.perf_counter()
     result = scenario(SCENARIO).run(RunOptions(controller=key.controller, task=key.task, seed=key.seed,
                                                duration_s=options.duration_s, overrides=overrides(options),
-                                               quiet=True))
+                                               quiet=True, save_plots=False))
     log, s = result.log, result.summary
     rate, rate_max = late_rates(log.t_s, log.k, LATE_S)
     path = trace_path(options.out, key.id)

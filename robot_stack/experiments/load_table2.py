@@ -44,7 +44,7 @@ def run_one(key: RunKey, options: ExperimentOptions) -> dict:
     sc = scenario(SCENARIO)
     duration = options.duration_s or sc.config(options.overrides).positive("duration_s")
     s = sc.run(RunOptions(controller=key.controller, task=key.task, seed=key.seed, duration_s=duration,
-                          overrides=list(options.overrides), quiet=True)).summary
+                          overrides=list(options.overrides), quiet=True, save_plots=False)).summary
     return rec.new_record(key, {"duration_s": duration, **{k: s[k] for k in FIGURES}}, time.perf_counter() - t0)
 
 

@@ -24,6 +24,7 @@ class RunOptions:
     overrides: list[str] = field(default_factory=list)  # --set KEY=VALUE
     record: str | None = None         # .rrd path
     plots: str | None = None          # folder for PNG plots (None: the scenario's default)
+    save_plots: bool = True           # False: no PNGs (sweeps; matplotlib costs ~1-3 s a run)
     quiet: bool = False               # no progress lines (for --json)
 
 

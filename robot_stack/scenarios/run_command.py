@@ -17,6 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config value")
     parser.add_argument("--record", default=None, metavar="PATH", help="write a Rerun recording (.rrd)")
     parser.add_argument("--plots", default=None, metavar="DIR", help="folder for the PNG plots")
+    parser.add_argument("--no-plots", action="store_true", help="write no PNG plots")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -27,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         summary = scenario(args.scenario).run(RunOptions(controller=args.controller, mode=args.mode, duration_s=args.duration,
                                         seed=args.seed, task=args.task, overrides=list(args.set),
-                                        record=args.record, plots=args.plots, quiet=args.json)).summary
+                                        record=args.record, plots=args.plots, save_plots=not args.no_plots,
+                                        quiet=args.json)).summary
     except (ConfigError, ValueError) as exc:
         print(f"robot-stack run: {exc}", file=sys.stderr)
         return 2

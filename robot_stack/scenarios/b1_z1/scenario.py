@@ -121,8 +121,9 @@ class ManipulationScenario:
                    "mode": options.mode, "model_key": controller.error_model.info.get("training_key"),
                    **self.summarise(settings, log, obj), **extra}
         suffix = "" if not extra else f"_{options.mode}_nodes"   # the node set's runs beside the loop's
-        folder = options.plots or os.path.join(settings.plots_dir, f"{options.controller}_{task}{suffix}")
-        summary["plots"] = save_plots(obj, log, folder, f"{options.controller} on {task}")
+        if options.save_plots:
+            folder = options.plots or os.path.join(settings.plots_dir, f"{options.controller}_{task}{suffix}")
+            summary["plots"] = save_plots(obj, log, folder, f"{options.controller} on {task}")
         return RunResult(summary, log)
 
     def summarise(self, settings: B1Z1ScenarioSettings, log: LoopLog, obj: ManipulatedObject | None = None) -> dict:

@@ -73,7 +73,7 @@ class BallbotScenario:
         key = run_key(task_name, traj_name, options.seed, duration, options.overrides)
         save_joint_trajectory(OUT_DIR, key, options.controller, logs)
         summary["joint_rmse_vs_ground_truth"] = joint_rmse_vs_ground_truth(OUT_DIR, key, logs)
-        if options.plots:
+        if options.plots and options.save_plots:
             from robot_stack.scenarios.ballbot.plots import plot_run
 
             summary["plots"] = plot_run(logs, Path(options.plots), f"ballbot_{options.controller}")
