@@ -175,7 +175,7 @@ class ManipulationLoop:
                 v_w = gt["v_pin"] if self.estimator is None else v
                 wplan = whole_body_plan(plan.x, plan.u, plan_t, planner.dt, t, obj, em, k,
                                         *obj.arm_reference(q_w, v_w, self.arm_q0))
-                plant.latch(wbc.step(t, q_w, v_w, wplan))   # applied from the next physics step
+                out = plant.step(t, {"tau": wbc.step(t, q_w, v_w, wplan)})
             if step % 1000 == 0 and step > 0:
                 say(f"t={t:.1f}s object={np.round(sens['object_q'], 3).tolist()} "
                     f"ref={np.round(rows.ref[-1][:obj.n_object_q], 3).tolist()} base z={gt['q_pin'][2]:.3f} "
