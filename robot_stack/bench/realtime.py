@@ -15,7 +15,8 @@ each run when the set starts (bench/host_disturbance.py, pattern in
 configs/bench/host_disturbance.toml: SCHED_FIFO above every node, bursts on each CPU in turn
 and a periodic long stall). Before and after each run the machine's own wake-up lateness is
 measured (`bench jitter`, `--jitter-s` per CPU; 0: not measured). `--json` prints, per run,
-the verdict, per node the rate, misses, compute p99 and control-loop CPU p50 / p99, the whole
+the verdict, per node the rate, misses, compute p99, the tick's own CPU p50 / p99 and the
+control-loop CPU p50 / p99, the whole
 set's CPU (every thread of every process) and the jitter before and after.
 """
 
@@ -62,6 +63,8 @@ def run_summary(report: dict, misses_at_start: dict[str, int]) -> dict:
         "set_cpu_cores_by_process": (report.get("set_cpu") or {}).get("cores_by_process"),
         "nodes": {n["name"]: {"rate_hz": n["rate_hz"], "compute_p99_ms": n["compute_ms"]["p99"],
                               "compute_p50_ms": n["compute_ms"]["p50"],
+                              "tick_cpu": (None if not n.get("cpu_ms") else
+                                           {"p50_ms": n["cpu_ms"]["p50"], "p99_ms": n["cpu_ms"]["p99"]}),
                               "miss_fraction": n["deadline_miss_fraction"], "misses": int(n["deadline_misses"]),
                               "misses_at_start": int(misses_at_start.get(n["name"], 0)),
                               "loop_cpu": loop_cpu(n)}

@@ -74,7 +74,8 @@ def test_a_disturbed_run_with_json_reports_the_set_cpu_the_jitter_and_the_patter
     for when in ("jitter_before", "jitter_after"):
         assert set(run[when]) == {str(c) for c in sorted(os.sched_getaffinity(0))}
         assert all(0.0 <= v["late_percent"] <= 100.0 for v in run[when].values())
-    assert {"rate_hz", "misses", "compute_p99_ms", "loop_cpu"} <= set(run["nodes"]["plant"])
+    assert {"rate_hz", "misses", "compute_p99_ms", "loop_cpu", "tick_cpu"} <= set(run["nodes"]["plant"])
+    assert run["nodes"]["plant"]["tick_cpu"]["p50_ms"] <= run["nodes"]["plant"]["loop_cpu"]["p50_ms"]
 
 
 def test_the_disturbance_runs_its_pattern_on_every_cpu_and_ends_in_time():
