@@ -23,7 +23,10 @@ What is exported (all in acados' own terms, see acados_runner.py):
   h + s >= lb, h - s <= ub and the price as the residual sqrt(l2 / dt) (s + l1 / l2)
   (needs l2 > 0);
 - box bounds: hard input bounds on 0..N-1, hard state bounds on 1..N; infinite sides
-  become +-ACADOS_INFINITY (this acados build has no constraint masks).
+  become +-ACADOS_INFINITY (this acados build has no constraint masks). That is the
+  magnitude beyond which our own back-ends drop a bound (qp_backend.HPIPM_MAX_INF):
+  with acados' own 1e9 instead, HPIPM ran into its iteration limit (50) on every QP of
+  the scenario OCPs (their one-sided friction rows and slack bounds), with 1e6 it takes 5.
 """
 
 from __future__ import annotations
@@ -36,10 +39,11 @@ import casadi as ca
 import numpy as np
 
 from robot_stack.mpc.ocp import Ocp
+from robot_stack.mpc.qp_backend import HPIPM_MAX_INF
 
 EXPORT_FORMAT = 1
-# acados' ACADOS_POS_INFTY in the pinned build: bounds at this magnitude stand for none
-ACADOS_INFINITY = 1e9
+# an infinite side of a bound is given to acados as this magnitude (see the module docstring)
+ACADOS_INFINITY = HPIPM_MAX_INF
 _OP_NAMES = {getattr(ca, name): name for name in dir(ca) if name.startswith("OP_")}
 
 
@@ -74,8 +78,13 @@ def sx_program(fun: ca.Function) -> dict:
 
 
 def _finite(values: np.ndarray) -> list[float]:
-    """Bounds with +-inf replaced by +-ACADOS_INFINITY (acados reads no inf)."""
-    return [float(np.clip(v, -ACADOS_INFINITY, ACADOS_INFINITY)) for v in np.asarray(values, float)]
+    """Bounds with +-inf replaced by +-ACADOS_INFINITY (acados reads no inf); a finite bound
+    at or beyond that magnitude is refused (it would silently become a different one)."""
+    values = np.asarray(values, float)
+    big = np.isfinite(values) & (np.abs(values) >= ACADOS_INFINITY)
+    if np.any(big):
+        raise ValueError(f"finite bounds {values[big].tolist()} reach acados' stand-in for infinity {ACADOS_INFINITY:g}")
+    return [float(np.clip(v, -ACADOS_INFINITY, ACADOS_INFINITY)) for v in values]
 
 
 def shared_slack_columns(ocp: Ocp) -> list[int]:

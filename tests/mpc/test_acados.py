@@ -25,9 +25,18 @@ from robot_stack.bench import mpc as bench_mpc
 from robot_stack.codegen import CodegenOptions
 from robot_stack.config import Config, repo_configs_dir
 from robot_stack.mpc import acados_environment as acados_env
-from robot_stack.mpc.acados_export import ACADOS_INFINITY, export_ocp, initial_guess, sx_program
+from robot_stack.mpc.acados_export import (
+    ACADOS_INFINITY,
+    export_ocp,
+    initial_guess,
+    sx_program,
+)
 from robot_stack.mpc.acados_runner import replay
-from robot_stack.mpc.problems.load_object import load_object_ocp, true_coefficients, load_error_model
+from robot_stack.mpc.problems.load_object import (
+    load_error_model,
+    load_object_ocp,
+    true_coefficients,
+)
 from robot_stack.mpc.rti_solver import RTISolver
 from robot_stack.mpc.solver_options import SolverOptions
 
@@ -173,7 +182,7 @@ def test_acados_converges_to_our_solution_on_load_object():
     x0 = np.array(cfg.table("closed_loop").vector("x0", length=6))
     solver.set_initial_guess(x0, solver.get_parameter("u_ref")[0])
     dx, du, ours_it, theirs_it = _agree(solver, x0, solver.w.copy())
-    assert ours_it > 3           # a real solve, not a check of the start
+    assert ours_it > 3 and theirs_it > 3      # a real solve, not a check of the start
     assert dx < AGREE and du < AGREE
 
 
@@ -206,7 +215,7 @@ def test_acados_converges_to_our_solution_on_the_scenario_ocp(problem):
     moved[0:3] += [0.03, -0.02, 0.02]        # the base 3-4 cm away from the converged start
     moved[6:9] += [0.1, 0.05, -0.05]         # and moving
     dx, du, ours_it, theirs_it = _agree(solver, moved, w_start)
-    assert ours_it > 2
+    assert ours_it > 2 and theirs_it > 2
     assert dx < AGREE and du < AGREE
 
 
