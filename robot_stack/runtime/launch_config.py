@@ -30,6 +30,9 @@ Schema (TOML; every key is validated before any process starts):
                   1..99; default [timing] realtime_priority: e.g. a 400 Hz node beside a long
                   MPC step gets its messages through while the MPC runs above the base),
                   cpus = [core, ...] (optional), stamp_from = "port" (optional),
+                  process = "NAME" (optional: nodes naming the same process run in one OS
+                  process, one Zenoh session and one control thread per node; they must
+                  share their cpus; default: each node its own process),
                   inputs.PORT = { topic = "...", max_age_s = ..., record_arrival = false,
                                   wait_s = 0.0, wait_age_s = ..., wait_poll_s = 0.0 },
                   outputs.PORT = "topic",
@@ -107,6 +110,11 @@ class NodeSpec:
     arrival_latency_p99_ms: dict[str, float] = field(default_factory=dict)
     priority: int | None = None
     transport_priority: int | None = None
+    process: str = ""   # the OS process it runs in ("": its own, named after the node)
+
+    @property
+    def process_name(self) -> str:
+        return self.process or self.name
 
     @property
     def period_ns(self) -> int:
@@ -162,6 +170,13 @@ class LaunchSpec:
             if n.name == name:
                 return n
         raise KeyError(name)
+
+    def processes(self) -> dict[str, list[str]]:
+        """OS process name -> its nodes, in file order (a node without `process`: its own)."""
+        out: dict[str, list[str]] = {}
+        for n in self.nodes:
+            out.setdefault(n.process_name, []).append(n.name)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able dict (sent to child processes and stored in recordings)."""
@@ -296,6 +311,10 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.budget.arrival_latency_p99_ms.{topic}': "
                                   f"node {name!r} has no input on topic {topic!r} with record_arrival = true")
         compute_p99 = budget.get("compute_p99_ms", None)
+        process = nt.string("process", "")
+        if process and not process.replace("_", "").isalnum():
+            raise ConfigError(f"{cfg.source}: key 'nodes.{name}.process': a process name may hold letters, digits "
+                              f"and '_' only")
         nodes.append(NodeSpec(
             name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, tick_grid_s=tick_grid_s, priority=priority,
             transport_priority=transport_priority, cpus=cpus,
@@ -303,8 +322,21 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             params=nt.table("params", {}).to_dict(), seed=seed * 1000 + index,
             min_rate_hz=budget.number("min_rate_hz", 0.0, min=0.0),
             compute_p99_ms=None if compute_p99 is None else budget.positive("compute_p99_ms"),
-            latency_p99_ms=latency_p99, arrival_latency_p99_ms=arrival_p99,
+            latency_p99_ms=latency_p99, arrival_latency_p99_ms=arrival_p99, process=process,
         ))
+
+    # Processes: a process named after a node holds that node; its nodes share its CPUs.
+    names = {n.name for n in nodes}
+    groups: dict[str, list[NodeSpec]] = {}
+    for n in nodes:
+        groups.setdefault(n.process_name, []).append(n)
+    for proc, members in groups.items():
+        if proc in names and all(m.name != proc for m in members):
+            raise ConfigError(f"{cfg.source}: key 'nodes.{members[0].name}.process': {proc!r} is another node's "
+                              f"own process; name the shared process differently")
+        if len({m.cpus for m in members}) > 1:
+            raise ConfigError(f"{cfg.source}: nodes {[m.name for m in members]} share process {proc!r} but not "
+                              f"their cpus ({[list(m.cpus) for m in members]}): a process has one CPU set")
 
     # The graph: one publisher per topic, every read topic published, schemas agree.
     publishers: dict[str, tuple[str, str]] = {}

@@ -252,11 +252,13 @@ class ProcessSet:
 
         spec = self.spec
         names = [n.name for n in spec.nodes]
-        ports = free_tcp_ports(len(names) + 1)
+        groups = spec.processes()   # OS process -> its nodes
+        procs = list(groups)
+        ports = free_tcp_ports(len(procs) + 1)
         eps = {"_launcher": endpoint(ports[0])}
-        eps.update({n: endpoint(p) for n, p in zip(names, ports[1:])})
-        # Each node connects to the launcher and to the nodes started before it: a full mesh.
-        eps["_connect"] = {n: [eps["_launcher"]] + [eps[m] for m in names[:i]] for i, n in enumerate(names)}
+        eps.update({g: endpoint(p) for g, p in zip(procs, ports[1:])})
+        # Each process connects to the launcher and to the processes started before it: a full mesh.
+        eps["_connect"] = {g: [eps["_launcher"]] + [eps[m] for m in procs[:i]] for i, g in enumerate(procs)}
         run_dir = Path(tempfile.mkdtemp(prefix=f"robot_stack_{self.run_id}_"))
         run_json = run_dir / "run.json"
         self.run_json = str(run_json)
@@ -287,10 +289,12 @@ class ProcessSet:
             root = str(Path(__file__).resolve().parents[2])
             env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
             env.update(single_threaded_math_env(env))
-            for n in names:
-                self.procs[n] = subprocess.Popen([sys.executable, "-m", "robot_stack.runtime.node_process",
-                                                  str(run_json), n], stdin=subprocess.DEVNULL, env=env)
-            self.announce(f"[launch] {spec.name}: {len(names)} processes, mode {self.mode}, run {self.run_id}, "
+            for members in groups.values():
+                proc = subprocess.Popen([sys.executable, "-m", "robot_stack.runtime.node_process",
+                                         str(run_json), *members], stdin=subprocess.DEVNULL, env=env)
+                for n in members:
+                    self.procs[n] = proc   # the nodes of one process share its Popen
+            self.announce(f"[launch] {spec.name}: {len(groups)} processes, mode {self.mode}, run {self.run_id}, "
                           f"pids " + " ".join(f"{n}={p.pid}" for n, p in self.procs.items()))
             if self.recorder:
                 write_header(self.recorder, spec, self.mode, {n: p.pid for n, p in self.procs.items()})
@@ -367,7 +371,8 @@ class ProcessSet:
 
     def _cpu_sample(self) -> dict[str, dict[int, int]]:
         """Every thread's CPU ns of every node process and of this launcher."""
-        pids = {"_launcher": os.getpid(), **{n: p.pid for n, p in self.procs.items()}}
+        pids = {"_launcher": os.getpid(), **{n.process_name: self.procs[n.name].pid for n in self.spec.nodes
+                                             if n.name in self.procs}}
         return {name: thread_cpu_ns(pid) for name, pid in pids.items()}
 
     def _record_cpu(self, before: dict, after: dict, window_s: float) -> None:

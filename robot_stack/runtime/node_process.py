@@ -1,4 +1,4 @@
-"""One node as an OS process: `python -m robot_stack.runtime.node_process RUN_JSON NODE`.
+"""One node as an OS process: `python -m robot_stack.runtime.node_process RUN_JSON NODE [NODE ...]`.
 
 Started by the launcher. Opens a Zenoh session, declares its liveliness token once its
 node is built and its ports are declared (that is its "ready"), waits for `ctl/start`,
@@ -10,6 +10,11 @@ publishes the heartbeat, so a hung loop goes silent even if Zenoh's threads live
 SIGTERM/SIGINT or `ctl/stop` end the loop; the final telemetry batch and counters are
 sent and the session closed before exit. The process dies with its launcher
 (PR_SET_PDEATHSIG).
+
+Nodes that share a `process` in the launch config run in one such process: one Zenoh session
+(its threads once, a message between them delivered inside the process), one control thread
+per node at the node's own priority, on the process's CPUs. They live and die together: a
+node that raises ends its own loop, and the launcher's failure policy decides for the rest.
 
 Exit codes: 0 clean stop, 2 node could not be built, 3 node raised, 4 lockstep protocol error.
 """
@@ -76,7 +81,8 @@ def _die_with_parent(parent_pid: int) -> None:
 
 
 def main(argv: list[str]) -> int:
-    run_json, name = argv[0], argv[1]
+    """argv: RUN_JSON NODE [NODE ...]: the nodes of one process (launch config `process`)."""
+    run_json, names = argv[0], list(argv[1:])
     with open(run_json, encoding="utf-8") as f:
         run = json.load(f)
     _die_with_parent(int(run["launcher_pid"]))
@@ -91,111 +97,170 @@ def main(argv: list[str]) -> int:
     import zenoh
 
     spec = LaunchSpec.from_dict(run["spec"])
-    ns = spec.node(name)
+    first = spec.node(names[0])
+    process = first.process or first.name
     # SIGUSR1 (from the launcher, when it declares this process hung) writes every thread's
-    # Python stack to <run dir>/<node>.stack, from the signal handler itself: it works while
-    # the control loop spins or holds the GIL.
-    stack_file = open(stack_dump_path(run_json, name), "w", encoding="utf-8")
+    # Python stack to <run dir>/<node>.stack (one file, linked under each node's name), from
+    # the signal handler itself: it works while a control loop spins or holds the GIL.
+    stack_path = stack_dump_path(run_json, names[0])
+    stack_file = open(stack_path, "w", encoding="utf-8")
+    for other in names[1:]:
+        os.link(stack_path, stack_dump_path(run_json, other))
     faulthandler.register(signal.SIGUSR1, file=stack_file, all_threads=True)
     keys = Keys(spec.prefix, run["run_id"])
-    affinity_warning = set_affinity(ns.cpus)  # before the session opens: Zenoh's threads inherit it
+    affinity_warning = set_affinity(first.cpus)  # before the session opens: Zenoh's threads inherit it
     realtime = run["mode"] == "realtime"
-    # Zenoh's threads inherit SCHED_FIFO at the base priority, or the node's transport_priority
-    # (so a busy machine cannot delay delivery); the control thread is set to its own once the
-    # loop starts.
-    warning = set_realtime_policy(spec.realtime_policy, transport_priority(spec, name)) if realtime else None
+    # Zenoh's threads inherit SCHED_FIFO at the base priority, or the nodes' transport_priority
+    # (so a busy machine cannot delay delivery); each control thread is set to its own once
+    # its loop starts.
+    warning = set_realtime_policy(spec.realtime_policy, max(transport_priority(spec, n) for n in names)) \
+        if realtime else None
     endpoints = run["endpoints"]
-    session = zenoh.open(session_config([endpoints[name]], endpoints["_connect"][name], spec.zenoh_config,
+    session = zenoh.open(session_config([endpoints[process]], endpoints["_connect"][process], spec.zenoh_config,
                                         low_latency_transport(spec, run["mode"])))
-    block = zenoh.CongestionControl.BLOCK
-    ev_pub = session.declare_publisher(keys.event(name), congestion_control=block)
-
-    def event(level: str, text: str, **extra) -> None:
-        ev_pub.put(json.dumps({"node": name, "level": level, "text": text, "wall": time.monotonic(), **extra}))
-
-    code = EXIT_OK
-    runner = None
-    token = None
+    hosts: list[NodeHost] = []
     try:
+        for name in names:
+            host = NodeHost(spec, name, session, keys, realtime, stop)
+            hosts.append(host)
+            if not host.build():
+                return EXIT_BUILD
+        if len(hosts) == 1:
+            return hosts[0].serve(run["mode"], [warning, affinity_warning], collect_on_start=True)
+        # Several nodes: one control thread each (its own priority); the process's garbage is
+        # collected and frozen once here, before any loop runs.
+        gc.collect()
+        gc.freeze()
+        codes: dict[str, int] = {}
+        threads = [threading.Thread(target=lambda h=h: codes.__setitem__(h.name, h.serve(
+                       run["mode"], [warning, affinity_warning] if h is hosts[0] else [], collect_on_start=False)),
+                   name=f"node-{h.name}") for h in hosts]
+        for t in threads:
+            t.start()
+        for t in threads:
+            while t.is_alive():
+                t.join(timeout=0.1)   # a signal reaches the main thread only between joins
+        return next((c for c in (codes.get(h.name, EXIT_PROTOCOL) for h in hosts) if c != EXIT_OK), EXIT_OK)
+    finally:
+        for host in hosts:
+            host.close()
+        session.close()
+
+
+class NodeHost:
+    """One node inside a node process: its object, runner, ports, control queue and token."""
+
+    def __init__(self, spec: LaunchSpec, name: str, session, keys: Keys, realtime: bool, stop: _Stop) -> None:
+        import zenoh
+
+        self.spec, self.name, self.session, self.keys, self.realtime, self.stop = spec, name, session, keys, realtime, stop
+        self.ns = spec.node(name)
+        self.ev_pub = session.declare_publisher(keys.event(name), congestion_control=zenoh.CongestionControl.BLOCK)
+        self.runner: NodeRunner | None = None
+        self.token = None
+        self.code = EXIT_OK
+
+    def event(self, level: str, text: str, **extra) -> None:
+        self.ev_pub.put(json.dumps({"node": self.name, "level": level, "text": text, "wall": time.monotonic(),
+                                    **extra}))
+
+    def build(self) -> bool:
+        """Build the node and declare its ports and liveliness token (its "ready"); False (an
+        ERROR event sent) if the node cannot be built."""
+        import zenoh
+
+        spec, ns, session, keys, name = self.spec, self.ns, self.session, self.keys, self.name
         try:
             cls = load_node_class(ns.class_path)
             node = build_node(cls, Config.from_dict(ns.params, source=f"{spec.source} [nodes.{name}.params]"),
                               ns.seed, ns.rate_hz)
         except Exception:
-            event("ERROR", f"node {name} could not be built:\n{traceback.format_exc()}")
-            return EXIT_BUILD
-        runner = NodeRunner(ns, node, 1)
+            self.event("ERROR", f"node {name} could not be built:\n{traceback.format_exc()}")
+            self.code = EXIT_BUILD
+            return False
+        runner = self.runner = NodeRunner(ns, node, 1)
         runner.set_telemetry_capacity(telemetry_rows_per_message(runner))
-        pubs = {topic: data_publisher(session, keys.data(topic), spec.data_plane) for topic in set(ns.outputs.values())}
+        self.pubs = {topic: data_publisher(session, keys.data(topic), spec.data_plane)
+                     for topic in set(ns.outputs.values())}
         # Inputs a real-time tick may wait for, or whose arrival is recorded, are taken by a
         # callback that stamps the arrival and wakes a waiting tick (`arrived`).
-        arrived = threading.Condition()
-        subs = [(port, subscription(session, keys.data(inp.topic), inp, realtime, arrived))
-                for port, inp in ns.inputs.items()]
-        hb_pub = session.declare_publisher(keys.heartbeat(name))
-        tel_pub = telemetry_publisher(session, keys.telemetry(name))
-        ctl = queue.SimpleQueue()
-        ctl_subs = [session.declare_subscriber(keys.ctl(k), lambda s, k=k: ctl.put((k, s.payload.to_bytes())))
-                    for k in ("start", "stop", f"tick/{name}")]
-        done_pub = session.declare_publisher(keys.ctl(f"done/{name}"), congestion_control=block)
-        token = session.liveliness().declare_token(keys.alive(name))
+        self.arrived = threading.Condition()
+        self.subs = [(port, subscription(session, keys.data(inp.topic), inp, self.realtime, self.arrived))
+                     for port, inp in ns.inputs.items()]
+        self.hb_pub = session.declare_publisher(keys.heartbeat(name))
+        self.tel_pub = telemetry_publisher(session, keys.telemetry(name))
+        ctl = self.ctl = queue.SimpleQueue()
+        self.ctl_subs = [session.declare_subscriber(keys.ctl(k), lambda s, k=k: ctl.put((k, s.payload.to_bytes())))
+                         for k in ("start", "stop", f"tick/{name}")]
+        self.done_pub = session.declare_publisher(keys.ctl(f"done/{name}"),
+                                                  congestion_control=zenoh.CongestionControl.BLOCK)
+        self.token = session.liveliness().declare_token(keys.alive(name))
+        return True
 
-        def ship(batch) -> None:
-            if batch is not None:
-                tel_pub.put(batch.to_bytes())
-            for level, text in runner.drain_events():
-                event(level, text)
+    def ship(self, batch) -> None:
+        if batch is not None:
+            self.tel_pub.put(batch.to_bytes())
+        for level, text in self.runner.drain_events():
+            self.event(level, text)
 
-        # Wait for the start command, heart beating.
-        t0 = None
-        while t0 is None and not stop.requested:
-            try:
-                kind, payload = ctl.get(timeout=spec.heartbeat_period_s)
-            except queue.Empty:
-                hb_pub.put(b"")
-                continue
-            if kind == "start":
-                t0 = float(json.loads(payload)["t0"])
-            elif kind == "stop":
-                stop.requested = True
-        if stop.requested:
-            return EXIT_OK
-        if realtime and warning is None:
-            warning = set_realtime_policy(spec.realtime_policy, ns_priority(spec, name))
-        for w in (warning, affinity_warning):
-            if w:
-                event("WARN", w)
-        event("INFO", f"node {name} started", pid=os.getpid())
-        # A full collection over everything imported so far takes tens of ms: do it now, then
-        # exclude those objects from every later collection (the loop's garbage is young).
-        gc.collect()
-        gc.freeze()
-        if run["mode"] == "realtime":
-            code = realtime_loop(spec, ns, runner, subs, pubs, hb_pub, ship, ctl, stop, t0, arrived)
-        else:
-            code = lockstep_loop(spec, ns, runner, subs, pubs, hb_pub, done_pub, ship, ctl, stop)
-    except Exception:
-        event("ERROR", f"node process {name} failed:\n{traceback.format_exc()}")
-        code = EXIT_PROTOCOL
-    finally:
+    def serve(self, mode: str, warnings: list[str | None], collect_on_start: bool) -> int:
+        """Wait for the start command (heart beating), then run the node's loop; the exit code."""
+        spec, ns, stop, ctl = self.spec, self.ns, self.stop, self.ctl
+        try:
+            t0 = None
+            while t0 is None and not stop.requested:
+                try:
+                    kind, payload = ctl.get(timeout=spec.heartbeat_period_s)
+                except queue.Empty:
+                    self.hb_pub.put(b"")
+                    continue
+                if kind == "start":
+                    t0 = float(json.loads(payload)["t0"])
+                elif kind == "stop":
+                    stop.requested = True
+            if stop.requested:
+                return EXIT_OK
+            warnings = list(warnings)
+            if self.realtime:
+                warnings.append(set_realtime_policy(spec.realtime_policy, ns_priority(spec, self.name)))
+            for w in dict.fromkeys(w for w in warnings if w):
+                self.event("WARN", w)
+            self.event("INFO", f"node {self.name} started", pid=os.getpid())
+            if collect_on_start:
+                # A full collection over everything imported so far takes tens of ms: do it now,
+                # then exclude those objects from every later collection (the loop's garbage is young).
+                gc.collect()
+                gc.freeze()
+            if mode == "realtime":
+                self.code = realtime_loop(spec, ns, self.runner, self.subs, self.pubs, self.hb_pub, self.ship, ctl,
+                                          stop, t0, self.arrived)
+            else:
+                self.code = lockstep_loop(spec, ns, self.runner, self.subs, self.pubs, self.hb_pub, self.done_pub,
+                                          self.ship, ctl, stop)
+        except Exception:
+            self.event("ERROR", f"node process {self.name} failed:\n{traceback.format_exc()}")
+            self.code = EXIT_PROTOCOL
+        return self.code
+
+    def close(self) -> None:
+        """Send the final telemetry, counters and exit code; close the node; drop the token."""
+        runner = self.runner
         if runner is not None:
             try:
                 batch = runner.take_batch()
                 if batch is not None:
-                    tel_pub.put(batch.to_bytes())
+                    self.tel_pub.put(batch.to_bytes())
                 for level, text in runner.drain_events():
-                    event(level, text)
-                event("SUMMARY", f"node {name} exits with code {code}", counters=runner.counters,
-                      exit_code=code, pid=os.getpid())
+                    self.event(level, text)
+                self.event("SUMMARY", f"node {self.name} exits with code {self.code}", counters=runner.counters,
+                           exit_code=self.code, pid=os.getpid())
             except Exception:
                 pass
             close = getattr(runner.node, "close", None)
             if callable(close):
                 close()
-        if token is not None:
-            token.undeclare()
-        session.close()
-    return code
+        if self.token is not None:
+            self.token.undeclare()
 
 
 def subscription(session, key: str, inp: InputSpec, realtime: bool, arrived: threading.Condition):
