@@ -127,7 +127,7 @@ class ManipulationEstimatorNode:
         self._last_stamp = ts
         acc = self.filter.update(ts, obj_q, obj_v).acceleration
         if self.estimator is not None:
-            est = self.estimator.step(ts, {k: np.array(data[k]) for k in _SENSOR_KEYS})
+            est = self.estimator.step(ts, data)   # the decoded float64 fields, read as they are
             q, v = est["q"], est["v"]
         else:
             q, v = np.array(data["q_pin"]), np.array(data["v_pin"])
