@@ -67,6 +67,9 @@ class ModelTerms:
     base_vel_world: ca.SX
     base_pos_world: ca.SX
     R_base: ca.SX            # (3, 3)
+    J_world: ca.SX           # (6, nv)
+    joint_point_acc_offsets: tuple[ca.SX, ...]   # per joint (3, 1) (index 0: the universe)
+    joint_point_acc_gains: tuple[ca.SX, ...]     # per joint (3, 3)
     point_frames: tuple[str, ...]
     outputs: tuple[tuple[str, ca.SX, tuple[int, ...]], ...]
 
@@ -122,7 +125,7 @@ def model_terms(model: pin.Model, base_frame: str, point_frames: list[str]) -> M
     for f in joints:
         v_o, w, a_o, alpha = f.velocity[0:3], f.velocity[3:6], f.drift[0:3], f.drift[3:6]
         offsets.append(a_o + ca.cross(w, v_o))
-        gains.append((skew(alpha) + ca.mtimes(w, w.T) - ca.dot(w, w) * ca.SX.eye(3)).T)   # transposed: row-major
+        gains.append(skew(alpha) + ca.mtimes(w, w.T) - ca.dot(w, w) * ca.SX.eye(3))
     M = robot.crba(q)
     h = robot.nle(q, v) + ca.SX(np.asarray(model.damping, dtype=float).reshape(-1, 1)) * v
     n_p = 3 * len(point_frames)
@@ -135,9 +138,10 @@ def model_terms(model: pin.Model, base_frame: str, point_frames: list[str]) -> M
                ("R_base", d(base.rotation.T), (3, 3)), ("J_world", d(J_world.T), (6, nv)),
                ("joint_velocity_world", d(joint_vel), (nj, 6)), ("joint_drift_world", d(joint_drift), (nj, 6)),
                ("joint_point_acc_offset", d(ca.horzcat(*offsets)), (nj, 3)),
-               ("joint_point_acc_gain", d(ca.horzcat(*gains)), (nj, 3, 3)))
+               ("joint_point_acc_gain", d(ca.horzcat(*[G.T for G in gains])), (nj, 3, 3)))   # row-major
     terms = ModelTerms(q, v, M, h, J, Jdv, pos, vel, base.jacobian, base.classical_drift, base.velocity,
-                       base.translation, base.rotation, tuple(point_frames), outputs)
+                       base.translation, base.rotation, J_world, tuple(offsets), tuple(gains), tuple(point_frames),
+                       outputs)
     _TERMS[key] = terms
     return terms
 

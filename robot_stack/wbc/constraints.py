@@ -142,7 +142,16 @@ class TorqueLimits:
         return sym.model.h[N_BASE:]
 
 
-def joint_torques(C_tau: np.ndarray, tau_offset: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """tau (nv - 6,) N m from a QP solution x: C_tau x + h_j, with C_tau the torque-limit
-    rows and tau_offset = h_j (TorqueLimits.torque_offset) evaluated at the same state."""
-    return C_tau @ x + tau_offset
+def solution_function(layout: QpLayout) -> ca.Function:
+    """(x (n_x,), C_tau (nv - 6, n_x) row-major, tau_offset (nv - 6,), tau_min, tau_max) ->
+    (tau = clip(C_tau x + tau_offset, tau_min, tau_max) N m, a (nv,), foot forces (3 n_feet,),
+    f_ee (3,)): what the controller takes from a QP solution x, with C_tau the torque-limit
+    rows and tau_offset = h_j (TorqueLimits.torque_offset) at the same state."""
+    L = layout
+    n_tau = L.nv - N_BASE
+    x = ca.SX.sym("x", L.n_x)
+    C_tau = ca.SX.sym("C_tau", L.n_x, n_tau)            # column-major: the row-major (n_tau, n_x)
+    offset, lo, hi = ca.SX.sym("tau_offset", n_tau), ca.SX.sym("tau_min", n_tau), ca.SX.sym("tau_max", n_tau)
+    tau = ca.fmin(ca.fmax(ca.mtimes(C_tau.T, x) + offset, lo), hi)
+    return ca.Function("wbc_solution", [x, C_tau, offset, lo, hi], [tau, x[L.a], x[L.forces], x[L.ee_force]],
+                       ["x", "C_tau", "tau_offset", "tau_min", "tau_max"], ["tau", "a", "forces", "ee_force"])

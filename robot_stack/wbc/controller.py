@@ -6,12 +6,12 @@ has none). tau (n_joints,) N m in the model's joint order (`joint_names`, = the 
 `input_names`), gripper joint last. `gripper_command` is the plan's gripper set-point.
 
 Per tick: the plan packed into the QP function's parameter vector (WholeBodyPlan.pack,
-which also finds what is wrong with it), one call of the generated QP-data function
+which also finds what is wrong with it); with self-collision on, the joint placements
+(Pinocchio's forwardKinematics) and the coal distances, which pick the self-collision
+rows' pairs and witness points; one call of the generated QP-data function
 (robot_stack.wbc.qp_data: the model terms at (q, v), every task's and constraint's rows,
-H and g, written into the QP's buffers), with self-collision on the joint placements
-(Pinocchio's forwardKinematics) and the self-collision rows (coal distances), one
-warm-started dense proxsuite solve (cold retry on failure), tau from the actuated
-dynamics rows (tau = C_tau x + h_j).
+H and g, written into the QP's buffers); one warm-started dense proxsuite solve (cold
+retry on failure); tau from the actuated dynamics rows (tau = C_tau x + h_j).
 
 Fallback (PostureHold: joint PD toward the last posture the QP controlled, plus the arm
 joints' gravity torques, exact for the arm rows) when: no plan ("no_plan"), a plan with
@@ -41,8 +41,10 @@ import pinocchio as pin
 from robot_stack.codegen import CodegenOptions
 from robot_stack.config import Config, ConfigError, repo_configs_dir
 from robot_stack.wbc.configuration import WbcConfiguration
+from robot_stack import codegen
+from robot_stack.wbc.bound_function import BoundFunction
 from robot_stack.wbc.constraints import (N_BASE, FloatingBaseDynamics, FrictionPyramids, StanceContacts,
-                                         TorqueLimits, check_stack_order, joint_torques)
+                                         TorqueLimits, check_stack_order, solution_function)
 from robot_stack.wbc.fallback import PostureHold
 from robot_stack.wbc.plan import FOOT_NAMES, N_FEET, WholeBodyPlan
 from robot_stack.wbc.qp_data import QpData
@@ -60,10 +62,11 @@ def default_config_path(robot_name: str = "b1_z1"):
 
 @dataclass
 class WbcTimings:
-    """Compute time of the last tick, s: `pinocchio` the model terms and the QP data from
-    them (the generated function's call, and the joint placements when self-collision is on),
-    `build` the rest of the QP (the self-collision distances and rows), `solve` proxsuite
-    (warm solve, cold retry, the violation check), `total` the whole step."""
+    """Compute time of the last tick, s: `pinocchio` what is left to Pinocchio (with
+    self-collision on: the joint placements, the coal distance queries and the choice of the
+    rows' pairs; 0 with it off), `build` the QP data (the generated function: model terms,
+    every row, H, g), `solve` proxsuite (warm solve, cold retry, the violation check),
+    `total` the whole step."""
 
     pinocchio: float = 0.0
     build: float = 0.0
@@ -160,7 +163,7 @@ class WholeBodyController:
         n_tau = m.nv - N_BASE
         s = cfg.table("solver")
         self.qp = WholeBodyQP(L.n_x, n_eq, n_fric + n_tau + n_sc, s.positive("eps_abs"),
-                              s.integer("max_iter", min=1), s.positive("feasibility_tolerance"))
+                              s.integer("max_iter", min=1), s.positive("feasibility_tolerance"), codegen_options)
         qp = self.qp
         self.dynamics = FloatingBaseDynamics(L, self.feet, self.ee_frame)
         self.contacts = StanceContacts(L, self.feet)
@@ -169,15 +172,26 @@ class WholeBodyController:
         self.friction = FrictionPyramids(L, c.positive("mu"), c.number("fz_min", min=0.0), c.positive("fz_max"))
         scale = cfg.table("limits").positive("torque_limit_scale")
         self.tau_max = np.asarray(m.effortLimit[N_BASE:], dtype=float) * scale
+        self._tau_min = -self.tau_max
         self.torque_limits = TorqueLimits(L, self.feet, self.ee_frame, self.tau_max)
         self.self_collision = None
         if self.self_collision_enabled:
             self.self_collision = _build_self_collision(m, sc_cfg, L, qp.C[r2:], qp.l[r2:], qp.u[r2:])
         self.constraints = [self.dynamics, self.contacts, self.friction, self.torque_limits]
-        # the QP's data (all but the self-collision rows) as one generated function
-        self.qp_data = QpData(self.cfg_pin, L, self.tasks, [self.dynamics, self.contacts],
-                              [self.friction, self.torque_limits], self.torque_limits, qp, codegen_options)
-        self._C_tau = qp.C[r1:r2]                   # tau = C_tau x + h_j (the torque-limit rows)
+        inequalities = [self.friction, self.torque_limits]
+        if self.self_collision is not None:
+            self.constraints.append(self.self_collision)
+            inequalities.append(self.self_collision)
+        # the QP's data as one generated function
+        self.qp_data = QpData(self.cfg_pin, L, self.tasks, [self.dynamics, self.contacts], inequalities,
+                              self.torque_limits, qp, codegen_options)
+        # what a solution gives: tau = clip(C_tau x + h_j) (C_tau: the torque-limit rows), a, forces
+        n_j = len(self.joint_names)
+        self.tau, self.tau_qp, self.a = np.zeros(n_j), np.zeros(n_j), np.zeros(m.nv)
+        self.contact_forces_world, self.ee_force_on_robot_world = np.zeros((N_FEET, 3)), np.zeros(3)
+        self._solution = BoundFunction(codegen.load_function(solution_function(L), codegen_options),
+                                       [qp.x, qp.C[r1:r2], self.qp_data.tau_offset, self._tau_min, self.tau_max],
+                                       [self.tau_qp, self.a, self.contact_forces_world, self.ee_force_on_robot_world])
 
         # fallback (clipped to the model's own limits, not the QP's scaled ones)
         f = cfg.table("fallback")
@@ -215,11 +229,8 @@ class WholeBodyController:
         self.ticks = 0
         self.qp_solves = 0
         self.cold_restarts = 0
-        self.tau = np.zeros(len(self.joint_names))
-        self.tau_qp = np.zeros(len(self.joint_names))
-        self.a = np.zeros(self.model.nv)
-        self.contact_forces_world = np.zeros((N_FEET, 3))
-        self.ee_force_on_robot_world = np.zeros(3)
+        for buffer in (self.tau, self.tau_qp, self.a, self.contact_forces_world, self.ee_force_on_robot_world):
+            buffer[:] = 0.0                            # in place: the solution function writes them
         self.gripper_command = 0.0
         self._q_good: np.ndarray | None = None
         self._in_fallback = False
@@ -322,14 +333,13 @@ class WholeBodyController:
         cp = self.cfg_pin
         cp.q[:] = q
         cp.v[:] = v
-        self.qp_data.update()                          # model terms, H, g, A, b, C, l, u (but self-collision)
         sc = self.self_collision
-        if sc is not None:
+        if sc is not None:                             # the rows' pairs and witness points
             cp.update_placements()
-        t1 = time.perf_counter()
-        if sc is not None:
             sc.update(cp)
             status.min_collision_distance = sc.minimum_distance()
+        t1 = time.perf_counter()
+        self.qp_data.update()                          # model terms, H, g, A, b, C, l, u
         t2 = time.perf_counter()
         result = self.qp.solve()
         t3 = time.perf_counter()
@@ -340,13 +350,7 @@ class WholeBodyController:
         timings = status.timings
         timings.pinocchio, timings.build, timings.solve = t1 - t0, t2 - t1, t3 - t2
         if result.ok:
-            x = self.qp.x
-            L = self.layout
-            np.clip(joint_torques(self._C_tau, self.qp_data.tau_offset, x), -self.tau_max, self.tau_max,
-                    out=self.tau_qp)
-            self.a[:] = x[L.a]
-            self.contact_forces_world.reshape(-1)[:] = x[L.forces]
-            self.ee_force_on_robot_world[:] = x[L.ee_force]
+            self._solution()                           # tau_qp, a, forces from qp.x
         return result
 
     def _fallback(self, q: np.ndarray, v: np.ndarray, reason: str) -> np.ndarray:

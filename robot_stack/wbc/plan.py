@@ -73,17 +73,24 @@ class WholeBodyPlan:
                "ee_vel_world": (3,), "ee_acc_world": (3,)}
 
     def __post_init__(self) -> None:
-        """Convert to float arrays; ValueError naming the field on a wrong shape."""
-        for name, shape in self._SHAPES.items():
+        """Convert to float arrays (views into the plan's own parameter vector, see pack);
+        ValueError naming the field on a wrong shape."""
+        vector = np.zeros(N_PARAMETERS)
+        views = {}
+        for name, shape, where in _ARRAY_FIELDS:
             value = getattr(self, name)
             if value is None:
-                if name in ("leg_q", "ee_pos_world", "ee_vel_world", "ee_acc_world"):
+                if name in _OPTIONAL:
                     continue
                 raise ValueError(f"WholeBodyPlan.{name} must not be None")
-            arr = np.array(value, dtype=float)
+            arr = np.asarray(value, dtype=float)
             if arr.shape != shape:
                 raise ValueError(f"WholeBodyPlan.{name} must have shape {shape}, got {arr.shape}")
-            setattr(self, name, arr)
+            view = vector[where].reshape(shape)
+            view[...] = arr
+            setattr(self, name, view)
+            views[name] = view
+        self._vector, self._views = vector, views
         stance = np.asarray(self.stance)
         if stance.shape != (N_FEET,):
             raise ValueError(f"WholeBodyPlan.stance must have shape ({N_FEET},), got {stance.shape}")
@@ -100,39 +107,47 @@ class WholeBodyPlan:
     def pack(self, out: np.ndarray) -> str | None:
         """Write the plan into the QP's parameter vector `out` (N_PARAMETERS,) (layout:
         PARAMETER_FIELDS) and return why it cannot be used (what `problem` returns), or None.
-        `out` holds garbage when a problem is returned."""
+        `out` holds garbage when a problem is returned.
+
+        The array fields are views into the plan's own vector (made in __post_init__), so
+        changing them in place costs nothing here; a field assigned anew is checked and copied."""
         if not math.isfinite(self.stamp):
             return "stamp is not finite"
         if not math.isfinite(self.gripper_q):
             return "gripper_q is not finite"
-        fields = self.__dict__
+        fields, vector, views = self.__dict__, self._vector, self._views
         for name, shape, where in _ARRAY_FIELDS:
             value = fields[name]
+            if value is not None and value is views.get(name) and value.base is vector:
+                continue                                   # a view into the vector: already there
             if value is None:
                 if name not in _OPTIONAL:
                     return f"{name} must have shape {shape}"
-                out[where] = 0.0
+                vector[where] = 0.0
                 continue
             if not isinstance(value, np.ndarray) or value.shape != shape:
                 return f"{name} must have shape {shape}"
-            out[where] = value.reshape(-1) if len(shape) > 1 else value
-        floats = out[_FLOATS]
+            vector[where] = value.reshape(-1) if len(shape) > 1 else value
+        floats = vector[_FLOATS]
         if not math.isfinite(float(floats @ floats)):  # NaN / inf anywhere (or |x| > 1e154): one BLAS call
             for name, _, where in _ARRAY_FIELDS:
-                value = out[where]
+                value = vector[where]
                 if fields[name] is not None and not math.isfinite(float(value @ value)):
                     return f"{name} is not finite"
             return "a field is too large (|x| > 1e154)"
-        stance = np.asarray(self.stance)
+        stance = self.stance
+        if type(stance) is not np.ndarray:
+            stance = np.asarray(stance)
         if stance.shape != (N_FEET,):
             return f"stance must have shape ({N_FEET},)"
-        out[_STANCE] = stance if stance.dtype == bool else stance.astype(bool)
-        quat = self.base_quat_xyzw
+        vector[_STANCE] = stance if stance.dtype == bool else stance.astype(bool)
+        quat = vector[_QUAT]
         if abs(math.sqrt(float(quat @ quat)) - 1.0) > _QUAT_NORM_TOLERANCE:
             return "base_quat_xyzw is not a unit quaternion"
-        out[_GRIPPER] = self.gripper_q
-        out[_HAS_LEG_Q] = fields["leg_q"] is not None
-        out[_HAS_EE_POS] = fields["ee_pos_world"] is not None
+        vector[_GRIPPER] = self.gripper_q
+        vector[_HAS_LEG_Q] = fields["leg_q"] is not None
+        vector[_HAS_EE_POS] = fields["ee_pos_world"] is not None
+        out[:] = vector
         return None
 
 
@@ -153,5 +168,6 @@ _ARRAY_FIELDS = tuple((name, shape, PARAMETER_SLICES[name]) for name, shape in W
 _FLOATS = slice(0, PARAMETER_SLICES["gripper_q"].start)
 _GRIPPER = PARAMETER_SLICES["gripper_q"].start
 _STANCE = PARAMETER_SLICES["stance"]
+_QUAT = PARAMETER_SLICES["base_quat_xyzw"]
 _HAS_LEG_Q = PARAMETER_SLICES["has_leg_q"].start
 _HAS_EE_POS = PARAMETER_SLICES["has_ee_pos_world"].start

@@ -18,8 +18,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 import proxsuite
+
+from robot_stack import codegen
+from robot_stack.wbc.bound_function import BoundFunction
 
 _pq = proxsuite.proxqp
 _SOLVED = (_pq.QPSolverOutput.PROXQP_SOLVED,)
@@ -36,25 +40,53 @@ class SolveResult:
     max_violation: float
 
 
+def violation_function(n_x: int, n_eq: int, n_in: int) -> ca.Function:
+    """(x (n_x,), rows = [A; C] (n_eq + n_in, n_x) row-major, b, l, u) -> (largest violation of
+    A x = b and l <= C x <= u (0 if none), x . x)."""
+    x = ca.SX.sym("x", n_x)
+    rows = ca.SX.sym("rows", n_x, n_eq + n_in)          # column-major: the row-major (n_eq + n_in, n_x)
+    b, l, u = ca.SX.sym("b", n_eq), ca.SX.sym("l", n_in), ca.SX.sym("u", n_in)
+    y = ca.mtimes(rows.T, x)
+    parts = [ca.SX(0.0)]
+    if n_eq:
+        r = y[:n_eq] - b
+        parts += [ca.mmax(r), ca.mmax(-r)]
+    if n_in:
+        parts += [ca.mmax(l - y[n_eq:]), ca.mmax(y[n_eq:] - u)]
+    violation = parts[0]
+    for p in parts[1:]:
+        violation = ca.fmax(violation, p)
+    return ca.Function(f"wbc_qp_violation_{n_x}_{n_eq}_{n_in}", [x, rows, b, l, u], [violation, ca.dot(x, x)],
+                       ["x", "rows", "b", "l", "u"], ["violation", "x_dot_x"])
+
+
 class WholeBodyQP:
-    """Preallocated H, g, A, b, C, l, u and the two proxsuite QP objects (warm, cold)."""
+    """Preallocated H, g, A, b, C, l, u and the two proxsuite QP objects (warm, cold).
+
+    A and C are the two row blocks of one matrix `rows` = [A; C]. Each solution is checked
+    by a generated function (violation_function; compiled with `codegen_options`, else on
+    CasADi's virtual machine)."""
 
     def __init__(self, n_x: int, n_eq: int, n_in: int, eps_abs: float, max_iter: int,
-                 feasibility_tolerance: float) -> None:
+                 feasibility_tolerance: float, codegen_options: codegen.CodegenOptions | None = None) -> None:
         self.n_x, self.n_eq, self.n_in = n_x, n_eq, n_in
         self.H = np.zeros((n_x, n_x))
         self.g = np.zeros(n_x)
-        self.A = np.zeros((n_eq, n_x))
+        self.rows = np.zeros((n_eq + n_in, n_x))
+        self.A, self.C = self.rows[:n_eq], self.rows[n_eq:]
         self.b = np.zeros(n_eq)
-        self.C = np.zeros((n_in, n_x))
         self.l = np.zeros(n_in)
         self.u = np.zeros(n_in)
         self.x = np.zeros(n_x)
         self.feasibility_tolerance = feasibility_tolerance
         self.eps_abs, self.max_iter = eps_abs, max_iter
-        self._r_eq = np.zeros(n_eq)       # scratch of violation()
-        self._cx = np.zeros(n_in)
-        self._r_in = np.zeros(n_in)
+        fn = violation_function(n_x, n_eq, n_in)
+        if codegen_options is not None:
+            fn = codegen.load_function(fn, codegen_options)
+        self._candidate = np.zeros(n_x)                 # the solver's x, checked before it is taken
+        self._check = np.zeros(2)                       # (violation, x . x)
+        self._violation = BoundFunction(fn, [self._candidate, self.rows, self.b, self.l, self.u],
+                                        [self._check[0:1], self._check[1:2]])
         self.reset()
 
     def reset(self) -> None:
@@ -89,21 +121,10 @@ class WholeBodyQP:
             qp.settings.max_iter = max_iter
 
     def violation(self, x: np.ndarray) -> float:
-        """Largest equality or inequality violation of a finite x."""
-        v = 0.0
-        if self.n_eq:
-            r = self._r_eq
-            np.dot(self.A, x, out=r)
-            r -= self.b
-            v = max(float(r.max()), -float(r.min()))
-        if self.n_in:
-            cx, r = self._cx, self._r_in
-            np.dot(self.C, x, out=cx)
-            np.subtract(self.l, cx, out=r)
-            v = max(v, float(r.max()))
-            np.subtract(cx, self.u, out=r)
-            v = max(v, float(r.max()))
-        return v
+        """Largest equality or inequality violation of a finite x (n_x,)."""
+        self._candidate[:] = x
+        self._violation()
+        return float(self._check[0])
 
     def _run(self, qp, first: bool) -> tuple[str, int, float, bool]:
         """(status name, iterations, max violation, ok) of one init-or-update + solve."""
@@ -112,14 +133,19 @@ class WholeBodyQP:
         else:
             qp.update(self.H, self.g, self.A, self.b, self.C, self.l, self.u)
         qp.solve()
-        status = qp.results.info.status
-        x = qp.results.x
-        finite = math.isfinite(float(x @ x)) or bool(np.isfinite(x).all())   # (the dot overflows past 1e154)
-        viol = self.violation(x) if finite else float("inf")
+        results = qp.results
+        info = results.info
+        status = info.status
+        x = self._candidate
+        x[:] = results.x
+        self._violation()
+        viol, xx = float(self._check[0]), float(self._check[1])
+        if not (math.isfinite(xx) or bool(np.isfinite(x).all())):   # (x . x overflows past 1e154)
+            viol = float("inf")
         ok = status in _SOLVED and viol <= self.feasibility_tolerance
         if ok:
             self.x[:] = x
-        return status.name, int(qp.results.info.iter), viol, ok
+        return status.name, int(info.iter), viol, ok
 
     def solve(self) -> SolveResult:
         """Warm solve; on a bad status or a constraint violation, a cold solve. x in self.x."""

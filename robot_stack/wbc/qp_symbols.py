@@ -11,7 +11,7 @@ A task or constraint builds its rows as CasADi SX expressions of
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -52,16 +52,35 @@ class SettingsVector:
 
 @dataclass
 class QpSymbols:
-    """What a task's or constraint's `terms` reads: layout, model terms, plan fields, settings."""
+    """What a task's or constraint's `terms` reads: layout, model terms, plan fields, settings;
+    and where a constraint with per-tick inputs of its own (the self-collision rows: the
+    witness points of the closest pairs) declares them (`add_input`) and any extra result
+    (`add_output`), each bound to the constraint's array."""
 
     layout: QpLayout
     model: ModelTerms
     plan_vector: ca.SX
     settings: SettingsVector
+    inputs: list[tuple[str, ca.SX, np.ndarray]] = field(default_factory=list)
+    outputs: list[tuple[str, ca.SX, np.ndarray]] = field(default_factory=list)
 
     @classmethod
     def create(cls, layout: QpLayout, model: ModelTerms) -> "QpSymbols":
         return cls(layout, model, ca.SX.sym("plan", N_PARAMETERS), SettingsVector())
+
+    def add_input(self, name: str, array: np.ndarray) -> ca.SX:
+        """A per-tick input read from `array` (1-D (n,) or row-major 2-D (r, c)); returns its
+        symbol, (n, 1) or (c, r) (column r is the array's row r)."""
+        shape = (array.size, 1) if array.ndim == 1 else (array.shape[1], array.shape[0])
+        sym = ca.SX.sym(name, *shape)
+        self.inputs.append((name, sym, array))
+        return sym
+
+    def add_output(self, name: str, expr: ca.SX, array: np.ndarray) -> None:
+        """An extra result `expr` (as many entries as `array`, column-major) written to `array`."""
+        if expr.numel() != array.size:
+            raise ValueError(f"output {name!r}: {expr.numel()} entries for an array of {array.size}")
+        self.outputs.append((name, ca.densify(expr), array))
 
     def plan(self, name: str) -> ca.SX:
         """The plan field `name` (PARAMETER_FIELDS) as an (n, 1) expression."""

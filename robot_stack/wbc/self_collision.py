@@ -16,6 +16,13 @@ the acceleration level:
 
 (the normal's rate is neglected), i.e. the approach speed goes linearly from xi at the
 influence distance d_i to 0 at the safety distance d_s, reached within the horizon T.
+
+Split in two: `update(cfg)` (Python, each tick, after the joint placements) runs the
+distance queries, picks the rows' pairs and writes their witness points, normals,
+distances and joints (one-hot over the pairs' joints) into `inputs`; `terms(sym)` writes
+the rows symbolically on those inputs and the model terms (a point's velocity
+`[n, p x n] . J_world` over the joint's support, its acceleration `offset + gain p`), so that
+the QP's one generated function (robot_stack.wbc.qp_data) computes them with the rest.
 """
 
 from __future__ import annotations
@@ -24,11 +31,15 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from robot_stack.models.casadi_spatial import cross
 from robot_stack.wbc.configuration import WbcConfiguration
+from robot_stack.wbc.constraints import InequalityTerms
 from robot_stack.wbc.qp_layout import QP_INFINITY, QpLayout
+from robot_stack.wbc.qp_symbols import QpSymbols
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -56,19 +67,16 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (m, 3) arrays: with each row repeated (a, a), the components
-    i+1 and i+2 are the slices 1:4 and 2:5 (~3x cheaper than np.cross or per-column ufuncs)."""
-    a2, b2 = np.concatenate((a, a), axis=1), np.concatenate((b, b), axis=1)
-    return a2[:, 1:4] * b2[:, 2:5] - a2[:, 2:5] * b2[:, 1:4]
-
-
 def _skew(r: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
 
 
 class SelfCollisionRows:
-    """`max_rows` minimum-distance inequality rows (on the accelerations) for the QP."""
+    """`max_rows` minimum-distance inequality rows (on the accelerations) for the QP: the
+    distance queries and the rows' inputs here (`update`), the rows themselves in the QP's
+    generated function (`terms`). `C`, `l`, `u` are views of the QP's rows (read only here)."""
+
+    N_ROW_INPUTS = 11   # per row: p_arm (3), p_body (3), n (3), d, active; then the joints' one-hot
 
     def __init__(self, model: pin.Model, geometry: pin.GeometryModel, arm_links: list[str], body_links: list[str],
                  disabled: set[frozenset[str]], layout: QpLayout, max_rows: int, d_influence: float, d_safe: float,
@@ -109,24 +117,30 @@ class SelfCollisionRows:
         # computeDistances): reading through them is 4x cheaper than indexing it each tick
         self._results = list(self.geometry_data.distanceResults)
         self.distances = np.zeros(len(self.pairs))
-        self._joint_arm = np.array([p.joint_arm for p in self.pairs])
-        self._joint_body = np.array([p.joint_body for p in self.pairs])
         # _support[j, k] = 1 where dof k moves joint j's body (its chain to the root)
         self._support = np.zeros((model.njoints, model.nv))
         for j in range(1, model.njoints):
             for i in model.supports[j][1:]:
                 self._support[j, model.joints[i].idx_v:model.joints[i].idx_v + model.joints[i].nv] = 1.0
-
+        # the joints the pairs' geometries hang on, and each pair's one-hot over them
+        self.arm_joints = sorted({p.joint_arm for p in self.pairs})
+        self.body_joints = sorted({p.joint_body for p in self.pairs})
+        na = len(self.arm_joints)
+        self._pair_select = np.zeros((len(self.pairs), na + len(self.body_joints)))
+        for k, p in enumerate(self.pairs):
+            self._pair_select[k, self.arm_joints.index(p.joint_arm)] = 1.0
+            self._pair_select[k, na + self.body_joints.index(p.joint_body)] = 1.0
+        #: the rows' per-tick inputs (max_rows, N_ROW_INPUTS + joints): inactive rows all zero
+        self.inputs = np.zeros((max_rows, self.N_ROW_INPUTS + self._pair_select.shape[1]))
+        self._n_active = 0
+        self._minimum = float("inf")
         self.active_pairs = np.full(max_rows, -1)   # pair index per row, -1 = inactive
         self.row_distance = np.full(max_rows, np.inf)
-        self.row_distance_rate = np.zeros(max_rows)
-        self.C[:, :] = 0.0
-        self.l[:] = -QP_INFINITY
-        self.u[:] = QP_INFINITY
+        self.row_distance_rate = np.zeros(max_rows)   # d_dot of the active rows (m/s), written by the QP function
 
     def compute_distances(self, cfg: WbcConfiguration) -> np.ndarray:
         """Signed distances (m) of all candidate pairs at cfg's state (placements from cfg.data:
-        call after cfg.update, or cfg.update_placements after the QP function's call)."""
+        call after cfg.update, or cfg.update_placements after new cfg.q)."""
         pin.updateGeometryPlacements(self.model, cfg.data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
         self.distances[:] = [r.min_distance for r in self._results]
@@ -141,7 +155,7 @@ class SelfCollisionRows:
 
     def point_jacobian(self, cfg: WbcConfiguration, joint: int, p_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J (3, nv), J̇ v (3,)) of the world velocity of point p_world fixed to joint's body at
-        cfg's (q, v), from Pinocchio on a Data of its own (a reference for projected_rows)."""
+        cfg's (q, v), from Pinocchio on a Data of its own (a reference for the rows)."""
         d = self._reference_data
         pin.forwardKinematics(self.model, d, cfg.q, cfg.v, np.zeros(self.model.nv))
         pin.computeJointJacobians(self.model, d, cfg.q)
@@ -156,49 +170,81 @@ class SelfCollisionRows:
         acc_local = a.linear + _cross(a.angular, r_local) + _cross(w, v.linear + _cross(w, r_local))
         return J, R @ acc_local
 
-    def projected_rows(self, cfg: WbcConfiguration, joints: np.ndarray, points: np.ndarray,
-                       normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(n_i^T J_p_i (m, nv), n_i . J̇_p_i v (m,)) for m world points p_i fixed to the bodies of
-        `joints` (m,), projected on unit normals n_i (points, normals (m, 3), world): the
-        point_jacobian rows of all points at once, from the world Jacobian (a point's velocity
-        v_o + w x p: n . v_p = [n, p x n] . [v_o, w]) and the joints' affine point-acceleration
-        maps of cfg."""
-        J = cfg.J_world   # (6, nv) WORLD: column k moves the body point at the world origin
-        rows = (normals @ J[0:3] + _cross_rows(points, normals) @ J[3:6]) * self._support[joints]
-        # classical acceleration of each point: offset + gain p (WbcConfiguration)
-        acc = cfg.joint_point_acc_offset[joints] + (cfg.joint_point_acc_gain[joints] @ points[:, :, None])[:, :, 0]
-        return rows, (normals * acc).sum(axis=1)
-
     def update(self, cfg: WbcConfiguration) -> None:
-        """Refill the rows for the closest pairs within d_influence (rows 0.. in order of
-        distance); the others inactive."""
+        """Distances at cfg's placements; the closest pairs within d_influence get the rows 0..
+        in order of distance (set_rows), the others are inactive."""
         dist = self.compute_distances(cfg)
         order = np.argsort(dist)[: self.n_rows]
         d_order = dist[order]
         m = int(np.searchsorted(d_order, self.d_influence))   # rows closer than d_influence (sorted)
-        near = order[:m]
-        self.active_pairs[:] = -1
-        self.active_pairs[:m] = near
-        self.row_distance[order.size:] = np.inf
         self.row_distance[:order.size] = d_order
-        self.row_distance_rate[m:] = 0.0
-        self.C[m:, :] = 0.0
-        self.l[m:] = -QP_INFINITY
+        self._minimum = float(d_order[0])
+        self.set_rows(order[:m])
+
+    def set_rows(self, pairs: np.ndarray) -> None:
+        """Rows 0..len(pairs)-1 (at most max_rows) for these candidate pairs, with their witness
+        points, normals and distances of the last compute_distances; the other rows inactive."""
+        m = len(pairs)
+        if m > self.n_rows:
+            raise ValueError(f"{m} pairs for {self.n_rows} rows")
+        inputs, previous = self.inputs, self._n_active
+        if m < previous:                                     # rows active before and not now
+            inputs[m:previous] = 0.0
+            self.active_pairs[m:previous] = -1
+        self._n_active = m
         if m == 0:
             return
-        # witness points and normal of each row: (m, 3, 3) = (p_arm, p_body, n) per row
-        w = np.array([(r.getNearestPoint1(), r.getNearestPoint2(), r.normal)
-                      for r in (self._results[k] for k in near.tolist())])
-        normals = w[:, 2]
-        rows, jdv = self.projected_rows(cfg, np.concatenate((self._joint_arm[near], self._joint_body[near])),
-                                        np.concatenate((w[:, 0], w[:, 1])), np.concatenate((normals, normals)))
-        c = rows[m:] - rows[:m]          # n^T (J_p2 - J_p1)
-        d_dot = c @ cfg.v
-        bound = -self.max_approach_speed * (d_order[:m] - self.d_safe) / (self.d_influence - self.d_safe)
-        self.C[:m, self.layout.a] = c
-        self.l[:m] = (bound - d_dot) / self.horizon - (jdv[m:] - jdv[:m])
-        self.row_distance_rate[:m] = d_dot
+        self.active_pairs[:m] = pairs
+        results = [self._results[k] for k in pairs.tolist()]
+        inputs[:m, 0:3] = [r.getNearestPoint1() for r in results]
+        inputs[:m, 3:6] = [r.getNearestPoint2() for r in results]
+        inputs[:m, 6:9] = [r.normal for r in results]
+        inputs[:m, 9] = self.distances[pairs]
+        inputs[:m, 10] = 1.0
+        inputs[:m, self.N_ROW_INPUTS:] = self._pair_select[pairs]
+
+    def terms(self, sym: QpSymbols) -> InequalityTerms:
+        """The rows on the inputs `update` writes: C row [n^T (J_p2 - J_p1), 0], lower bound
+        (bound - d_dot) / T - n^T (J̇_p2 v - J̇_p1 v) (active rows; -inf otherwise), no upper
+        bound; d_dot of each row into `row_distance_rate`."""
+        L, mt, s = self.layout, sym.model, sym.settings
+        X = sym.add_input("self_collision", self.inputs)            # column r: row r's inputs
+        xi = s.add("self_collision.max_approach_speed", self.max_approach_speed)
+        d_s, d_i = s.add("self_collision.d_safe", self.d_safe), s.add("self_collision.d_influence", self.d_influence)
+        T = s.add("self_collision.horizon", self.horizon)
+        support = {j: np.flatnonzero(self._support[j]) for j in {*self.arm_joints, *self.body_joints}}
+
+        def point(joints, selection, p, n):
+            """n^T J_p (1, nv) and n^T J̇_p v of a point p on the selected joint's body."""
+            row, acc = ca.SX(1, L.nv), 0.0
+            g = ca.vertcat(n, cross(p, n))                           # n . v_p = [n, p x n] . [v_o, w]
+            for k, j in enumerate(joints):
+                cols = support[j]
+                K = ca.SX(6, L.nv)
+                K[:, cols] = mt.J_world[:, cols]
+                row = row + selection[k] * ca.mtimes(g.T, K)
+                acc = acc + selection[k] * ca.dot(n, mt.joint_point_acc_offsets[j]
+                                                  + ca.mtimes(mt.joint_point_acc_gains[j], p))
+            return row, acc
+
+        na = len(self.arm_joints)
+        C, l = ca.SX(self.n_rows, L.n_x), ca.SX(self.n_rows, 1)
+        rate = ca.SX(self.n_rows, 1)
+        for r in range(self.n_rows):
+            x = X[:, r]
+            n, d, active = x[6:9], x[9], x[10]
+            sel = x[self.N_ROW_INPUTS:]
+            row_arm, acc_arm = point(self.arm_joints, sel[0:na], x[0:3], n)
+            row_body, acc_body = point(self.body_joints, sel[na:], x[3:6], n)
+            c = row_body - row_arm                                    # n^T (J_p2 - J_p1)
+            d_dot = ca.mtimes(c, mt.v)
+            bound = -xi * (d - d_s) / (d_i - d_s)
+            C[r, L.a] = c
+            l[r] = ca.if_else(active > 0.5, (bound - d_dot) / T - (acc_body - acc_arm), -QP_INFINITY)
+            rate[r] = d_dot
+        sym.add_output("row_distance_rate", rate, self.row_distance_rate)
+        return InequalityTerms(C, l, ca.SX(np.full((self.n_rows, 1), QP_INFINITY)))
 
     def minimum_distance(self) -> float:
-        """Smallest candidate-pair distance at the last update (m)."""
-        return float(self.distances.min())
+        """Smallest candidate-pair distance at the last update (m; inf before the first)."""
+        return self._minimum

@@ -4,6 +4,8 @@ plan's parameter vector."""
 
 from __future__ import annotations
 
+import copy
+
 import casadi as ca
 import numpy as np
 import pinocchio as pin
@@ -11,7 +13,6 @@ import pytest
 
 from robot_stack import codegen
 from robot_stack.wbc import WholeBodyController, WholeBodyPlan
-from robot_stack.wbc.constraints import joint_torques
 from robot_stack.wbc.plan import N_PARAMETERS, PARAMETER_SLICES
 from robot_stack.wbc.qp_layout import QP_INFINITY
 from robot_stack.wbc.rotation_log import log3
@@ -62,8 +63,8 @@ def test_qp_data_and_torques_equal_the_stored_assembly(reference):
             for name in OUTPUTS:
                 worst[name] = max(worst[name], _relative_difference(getattr(ctrl.qp, name), reference[name][i]))
             worst_tau = max(worst_tau, float(np.max(np.abs(tau - reference["tau"][i]))))
-            tau_of_x = np.clip(joint_torques(ctrl._C_tau, ctrl.qp_data.tau_offset, reference["x"][i]),
-                               -ctrl.tau_max, ctrl.tau_max)
+            C_tau = ctrl.qp.C[20:39]                              # the torque-limit rows
+            tau_of_x = np.clip(C_tau @ reference["x"][i] + ctrl.qp_data.tau_offset, -ctrl.tau_max, ctrl.tau_max)
             worst_tau_of_x = max(worst_tau_of_x, float(np.max(np.abs(tau_of_x - reference["tau"][i]))))
     for name in ("H", "g", "A", "b", "C", "l", "u"):
         assert worst[name] < DATA_TOLERANCE, (name, worst[name])
@@ -141,5 +142,17 @@ def test_plan_pack_writes_the_parameter_layout():
     assert p[S["gripper_q"]][0] == -0.2 and p[S["has_ee_pos_world"]][0] == 1.0 and p[S["has_leg_q"]][0] == 0.0
     assert np.all(p[S["leg_q"]] == 0.0) and np.all(p[S["ee_vel_world"]] == 0.0)   # None: zeros
     assert np.all(np.isfinite(p))
+    # fields are views into the plan's vector: changed in place, assigned anew, copied
+    plan.arm_q[2] = 5.0
+    plan.arm_v = np.full(6, 2.0)
+    plan.ee_pos_world = None
+    copied = copy.deepcopy(plan)
+    copied.contact_forces_world[3, 1] = 7.0
+    for pl, forces in ((plan, plan.contact_forces_world), (copied, copied.contact_forces_world)):
+        assert pl.pack(p) is None
+        assert p[S["arm_q"]][2] == 5.0 and np.all(p[S["arm_v"]] == 2.0)
+        assert np.all(p[S["ee_pos_world"]] == 0.0) and p[S["has_ee_pos_world"]][0] == 0.0
+        assert np.array_equal(p[S["contact_forces_world"]], forces.reshape(-1))
+    assert p[S["contact_forces_world"]][10] == 7.0 and plan.contact_forces_world[3, 1] != 7.0
     plan.base_vel_world = None                    # a required field gone: a problem, not a crash
     assert plan.pack(p) == "base_vel_world must have shape (6,)"

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from robot_stack.wbc.qp_layout import QP_INFINITY
+
 FOLD_INTO_TRUNK = np.array([0.0, 2.49, 0.0, 0.0, 0.0, 0.0])   # rad added to joint1..6: drives the gripper into the trunk
 
 
@@ -69,6 +71,7 @@ def test_rows_inactive_far_and_active_near(make_controller, home_q):
     assert np.all(sc.active_pairs == -1) == bool(sc.minimum_distance() >= d_i)
     cp.update(_near_pose(ctrl, home_q), v)
     sc.update(cp)
+    ctrl.qp_data.update()                       # the rows are outputs of the QP's generated function
     active = sc.active_pairs >= 0
     assert active.any()
     assert np.all(sc.row_distance[active] < d_i) and np.all(sc.row_distance[~active] >= d_i)
@@ -112,25 +115,38 @@ def test_rows_keep_gripper_off_trunk(make_controller, closed_loop):
     assert dmin_free.min() < d_s - 0.03, "without rows the target drives the gripper into the trunk"
 
 
-def test_projected_rows_equal_full_point_jacobian(make_controller, home_q):
+def test_rows_equal_full_point_jacobian(make_controller, home_q):
+    """The generated rows of pairs on many joints: C = n^T (J_p2 - J_p1), l = (bound - d_dot) / T
+    - n^T (J̇_p2 v - J̇_p1 v), d_dot = C v, with Pinocchio's point Jacobians and accelerations."""
     ctrl = make_controller()
     sc, cp, m = ctrl.self_collision, ctrl.cfg_pin, ctrl.model
     rng = np.random.default_rng(5)
     q = _near_pose(ctrl, home_q)
     v = rng.normal(scale=0.4, size=m.nv)
     cp.update(q, v)
-    sc.compute_distances(cp)
-    joints, points, normals, want_rows, want_jdv = [], [], [], [], []
-    for k in range(0, len(sc.pairs), 5):
+    d = sc.compute_distances(cp)
+    chosen = np.linspace(0, len(sc.pairs) - 1, sc.n_rows).astype(int)
+    sc.set_rows(chosen)
+    ctrl.qp_data.update()
+    xi, T, d_s, d_i = sc.max_approach_speed, sc.horizon, sc.d_safe, sc.d_influence
+    joints = set()
+    for r, k in enumerate(chosen):
         p1, p2, n = sc.witness(k)
-        for joint, p in ((sc.pairs[k].joint_arm, p1), (sc.pairs[k].joint_body, p2)):
-            J, Jdv = sc.point_jacobian(cp, joint, p)   # Pinocchio's joint Jacobian, local motions
-            joints.append(joint), points.append(p), normals.append(n)
-            want_rows.append(n @ J), want_jdv.append(n @ Jdv)
-    rows, jdv = sc.projected_rows(cp, np.array(joints), np.array(points), np.array(normals))
-    assert len(set(joints)) >= 6
-    np.testing.assert_allclose(rows, np.array(want_rows), atol=1e-12)
-    np.testing.assert_allclose(jdv, np.array(want_jdv), atol=1e-11)
+        pair = sc.pairs[k]
+        J1, Jd1 = sc.point_jacobian(cp, pair.joint_arm, p1)   # Pinocchio's joint Jacobian, local motions
+        J2, Jd2 = sc.point_jacobian(cp, pair.joint_body, p2)
+        joints |= {pair.joint_arm, pair.joint_body}
+        row = n @ (J2 - J1)
+        d_dot = row @ v
+        np.testing.assert_allclose(sc.C[r, :m.nv], row, atol=1e-12)
+        assert np.all(sc.C[r, m.nv:] == 0.0) and sc.u[r] == QP_INFINITY
+        np.testing.assert_allclose(sc.row_distance_rate[r], d_dot, atol=1e-12)
+        bound = -xi * (d[k] - d_s) / (d_i - d_s)
+        np.testing.assert_allclose(sc.l[r], (bound - d_dot) / T - n @ (Jd2 - Jd1), rtol=1e-12, atol=1e-9)
+    assert len(joints) >= 6
+    sc.set_rows(chosen[:2])                                     # fewer rows: the others inactive
+    ctrl.qp_data.update()
+    assert np.all(sc.C[2:] == 0.0) and np.all(sc.l[2:] == -QP_INFINITY) and np.all(sc.active_pairs[2:] == -1)
 
 
 def test_cached_result_references_follow_new_states(make_controller, home_q):
