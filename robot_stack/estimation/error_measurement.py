@@ -19,6 +19,10 @@ load height), or z passed to `measure` directly.
 
 Every input with NaN/inf or the wrong shape raises a ValueError naming it; nothing is
 recorded then.
+
+A CasADi nominal model is evaluated on numpy buffers bound to its argument and result slots
+once (`casadi.Function.buffer()`: no DM conversions, no allocation but the returned y and z;
+the extra inputs stay zero), a few microseconds a call; the numbers are `Function.call`'s.
 """
 
 from __future__ import annotations
@@ -30,8 +34,6 @@ from typing import Callable, Sequence
 import casadi as ca
 import numpy as np
 
-from robot_stack.models.numeric_function import NumericFunction
-
 
 @dataclass(frozen=True)
 class ErrorSample:
@@ -42,16 +44,62 @@ class ErrorSample:
     y: np.ndarray
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _finite_vector(x, name: str, size: int | None = None) -> np.ndarray:
-    try:
-        a = np.asarray(x, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name} must be numeric, got {x!r}") from err
+    """x as a 1-D float array (itself if it is one), checked finite and of `size` entries."""
+    if type(x) is np.ndarray and x.ndim == 1 and x.dtype is _FLOAT64:
+        a = x
+    else:
+        try:
+            a = np.asarray(x, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{name} must be numeric, got {x!r}") from err
     if size is not None and a.size != size:
         raise ValueError(f"{name} must have {size} entries, got shape {np.shape(x)}")
     if not all(map(math.isfinite, a.tolist())):  # (for a few entries ~5x faster than np.isfinite)
         raise ValueError(f"{name} must be finite (no NaN/inf), got {a}")
     return a
+
+
+class _BoundNominal:
+    """`f(x, u) -> out` of a CasADi Function (x, u, ...) -> (out, ...) on numpy buffers bound once:
+    x and u copied into their slots, the further inputs zero, `out` the result buffer (dense,
+    overwritten by the next call)."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        if fn.n_in() < 2 or fn.n_out() < 1:
+            raise ValueError(f"nominal CasADi Function {fn.name()!r} must take (x, u, ...) "
+                             f"and return the acceleration; it has {fn.n_in()} inputs")
+        for i in range(fn.n_in()):
+            if fn.nnz_in(i) != fn.numel_in(i):
+                raise ValueError(f"nominal CasADi Function {fn.name()!r}: input {fn.name_in(i)!r} is sparse")
+        if fn.nnz_out(0) != fn.numel_out(0):
+            raise ValueError(f"nominal CasADi Function {fn.name()!r}: output {fn.name_out(0)!r} is sparse")
+        self.function = fn
+        self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._x, self._u, self.out = self._args[0], self._args[1], self._res[0]
+        self._buffer, self._evaluate = fn.buffer()   # kept: the buffer must outlive every evaluation
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            self._buffer.set_res(i, memoryview(r))
+
+    def _check_size(self, a: np.ndarray, name: str, i: int) -> None:
+        if a.size != self._args[i].size:
+            raise ValueError(f"{name} has {a.size} entries; the nominal Function "
+                             f"{self.function.name()!r} takes {self.function.size_in(i)}")
+
+    def __call__(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x, u: 1-D float arrays (column-major order of the Function's inputs)."""
+        self._check_size(x, "x", 0)
+        self._check_size(u, "u", 1)
+        self._x[:] = x
+        self._u[:] = u
+        self._evaluate()
+        return self.out
 
 
 class ErrorMeasurement:
@@ -75,7 +123,9 @@ class ErrorMeasurement:
             raise ValueError(f"output_rows has {len(self.output_rows)} rows for {len(self.output_names)} outputs")
         # (an index array: numpy indexes with it ~3x faster than with the list)
         self._row_index = None if self.output_rows is None else np.array(self.output_rows, dtype=np.intp)
+        self._max_row = None if self.output_rows is None else max(self.output_rows)
         self._nominal = self._wrap_nominal(nominal)
+        self._n_in, self._n_out = len(self.input_names), len(self.output_names)
 
     @classmethod
     def from_config(cls, cfg, nominal, locations: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
@@ -91,23 +141,10 @@ class ErrorMeasurement:
 
     @staticmethod
     def _wrap_nominal(nominal) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        """f(x (n_x,), u (n_u,)) -> (m,): for a CasADi Function its result buffer (valid until the
+        next call), else a new array."""
         if isinstance(nominal, ca.Function):
-            if nominal.n_in() < 2 or nominal.n_out() < 1:
-                raise ValueError(f"nominal CasADi Function {nominal.name()!r} must take (x, u, ...) "
-                                 f"and return the acceleration; it has {nominal.n_in()} inputs")
-            fn = NumericFunction(nominal)  # numpy buffers, no DM conversions; extra inputs stay 0
-            n_x, n_u = fn.input_size(0), fn.input_size(1)
-
-            def check_size(a: np.ndarray, name: str, i: int, size: int) -> None:
-                if a.size != size:
-                    raise ValueError(f"{name} has {a.size} entries; the nominal Function "
-                                     f"{nominal.name()!r} takes {nominal.size_in(i)}")
-
-            def call(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-                check_size(x, "x", 0, n_x)
-                check_size(u, "u", 1, n_u)
-                return fn(x, u)[0]
-            return call
+            return _BoundNominal(nominal)
         if not callable(nominal):
             raise ValueError(f"nominal must be a callable f(x, u) or a casadi.Function, got {type(nominal).__name__}")
         return lambda x, u: np.asarray(nominal(x, u), dtype=float).reshape(-1)
@@ -128,10 +165,12 @@ class ErrorMeasurement:
         """nominal_acceleration of x, u already checked by _finite_vector."""
         out = self._nominal(x, u)
         if self._row_index is not None:
-            if max(self.output_rows) >= out.size:
+            if self._max_row >= out.size:
                 raise ValueError(f"output_rows {self.output_rows} exceed the nominal model's {out.size} outputs")
-            out = out[self._row_index]
-        if out.size != self.n_outputs:
+            out = out[self._row_index]       # (a new array)
+        elif isinstance(self._nominal, _BoundNominal):
+            out = out.copy()                 # (not the function's buffer)
+        if out.size != self._n_out:
             raise ValueError(f"the nominal model returned {out.size} values for {self.n_outputs} outputs "
                              f"{self.output_names} (set output_rows)")
         if not all(map(math.isfinite, out.tolist())):
@@ -143,14 +182,14 @@ class ErrorMeasurement:
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f"t must be finite, got {t}")
-        a_hat = _finite_vector(a_hat, "a_hat", self.n_outputs)
+        a_hat = _finite_vector(a_hat, "a_hat", self._n_out)
         x = _finite_vector(x, "x")
         u = _finite_vector(u, "u")
         if z is None:
             if self.locations is None:
                 raise ValueError("z not given and no locations(x, u) callable set")
             z = self.locations(x, u)
-        z = _finite_vector(z, "z", self.input_dim)
+        z = _finite_vector(z, "z", self._n_in)
         y = a_hat - self._nominal_rows(x, u)
         return ErrorSample(t, z, y)
 

@@ -163,3 +163,22 @@ def test_bad_shapes_and_bad_models():
         log.append(meas.measure(0.5, [0.0], np.zeros(6), np.zeros(3)))
     with pytest.raises(ValueError, match="inputs must hold 'u'"):
         meas.step(2.0, {"a_hat": [0.0], "x": np.zeros(6)})
+
+
+def test_buffered_casadi_nominal_equals_function_call_and_returns_fresh_arrays():
+    """The nominal Function on bound buffers gives Function.call's numbers bit for bit (extra
+    inputs zero), for every output row and with rows picked; y and z of two samples share nothing."""
+    f_n = PointMassLoad(MASS, GRAVITY).function("dynamics")
+    all_rows = ErrorMeasurement(f_n, ["load_z"], [f"x_dot_{i}" for i in range(6)], locations=lambda x, u: x[2:3])
+    meas = _load_measurement()
+    rng = np.random.default_rng(4)
+    previous = None
+    for _ in range(10):
+        x, u, a_hat = rng.normal(size=6), rng.normal(size=3) * 10, rng.normal(size=6)
+        want = np.asarray(f_n(x, u, np.zeros(f_n.size1_in(2)))).ravel()
+        np.testing.assert_array_equal(all_rows.measure(0.0, a_hat, x, u).y, a_hat - want)
+        s = meas.measure(0.0, a_hat[5:6], x, u)
+        np.testing.assert_array_equal(s.y, a_hat[5:6] - want[5:6])
+        if previous is not None:
+            assert not np.shares_memory(s.y, previous.y) and not np.shares_memory(s.z, previous.z)
+        previous = s
