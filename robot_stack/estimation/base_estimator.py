@@ -50,13 +50,15 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import mujoco
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 
 from robot_stack.config import Config
+from robot_stack.estimation.base_update import StanceUpdate, stance_update_function
 from robot_stack.estimation.leg_kinematics import LegKinematics
 from robot_stack.estimation.lowpass import LowPass
-from robot_stack.models.state_conversion import quat_wxyz_from_rotation, quat_wxyz_to_xyzw, rotation_from_quat_wxyz
 
 CONTACT_RULES = ("all", "input", "height")
 
@@ -64,19 +66,36 @@ CONTACT_RULES = ("all", "input", "height")
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b of two 3-vectors (np.cross costs ~15 us a call)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+def _rotation(quat_wxyz: np.ndarray) -> np.ndarray:
+    """rotation_from_quat_wxyz of a float64 (4,) with a nonzero norm (checked by the read): the same
+    numbers, without its conversions."""
+    q0, q1, q2, q3 = quat_wxyz.tolist()
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, quat_wxyz / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3))
+    return R.reshape(3, 3)
+
+
 INVALID_POLICIES = ("raise", "hold")
 SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
 
 
 class _StanceModel(NamedTuple):
-    """The stance feet's measurement model: H (m, n_state), variances (m,), and H's index form
-    (each row +1 at plus[j]; the first 3k, the foot positions, -1 at minus[j]); diag = arange(m)."""
+    """A stance set's measurement model and index arrays: the stance / swing foot indices, H
+    (m, n_state), the variances (m,), H's index form (each row +1 at plus[j]; the first 3k, the
+    foot positions, -1 at minus[j]), a measurement buffer y (m,) holding the foot heights, the
+    swing feet's state rows (3 per foot) and the base position rows they copy (0, 1, 2 each),
+    whether every foot is in stance."""
 
+    stance: np.ndarray
+    swing: np.ndarray
     H: np.ndarray
     rvar: np.ndarray
     plus: np.ndarray
     minus: np.ndarray
-    diag: np.ndarray
+    y: np.ndarray
+    swing_rows: np.ndarray
+    swing_base: np.ndarray
+    all_feet: bool
 
 
 @dataclass(frozen=True)
@@ -184,12 +203,22 @@ class FloatingBaseEstimator:
         self._joint_v_filter = LowPass(s.joint_v_cutoff_hz)
         self._gyro_filter = LowPass(s.gyro_cutoff_hz)
         self.rejected = 0
-        self._diag3 = np.arange(3)
-        self._stance_models: dict[tuple[int, ...], _StanceModel] = {}
-        self._foot_diag = 6 + np.arange(3 * self.n_feet)      # the feet's diagonal entries of P
+        self._stance_models: dict[bytes, _StanceModel] = {}
         self._eye = np.eye(self.n_state)
         self._sizes = ((4,), (3,), (3,), (self.n_joints,), (self.n_joints,))
-        self._process_noise: dict[float, np.ndarray] = {}
+        self._process_noise: dict[tuple[float, bytes], np.ndarray] = {}
+        # an IMU at the base origin, aligned with it (B1): R = R_wi, omega = gyro and no lever-arm
+        # term, exactly (the products with I and 0 they skip are exact)
+        self._imu_aligned = bool(np.array_equal(self.R_base_imu, np.eye(3)))
+        self._imu_at_origin = not np.any(self.r_imu_base)
+        self._all_stance = np.ones(self.n_feet, dtype=bool)
+        # every foot in stance on every tick: the whole tick (kinematics, predict, correct) is one
+        # generated function (base_update.py); the other rules run the numpy form below
+        self._stance_update: StanceUpdate | None = None
+        if s.contact_rule == "all":
+            self._stance_update = StanceUpdate(stance_update_function(
+                self.kinematics.function, self.n_feet, self.gravity, self.r_imu_base,
+                self._stance_model(self._all_stance).rvar, s.use_foot_height, s.foot_contact_height))
         self.reset()
 
     @classmethod
@@ -208,7 +237,7 @@ class FloatingBaseEstimator:
         self.stamp: float | None = None
         self.state = np.zeros(self.n_state)
         self.covariance = np.zeros((self.n_state, self.n_state))
-        self.stance = np.ones(self.n_feet, dtype=bool)
+        self.stance = self._all_stance
         self._last: dict[str, np.ndarray] | None = None
         self._joint_v_filter.reset()
         self._gyro_filter.reset()
@@ -296,15 +325,23 @@ class FloatingBaseEstimator:
                 raise
             self.rejected += 1
             return {k: v.copy() for k, v in self._last.items()}
-        R_wi = rotation_from_quat_wxyz(quat)
-        R = R_wi @ self.R_base_imu.T                 # world <- base
-        omega = self.R_base_imu @ gyro               # base angular velocity, base frame
-        r, dr = self._leg_kinematics(jq, jv, omega)
+        R_wi = _rotation(quat)
+        if self._imu_aligned:
+            R, omega = R_wi, gyro
+        else:
+            R = R_wi @ self.R_base_imu.T             # world <- base
+            omega = self.R_base_imu @ gyro           # base angular velocity, base frame
         if self.stamp is None:
             dt = 0.0
+            r, dr = self._leg_kinematics(jq, jv, omega)
             self._initialise(t, R, r, dr, mask)
+        elif self._stance_update is not None:
+            dt = t - self.stamp
+            self._tick_all_stance(dt, R, R_wi, accel, omega, jq, jv)
+            self.stamp = t
         else:
             dt = t - self.stamp
+            r, dr = self._leg_kinematics(jq, jv, omega)
             self._predict(dt, R, R_wi @ accel, omega)
             self.stance = self._stance(R, r, mask)
             self._correct(R, r, dr)
@@ -321,7 +358,7 @@ class FloatingBaseEstimator:
     def _stance(self, R: np.ndarray, r: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
         s = self.settings
         if s.contact_rule == "all":
-            return np.ones(self.n_feet, dtype=bool)
+            return self._all_stance     # (never written to: outputs copy it)
         if s.contact_rule == "input":
             return mask.copy()
         foot_z = self.state[2] + (r @ R.T)[:, 2]
@@ -347,70 +384,95 @@ class FloatingBaseEstimator:
         self.stance = stance
         self.stamp = t
 
+    def _tick_all_stance(self, dt: float, R: np.ndarray, R_wi: np.ndarray, accel: np.ndarray,
+                         omega: np.ndarray, jq: np.ndarray, jv: np.ndarray) -> None:
+        """Kinematics, predict and correct with every foot in stance: one call of the generated
+        function, on its buffers (which become `state` and `covariance`)."""
+        su = self._stance_update
+        if self.state is not su.state:            # (after reset / initialise: new arrays)
+            su.state[:] = self.state
+            self.state = su.state
+        if self.covariance is not su.covariance:
+            su.covariance[:] = self.covariance
+            self.covariance = su.covariance
+        su.update(dt, self._noise(dt) if dt > 0.0 else None, R, R_wi, accel, omega, jq, jv)
+
     def _predict(self, dt: float, R: np.ndarray, f_world: np.ndarray, omega_base: np.ndarray) -> None:
         if dt <= 0.0:
             return
-        s = self.settings
-        omega_world = R @ omega_base
-        lever = R @ self.r_imu_base
-        a = f_world + self.gravity - _cross(omega_world, _cross(omega_world, lever))
+        if self._imu_at_origin:
+            a = (f_world + self.gravity).tolist()
+        else:
+            omega_world = R @ omega_base
+            lever = R @ self.r_imu_base
+            a = (f_world + self.gravity - _cross(omega_world, _cross(omega_world, lever))).tolist()
         x = self.state
-        x[0:3] += dt * x[3:6] + 0.5 * dt * dt * a
-        x[3:6] += dt * a
+        # p += dt v + dt^2/2 a, v += dt a (on floats: the same products and sums as numpy's)
+        p0, p1, p2, v0, v1, v2 = x[0:6].tolist()
+        h = 0.5 * dt * dt
+        x[0:6] = [p0 + (dt * v0 + h * a[0]), p1 + (dt * v1 + h * a[1]), p2 + (dt * v2 + h * a[2]),
+                  v0 + dt * a[0], v1 + dt * a[1], v2 + dt * a[2]]
         # P <- F P F^T + Q with F = I + dt E (E: position rows take the velocity): in place
         P = self.covariance
         P[0:3, :] += dt * P[3:6, :]
         P[:, 0:3] += dt * P[:, 3:6]
-        P[0:6, 0:6] += self._base_noise(dt)
-        psd = np.where(np.repeat(self.stance, 3), s.stance_foot_psd, s.swing_foot_psd)
-        P[self._foot_diag, self._foot_diag] += psd * dt
+        # Q: its diagonal (base, then the feet's random walks) and the position-velocity terms
+        n = self.n_state
+        flat = P.reshape(-1)
+        diagonal, cross_term = self._noise(dt)
+        flat[::n + 1] += diagonal
+        flat[3:3 + 3 * (n + 1):n + 1] += cross_term          # P[i, i + 3], i < 3
+        flat[3 * n:3 * n + 3 * (n + 1):n + 1] += cross_term  # P[i + 3, i]
 
-    def _base_noise(self, dt: float) -> np.ndarray:
-        """Q (6, 6) of the base position / velocity under white acceleration for a step dt
-        (cached per step length: a fixed-rate loop uses one or a few)."""
-        Q = self._process_noise.get(dt)
-        if Q is None:
-            q = self.settings.accel_psd
-            Q = np.zeros((6, 6))
-            idx = self._diag3
-            Q[idx, idx] = q * dt ** 3 / 3.0
-            Q[idx, idx + 3] = q * dt ** 2 / 2.0
-            Q[idx + 3, idx] = q * dt ** 2 / 2.0
-            Q[idx + 3, idx + 3] = q * dt
-            if len(self._process_noise) >= 8:
+    def _noise(self, dt: float) -> tuple[np.ndarray, float]:
+        """Q's diagonal (n_state,) and its position-velocity entry for a step dt under white
+        acceleration (base) and the feet's random walks of the current stance (cached per step
+        length and stance set: a fixed-rate loop uses one or a few)."""
+        key = (dt, self.stance.tobytes())
+        entry = self._process_noise.get(key)
+        if entry is None:
+            s = self.settings
+            q = s.accel_psd
+            d3, d2, d1 = q * dt ** 3 / 3.0, q * dt ** 2 / 2.0, q * dt
+            feet = [(s.stance_foot_psd if st else s.swing_foot_psd) * dt for st in self.stance.tolist() for _ in range(3)]
+            entry = (np.array([d3, d3, d3, d1, d1, d1, *feet]), d2)
+            if len(self._process_noise) >= 16:
                 self._process_noise.clear()
-            self._process_noise[dt] = Q
-        return Q
+            self._process_noise[key] = entry
+        return entry
 
     def _correct(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray) -> None:
-        s = self.settings
-        stance = np.flatnonzero(self.stance)
-        if stance.size:
-            self._correct_stance(R, r, dr, stance)
-        swing = np.flatnonzero(~self.stance)
-        if swing.size:
-            self._place_swing_feet(R, r, swing)
+        sm = self._stance_model(self.stance)
+        if sm.stance.size:
+            self._correct_stance(R, r, dr, sm)
+        if sm.swing.size:
+            self._place_swing_feet(R, r, sm)
 
-    def _place_swing_feet(self, R: np.ndarray, r: np.ndarray, swing: np.ndarray) -> None:
+    def _place_swing_feet(self, R: np.ndarray, r: np.ndarray, sm: _StanceModel) -> None:
         """A swing foot is where the leg puts it: p_fi = p + R r_i (+ kinematic noise), a linear
-        map of the state applied with its covariance; it never feeds back into the base."""
-        T = np.eye(self.n_state)
-        c = np.zeros(self.n_state)
-        noise = np.zeros(self.n_state)
-        for i in swing:
-            fi = 6 + 3 * i
-            T[fi:fi + 3, :] = 0.0
-            T[fi:fi + 3, 0:3] = np.eye(3)
-            c[fi:fi + 3] = R @ r[i]
-            noise[fi:fi + 3] = self.settings.kinematic_position_var
-        self.state = T @ self.state + c
-        self.covariance = T @ self.covariance @ T.T + np.diag(noise)
+        map of the state applied with its covariance; it never feeds back into the base.
 
-    def _stance_model(self, stance: np.ndarray) -> _StanceModel:
-        """H, the measurement variances and H's index form for a stance set (cached)."""
-        key = tuple(int(i) for i in stance)
-        if key not in self._stance_models:
+        The map T (identity but for the swing rows, which copy p) applied as row and column
+        copies: T x + c and T P T' + diag(noise) are exactly these picks (products with 1 and 0)."""
+        x = self.state
+        for i in sm.swing.tolist():
+            fi = 6 + 3 * i
+            x[fi:fi + 3] = x[0:3] + R @ r[i]
+        P = self.covariance
+        rows, base = sm.swing_rows, sm.swing_base
+        P[rows, :] = P[base, :]
+        P[:, rows] = P[:, base]
+        P[rows, rows] += self.settings.kinematic_position_var
+
+    def _stance_model(self, stance_mask: np.ndarray) -> _StanceModel:
+        """H, the measurement variances, H's index form and the buffers for a stance set (cached)."""
+        mask_key = stance_mask.tobytes()
+        sm = self._stance_models.get(mask_key)
+        if sm is None:
             s = self.settings
+            stance = np.flatnonzero(stance_mask)
+            swing = np.flatnonzero(~stance_mask)
+            key = [int(i) for i in stance]
             k = len(key)
             m = 6 * k + (k if s.use_foot_height else 0)
             H = np.zeros((m, self.n_state))
@@ -429,42 +491,59 @@ class FloatingBaseEstimator:
             # every row of H is +1 at plus[j], and the first 3k rows -1 at minus[j]
             plus = np.array([int(np.flatnonzero(row > 0)[0]) for row in H], dtype=np.intp)
             minus = np.array([int(np.flatnonzero(row < 0)[0]) for row in H[:3 * k]], dtype=np.intp)
-            self._stance_models[key] = _StanceModel(H, rvar, plus, minus, np.arange(m))
-        return self._stance_models[key]
+            y = np.full(m, s.foot_contact_height)
+            swing_rows = np.array([6 + 3 * i + j for i in swing for j in range(3)], dtype=np.intp)
+            swing_base = np.array([j for _ in swing for j in range(3)], dtype=np.intp)
+            sm = _StanceModel(stance, swing, H, rvar, plus, minus, y, swing_rows, swing_base,
+                              bool(stance_mask.all()))
+            self._stance_models[mask_key] = sm
+        return sm
 
-    def _correct_stance(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray, stance: np.ndarray) -> None:
-        s = self.settings
-        sm = self._stance_model(stance)
+    def _correct_stance(self, R: np.ndarray, r: np.ndarray, dr: np.ndarray, sm: _StanceModel) -> None:
         H, rvar, plus, minus = sm.H, sm.rvar, sm.plus, sm.minus
-        k = stance.size
+        k = sm.stance.size
         n_pos = 3 * k
-        y = np.empty(H.shape[0])
-        y[0:n_pos] = (r[stance] @ R.T).reshape(-1)
-        y[n_pos:6 * k] = -(dr[stance] @ R.T).reshape(-1)
-        y[6 * k:] = s.foot_contact_height
+        if not sm.all_feet:
+            r, dr = r[sm.stance], dr[sm.stance]
+        y = sm.y                                   # (its foot-height rows hold the contact height)
+        RT = R.T
+        y[0:n_pos] = (r @ RT).reshape(-1)
+        y[n_pos:6 * k] = -(dr @ RT).reshape(-1)
         P = self.covariance
         # products with H (entries 0, +-1, at most two per row) as column / row picks: the same
         # sums as the matrix products (x - y rounds once either way)
-        PHt = P[:, plus]
-        PHt[:, 0:n_pos] -= P[:, minus]
-        S = PHt[plus, :]
-        S[0:n_pos] -= PHt[minus, :]
-        S[sm.diag, sm.diag] += rvar
+        PHt = P.take(plus, axis=1)
+        PHt[:, 0:n_pos] -= P.take(minus, axis=1)
+        S = PHt.take(plus, axis=0)
+        S[0:n_pos] -= PHt.take(minus, axis=0)
+        S.reshape(-1)[::S.shape[0] + 1] += rvar   # + R (its diagonal)
         x = self.state
-        Hx = x[plus]
-        Hx[0:n_pos] -= x[minus]
-        K = np.linalg.solve(S, PHt.T).T
+        Hx = x.take(plus)
+        Hx[0:n_pos] -= x.take(minus)
+        # K = P H' S^-1 from S K' = H P: LAPACK's LU solve (dgesv, as numpy.linalg.solve) without
+        # numpy's wrapper; PHt.T is the Fortran-ordered right-hand side it takes
+        _, _, Kt, info = lapack.dgesv(S, PHt.T)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"singular innovation covariance (dgesv info {info})")
+        K = np.ascontiguousarray(Kt).T   # (numpy.linalg.solve's layout: BLAS then sums K @ e in its order)
         self.state = x + K @ (y - Hx)
         I_KH = self._eye - K @ H
         P = I_KH @ P @ I_KH.T + (K * rvar) @ K.T   # Joseph form
-        self.covariance = 0.5 * (P + P.T)
+        P += P.T
+        P *= 0.5
+        self.covariance = P
 
     def _outputs(self, R: np.ndarray, joint_q: np.ndarray, joint_v: np.ndarray,
                  omega_base: np.ndarray) -> dict[str, np.ndarray]:
-        p, v_world = self.state[0:3], self.state[3:6]
-        q = np.concatenate([p, quat_wxyz_to_xyzw(quat_wxyz_from_rotation(R)), joint_q])
-        v = np.concatenate([R.T @ v_world, omega_base, joint_v])
-        d = np.diag(self.covariance)
-        return {"stamp": np.array(self.stamp), "q": q, "v": v, "base_pos_world": p.copy(),
-                "base_vel_world": v_world.copy(), "foot_pos_world": self.state[6:].reshape(self.n_feet, 3).copy(),
-                "stance": self.stance.copy(), "base_pos_std": np.sqrt(d[0:3]), "base_vel_std": np.sqrt(d[3:6])}
+        x = self.state.copy()                       # the position / velocity / feet outputs are views of it
+        p, v_world = x[0:3], x[3:6]
+        quat = np.empty(4)                          # quat_wxyz_from_rotation, inline: w >= 0
+        mujoco.mju_mat2Quat(quat, R.reshape(9))
+        if quat[0] < 0.0:
+            np.negative(quat, out=quat)
+        q = np.concatenate((p, quat[1:4], quat[0:1], joint_q))   # quat_xyzw
+        v = np.concatenate((R.T @ v_world, omega_base, joint_v))
+        std = np.sqrt(self.covariance.diagonal()[0:6])
+        return {"stamp": np.array(self.stamp), "q": q, "v": v, "base_pos_world": p, "base_vel_world": v_world,
+                "foot_pos_world": x[6:].reshape(self.n_feet, 3), "stance": self.stance.copy(),
+                "base_pos_std": std[0:3], "base_vel_std": std[3:6]}

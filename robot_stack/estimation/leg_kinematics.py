@@ -25,7 +25,7 @@ from robot_stack.models.numeric_function import NumericFunction
 
 class LegKinematics:
     """`kin(joint_q, joint_v, omega_base) -> (r (n, 3), dr (n, 3))`, base frame [m, m/s]; the arrays
-    are the function's buffers, overwritten by the next call."""
+    are the function's buffers, overwritten by the next call. `function`: the SX Function itself."""
 
     def __init__(self, model, feet: Sequence[str], options: codegen.CodegenOptions | None = None) -> None:
         robot = CasadiRobot(model)
@@ -38,6 +38,7 @@ class LegKinematics:
                          [ca.vertcat(*[m.translation for m in motions]),
                           ca.vertcat(*[m.velocity[0:3] for m in motions])],
                          ["joint_q", "joint_v", "omega_base"], ["r", "dr"], {"cse": True})
+        self.function = fn   # the SX Function (other generated functions call it)
         try:
             fn = codegen.load_function(fn, options or codegen.CodegenOptions())
         except codegen.CompilerNotFoundError:
