@@ -4,8 +4,10 @@ B1 + Z1 (task b1_z1_stand, ground-truth state) under WholeBodyController at 400 
 `--ticks` ticks: the plan holds the base, swings the arm (joint2, joint3 sinusoids that
 bring the gripper near the trunk, so the self-collision rows switch on and off) and a
 lateral push hits the trunk every `--push-every` seconds. Timed per tick (perf_counter,
-inside the controller): Pinocchio terms, QP build (tasks, constraints, self-collision
-distances and rows, Hessian), proxsuite solve, and the whole `step` call. Run twice:
+inside the controller, WbcTimings): "pinocchio" what is left to Pinocchio and coal (the
+joint placements and the self-collision distance queries; ~0 without self-collision),
+"build" the QP data (the one generated function: model terms, every row, H, g), "solve"
+proxsuite and the solution check, and the whole `step` call. Run twice:
 with and without the self-collision rows. Prints median and p99 in microseconds, cold
 restarts and fallbacks, the configuration and the machine. The plant's own time is
 not counted.

@@ -168,7 +168,7 @@ class WholeBodyController:
         self.dynamics = FloatingBaseDynamics(L, self.feet, self.ee_frame)
         self.contacts = StanceContacts(L, self.feet)
         c = cfg.table("contact")
-        r1, r2 = n_fric, n_fric + n_tau
+        r2 = n_fric + n_tau                            # the self-collision rows start here
         self.friction = FrictionPyramids(L, c.positive("mu"), c.number("fz_min", min=0.0), c.positive("fz_max"))
         scale = cfg.table("limits").positive("torque_limit_scale")
         self.tau_max = np.asarray(m.effortLimit[N_BASE:], dtype=float) * scale
@@ -190,7 +190,8 @@ class WholeBodyController:
         self.tau, self.tau_qp, self.a = np.zeros(n_j), np.zeros(n_j), np.zeros(m.nv)
         self.contact_forces_world, self.ee_force_on_robot_world = np.zeros((N_FEET, 3)), np.zeros(3)
         self._solution = BoundFunction(codegen.load_function(solution_function(L), codegen_options),
-                                       [qp.x, qp.C[r1:r2], self.qp_data.tau_offset, self._tau_min, self.tau_max],
+                                       [qp.x, qp.C[self.qp_data.torque_rows], self.qp_data.tau_offset,
+                                        self._tau_min, self.tau_max],
                                        [self.tau_qp, self.a, self.contact_forces_world, self.ee_force_on_robot_world])
 
         # fallback (clipped to the model's own limits, not the QP's scaled ones)

@@ -16,8 +16,9 @@ writes it), `settings` (the config's gains, weights and limits, written once: on
 function serves every config of a model, its frames and its collision pairs) and the
 arrays a constraint declared (QpSymbols.add_input: the self-collision rows' witness points
 of the tick). Every output is written by the call into the given buffers (the QP's H, g,
-A, b, C, l, u), no copies. The constant tasks' Hessian is a constant diagonal of their weights. Compiled
-through robot_stack.codegen (cached on disk; `codegen = false`: CasADi's virtual machine).
+A, b, C, l, u), no copies. The constant tasks' Hessian is a constant diagonal of their
+weights. Compiled through robot_stack.codegen (cached on disk; `codegen = false`: CasADi's
+virtual machine).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ class QpData:
         start = 0
         for con in self.inequalities:
             if con is torque_limits:
-                self.torque_rows = slice(start, start + con.n_rows)
+                self.torque_rows = slice(start, start + con.n_rows)   #: the rows of C that map x to tau
             start += con.n_rows
         tau_s = torque_limits.torque_offset(sym)
         self.plan = np.zeros(N_PARAMETERS)

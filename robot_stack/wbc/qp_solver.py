@@ -3,12 +3,12 @@
     min_x  1/2 x^T H x + g^T x   s.t.  A x = b,  l <= C x <= u
 
 H, g, A, b, C, l, u are preallocated (fixed sizes) and refilled in place every tick (by the
-generated QP-data function, robot_stack.wbc.qp_data, and the self-collision rows). The QP
-object is built once and warm-started from the previous solution every tick. proxsuite
-warm starts can report a wrong x (PRIMAL_INFEASIBLE at a friction cone's tip;
-docs/platform-notes.md, "Whole-body QP"), so
-every solution is checked here against the constraints and, if it fails, solved again
-from cold with a second QP object. Without `check_duality_gap`, a warm start after a
+generated QP-data function, robot_stack.wbc.qp_data). The QP object is built once and
+warm-started from the previous solution every tick. proxsuite warm starts can report a
+wrong x (PRIMAL_INFEASIBLE at a friction cone's tip; docs/platform-notes.md, "Whole-body
+QP"), so every solution is checked here against the constraints (a small generated
+function: the largest violation) and, if it fails, solved again from cold with a second
+QP object. Without `check_duality_gap`, a warm start after a
 change of the bounds alone returns the previous x after 0 iterations with status SOLVED
 (primal and dual residuals are zero, complementarity is not): it is switched on.
 """
@@ -26,7 +26,8 @@ from robot_stack import codegen
 from robot_stack.wbc.bound_function import BoundFunction
 
 _pq = proxsuite.proxqp
-_SOLVED = (_pq.QPSolverOutput.PROXQP_SOLVED,)
+_SOLVED = _pq.QPSolverOutput.PROXQP_SOLVED
+_STATUS_NAMES = {s: s.name for s in _pq.QPSolverOutput.__members__.values()}   # (.name costs ~1 us a tick)
 
 
 @dataclass
@@ -142,10 +143,10 @@ class WholeBodyQP:
         viol, xx = float(self._check[0]), float(self._check[1])
         if not (math.isfinite(xx) or bool(np.isfinite(x).all())):   # (x . x overflows past 1e154)
             viol = float("inf")
-        ok = status in _SOLVED and viol <= self.feasibility_tolerance
+        ok = status == _SOLVED and viol <= self.feasibility_tolerance
         if ok:
             self.x[:] = x
-        return status.name, int(info.iter), viol, ok
+        return _STATUS_NAMES.get(status) or status.name, int(info.iter), viol, ok
 
     def solve(self) -> SolveResult:
         """Warm solve; on a bad status or a constraint violation, a cold solve. x in self.x."""

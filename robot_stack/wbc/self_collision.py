@@ -174,9 +174,9 @@ class SelfCollisionRows:
         """Distances at cfg's placements; the closest pairs within d_influence get the rows 0..
         in order of distance (set_rows), the others are inactive."""
         dist = self.compute_distances(cfg)
-        order = np.argsort(dist)[: self.n_rows]
+        order = dist.argsort()[: self.n_rows]
         d_order = dist[order]
-        m = int(np.searchsorted(d_order, self.d_influence))   # rows closer than d_influence (sorted)
+        m = int(d_order.searchsorted(self.d_influence))      # rows closer than d_influence (sorted)
         self.row_distance[:order.size] = d_order
         self._minimum = float(d_order[0])
         self.set_rows(order[:m])

@@ -1,6 +1,5 @@
-"""The generated QP data against the numpy assembly they replaced (data/qp_reference.npz,
-recorded by record_qp_data.py from that code), the rotation log against Pinocchio's, the
-plan's parameter vector."""
+"""The generated QP data against a stored reference (data/qp_reference.npz, recorded by
+record_qp_data.py), the rotation log against Pinocchio's, the plan's parameter vector."""
 
 from __future__ import annotations
 
@@ -63,7 +62,7 @@ def test_qp_data_and_torques_equal_the_stored_assembly(reference):
             for name in OUTPUTS:
                 worst[name] = max(worst[name], _relative_difference(getattr(ctrl.qp, name), reference[name][i]))
             worst_tau = max(worst_tau, float(np.max(np.abs(tau - reference["tau"][i]))))
-            C_tau = ctrl.qp.C[20:39]                              # the torque-limit rows
+            C_tau = ctrl.qp.C[ctrl.qp_data.torque_rows]
             tau_of_x = np.clip(C_tau @ reference["x"][i] + ctrl.qp_data.tau_offset, -ctrl.tau_max, ctrl.tau_max)
             worst_tau_of_x = max(worst_tau_of_x, float(np.max(np.abs(tau_of_x - reference["tau"][i]))))
     for name in ("H", "g", "A", "b", "C", "l", "u"):
@@ -99,9 +98,9 @@ def test_one_compiled_function_serves_every_config(reference):
     arm_v = ctrl.arm_task.v_indices
     A_arm, _, w_arm = ctrl.qp_data.task_values()["arm"]
     assert np.all(w_arm == 3.0) and np.array_equal(np.flatnonzero(A_arm.any(axis=0)), np.sort(arm_v))
-    rows = slice(20, 39)
     h_j = ctrl.qp_data.tau_offset
-    np.testing.assert_allclose(ctrl.qp.u[rows] + h_j, 0.5 * ctrl.model.effortLimit[6:], rtol=1e-12)
+    np.testing.assert_allclose(ctrl.qp.u[ctrl.qp_data.torque_rows] + h_j, 0.5 * ctrl.model.effortLimit[6:],
+                               rtol=1e-12)
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
