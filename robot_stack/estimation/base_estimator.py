@@ -42,6 +42,13 @@ incremented (the first call must be valid: there is nothing to hold).
 
 The x, y position and the yaw are unobservable from these sensors: x, y drift as a random
 walk (bounded by the stance-foot kinematics, not by an absolute reference); yaw is the IMU's.
+
+Implementation: with `contact.rule = "all"` a tick's kinematics, predict and correct are one
+generated, compiled CasADi function (`base_update.py`; equal to the numpy form to rounding).
+The other rules run the numpy form: the predict in place with a cached process noise per step
+length and stance set, the products with H (entries 0, +-1) as column / row picks, LAPACK's
+LU solve called directly, swing feet placed by row / column copies (the same sums as the
+matrix products).
 """
 
 from __future__ import annotations

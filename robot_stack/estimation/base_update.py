@@ -12,8 +12,9 @@
 
 H (entries 0, +-1) is a constant sparse matrix, so H x, P H' and H P H' are the same picks and
 two-term sums as numpy's; the dense products are CasADi's loops instead of BLAS's kernels and
-the solve CasADi's sparse LDL factorisation (S is symmetric) instead of LAPACK's LU: the estimate equals the numpy form to
-rounding (tests/estimation/test_base_update.py: 1e-12 of each component's scale).
+the solve CasADi's sparse LDL factorisation (S is symmetric) instead of LAPACK's LU: the
+estimate equals the numpy form to rounding (tests/estimation/test_base_update.py: 1e-12 of
+each component's scale; on the recorded readings about 1e-13).
 
 `StanceUpdate` evaluates the Function compiled (robot_stack.codegen, cached on disk; CasADi's
 virtual machine without a compiler) on persistent buffers: `state` (n,) and `covariance`
