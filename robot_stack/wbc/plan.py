@@ -77,19 +77,19 @@ class WholeBodyPlan:
         ValueError naming the field on a wrong shape."""
         vector = np.zeros(N_PARAMETERS)
         views = {}
+        fields = self.__dict__
         for name, shape, where in _ARRAY_FIELDS:
-            value = getattr(self, name)
+            value = fields[name]
             if value is None:
                 if name in _OPTIONAL:
                     continue
                 raise ValueError(f"WholeBodyPlan.{name} must not be None")
-            arr = np.asarray(value, dtype=float)
+            arr = value if type(value) is np.ndarray else np.asarray(value, dtype=float)
             if arr.shape != shape:
                 raise ValueError(f"WholeBodyPlan.{name} must have shape {shape}, got {arr.shape}")
-            view = vector[where].reshape(shape)
+            view = vector[where] if len(shape) == 1 else vector[where].reshape(shape)
             view[...] = arr
-            setattr(self, name, view)
-            views[name] = view
+            fields[name] = views[name] = view
         self._vector, self._views = vector, views
         stance = np.asarray(self.stance)
         if stance.shape != (N_FEET,):
