@@ -71,21 +71,38 @@ def solver_options(settings: B1Z1ScenarioSettings) -> SolverOptions:
 
 def whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, dt: float, t: float,
                     obj: ManipulatedObject, error_model: ErrorModel, k: np.ndarray, arm_q: np.ndarray,
-                    arm_v: np.ndarray | None = None) -> WholeBodyPlan:
+                    arm_v: np.ndarray | None = None, out: WholeBodyPlan | None = None) -> WholeBodyPlan:
     """The MPC plan (knots every dt s from plan_t) interpolated at t as the WBC's WholeBodyPlan:
     base pose / velocity, finite-difference base acceleration, foot forces, the object's
-    end-effector target and -f_ee on the robot; the arm joints' reference (arm_q, arm_v)."""
+    end-effector target and -f_ee on the robot; the arm joints' reference (arm_q, arm_v).
+    With `out` (a plan this function made before) its fields are written in place and it is
+    returned: a 400 Hz caller builds no new plan a tick (its arrays are views into its packed
+    parameter vector, which the WBC then reads without copying)."""
     s = (t - plan_t) / dt
     xs, us = interpolate(plan_x, s), interpolate(plan_u, s)
     x_next = interpolate(plan_x, s + 1.0)
     acc_base = (x_next[6:12] - xs[6:12]) / dt
     quat_xyzw = pin.Quaternion(pin.exp3(xs[3:6])).coeffs()
     ee = obj.end_effector_target(xs, us, error_model, k)
-    return WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
-                         base_vel_world=xs[6:12], base_acc_world=acc_base, arm_q=np.array(arm_q, float),
-                         arm_v=np.zeros(6) if arm_v is None else np.array(arm_v, float),
-                         contact_forces_world=us[0:12].reshape(4, 3), ee_force_on_robot_world=-ee.force_on_object,
-                         ee_pos_world=ee.pos, ee_vel_world=ee.vel, ee_acc_world=ee.acc)
+    if out is None:
+        return WholeBodyPlan(stamp=plan_t, base_pos_world=xs[0:3], base_quat_xyzw=quat_xyzw,
+                             base_vel_world=xs[6:12], base_acc_world=acc_base, arm_q=np.array(arm_q, float),
+                             arm_v=np.zeros(6) if arm_v is None else np.array(arm_v, float),
+                             contact_forces_world=us[0:12].reshape(4, 3), ee_force_on_robot_world=-ee.force_on_object,
+                             ee_pos_world=ee.pos, ee_vel_world=ee.vel, ee_acc_world=ee.acc)
+    out.stamp = plan_t
+    out.base_pos_world[:] = xs[0:3]
+    out.base_quat_xyzw[:] = quat_xyzw
+    out.base_vel_world[:] = xs[6:12]
+    out.base_acc_world[:] = acc_base
+    out.arm_q[:] = arm_q
+    out.arm_v[:] = 0.0 if arm_v is None else arm_v
+    out.contact_forces_world[:] = us[0:12].reshape(4, 3)
+    np.negative(ee.force_on_object, out=out.ee_force_on_robot_world)
+    out.ee_pos_world[:] = ee.pos
+    out.ee_vel_world[:] = ee.vel
+    out.ee_acc_world[:] = ee.acc
+    return out
 
 
 def applied_input(plan_u: np.ndarray | None, plan_t: float, dt: float, t: float, rest: np.ndarray) -> np.ndarray:
@@ -140,6 +157,7 @@ class ManipulationLoop:
         n_steps = int(round(duration_s / plant.dt))
         next_mpc, next_wbc = 0.0, 0.0
         plan, plan_t = None, 0.0
+        wplan = None   # the WBC's plan, refilled every WBC tick
         rows = _Rows()
         fell = False
         wall0 = time.perf_counter()
@@ -174,7 +192,7 @@ class ManipulationLoop:
                 q_w = gt["q_pin"] if self.estimator is None else q
                 v_w = gt["v_pin"] if self.estimator is None else v
                 wplan = whole_body_plan(plan.x, plan.u, plan_t, planner.dt, t, obj, em, k,
-                                        *obj.arm_reference(q_w, v_w, self.arm_q0))
+                                        *obj.arm_reference(q_w, v_w, self.arm_q0), out=wplan)
                 out = plant.step(t, {"tau": wbc.step(t, q_w, v_w, wplan)})
             if step % 1000 == 0 and step > 0:
                 say(f"t={t:.1f}s object={np.round(sens['object_q'], 3).tolist()} "

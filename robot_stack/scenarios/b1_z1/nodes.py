@@ -249,6 +249,7 @@ class ManipulationWbcNode:
         self.obj = sc.object_type(settings)
         q0 = self.obj.start_configuration()
         self.arm_q0 = self.wbc.hold_plan(0.0, q0).arm_q.copy()
+        self._wplan = None   # the WholeBodyPlan refilled every tick (whole_body_plan's out)
         # QP solves at the start posture before the run, then forgotten (WholeBodyController.warm_up)
         self.wbc.warm_up(q0, params.integer("warm_up_ticks", 20, min=0))
 
@@ -257,12 +258,13 @@ class ManipulationWbcNode:
         if est is None:
             return {}
         plan = inputs.get("plan")
-        q, v = np.asarray(est["q"]), np.asarray(est["v"])
+        q, v = np.asarray(est.data["q"]), np.asarray(est.data["v"])
         wplan = None
         if plan is not None:
-            wplan = whole_body_plan(np.asarray(plan["x"]), np.asarray(plan["u"]), float(plan["t0"][0]),
-                                    float(plan["dt"][0]), t, self.obj, self.error_model, np.asarray(plan["k"]),
-                                    *self.obj.arm_reference(q, v, self.arm_q0))
+            p = plan.data
+            wplan = self._wplan = whole_body_plan(p["x"], p["u"], float(p["t0"][0]), float(p["dt"][0]), t, self.obj,
+                                                  self.error_model, p["k"], *self.obj.arm_reference(q, v, self.arm_q0),
+                                                  out=self._wplan)
         return {"tau": {"tau": self.wbc.step(t, q, v, wplan)}}
 
     def scalars(self) -> dict[str, float]:
