@@ -188,7 +188,9 @@ def test_each_scenario_config_loads(name):
     settings, cfg = scenario_settings(name)
     assert isinstance(settings, SETTINGS[name])
     assert cfg.source == str(scenario_config_path(name))
-    assert settings.ocp.N >= 1 and settings.solver.string("qp_solver") == "hpipm"
+    # the B1 + Z1 MPCs on HPIPM's OCP API (AVX2 kernels, with its fallback), the ballbot on CasADi's plugin
+    expected = "hpipm" if name == "ballbot" else "hpipm-ocp"
+    assert settings.ocp.N >= 1 and settings.solver.string("qp_solver") == expected
 
 
 def test_load_settings_values():

@@ -37,9 +37,24 @@ def _compare_summary(actual, expected, path: str = "") -> list[str]:
     return [] if abs(actual - expected) <= TOLERANCE * max(1.0, abs(expected)) else [f"{path}: {actual!r} != {expected!r}"]
 
 
+def _qp_fallback(scenario: str) -> str | None:
+    """Why this machine cannot run the scenario's qp_solver 'hpipm-ocp' (its fixtures were
+    recorded with it; the fallback's QP differs at 1e-10..1e-4), or None."""
+    from robot_stack.mpc import SolverOptions
+    from robot_stack.mpc.qp_backend import hpipm_ocp_library
+    from robot_stack.scenarios import scenario as get_scenario
+
+    if SolverOptions.from_config(get_scenario(scenario).settings().solver).qp_solver != "hpipm-ocp":
+        return None
+    return hpipm_ocp_library()[0]
+
+
 @pytest.mark.parametrize("scenario,controller,state_source", fixture_cases(),
                          ids=[case_name(*c) for c in fixture_cases()])
 def test_closed_loop_equals_its_fixture(tmp_path, scenario, controller, state_source):
+    reason = _qp_fallback(scenario)
+    if reason is not None:
+        pytest.skip(f"recorded with qp_solver 'hpipm-ocp', which falls back here: {reason}")
     npz, js = fixture_paths(scenario, controller, state_source)
     summary, arrays = run_case(scenario, controller, state_source, tmp_path)
     expected_summary = json.loads(js.read_text())
