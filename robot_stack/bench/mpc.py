@@ -175,9 +175,10 @@ def _scenario_solver_table(problem: str) -> dict:
     return scenario(problem).settings().solver.to_dict()
 
 
-def _scenario_solver(cfg, problem: str, N: int, qp: str, np):
+def _scenario_solver(cfg, problem: str, N: int, qp: str, np, configure=None):
     """(RTISolver, x0, build seconds) of a scenario's MPC at horizon N, solved to convergence at
-    its start state (parameters set as the planner sets them, then held)."""
+    its start state (parameters set as the planner sets them, then held). `configure(options)`,
+    if given, edits the SolverOptions last (e.g. tighter tolerances for a comparison)."""
     from robot_stack.codegen import CodegenOptions
     from robot_stack.mpc.solver_options import SolverOptions
     from robot_stack.scenarios import scenario
@@ -192,6 +193,8 @@ def _scenario_solver(cfg, problem: str, N: int, qp: str, np):
     options = SolverOptions.from_config(settings.solver)
     options.qp_solver = qp
     options.codegen = CodegenOptions.from_config(cfg.table("solver").table("codegen", {}))
+    if configure is not None:
+        configure(options)
     t0 = time.perf_counter()
     planner = ObjectPlanner(obj, model, q0, options)
     build_s = time.perf_counter() - t0

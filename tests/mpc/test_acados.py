@@ -100,9 +100,13 @@ def test_export_of_load_object_soft_height_and_bounds():
     assert 0.5 * float(ca.sumsqr(y(xv, uv, pv))) == pytest.approx(float(r(xv, uv, pv)), rel=1e-13)
 
 
+def _bench_config() -> Config:
+    """The bench's config with CasADi's virtual machine (nothing compiled in the tests)."""
+    return Config.load(repo_configs_dir() / bench_mpc.DEFAULT_CONFIG).with_overrides(["solver.codegen.codegen=false"])
+
+
 def _door_ocp():
-    cfg = Config.load(repo_configs_dir() / bench_mpc.DEFAULT_CONFIG).with_overrides(["solver.codegen.codegen=false"])
-    solver, _, _ = bench_mpc._scenario_solver(cfg, "b1_z1_door", 15, "hpipm", np)
+    solver, _, _ = bench_mpc._scenario_solver(_bench_config(), "b1_z1_door", 15, "hpipm", np)
     return solver.ocp
 
 
@@ -188,22 +192,12 @@ def test_acados_converges_to_our_solution_on_load_object():
 
 def _scenario_solver(problem: str, N: int) -> tuple[RTISolver, np.ndarray]:
     """The scenario's MPC as the benchmark builds it (converged at its start), with tight QPs."""
-    from robot_stack.scenarios import scenario
-    from robot_stack.scenarios.b1_z1.controllers import nominal_model
-    from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
+    def tight(options) -> None:
+        options.hpipm, options.sqp_tol = dict(TIGHT_HPIPM), 1e-10
+        options.codegen = CodegenOptions(codegen=False)
 
-    sc = scenario(problem)
-    settings = sc.settings([f"ocp.N={N}"])
-    obj = sc.object_type(settings, "run")
-    q0 = obj.start_configuration()
-    model, k0 = nominal_model(obj.input_names, obj.output_names)
-    options = SolverOptions.from_config(settings.solver)
-    options.qp_solver, options.hpipm, options.sqp_tol = "hpipm", dict(TIGHT_HPIPM), 1e-10
-    options.codegen = CodegenOptions(codegen=False)
-    planner = ObjectPlanner(obj, model, q0, options)
-    planner.warm_up_at_start(q0, np.asarray(k0, float))
-    solver = planner.solver
-    return solver, solver.w[solver.layout.x_index(0)].copy()
+    solver, x0, _ = bench_mpc._scenario_solver(_bench_config(), problem, N, "hpipm", np, tight)
+    return solver, x0
 
 
 @needs_acados
