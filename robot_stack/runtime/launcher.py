@@ -30,7 +30,7 @@ from typing import Callable
 
 from robot_stack.config import Config, ConfigError
 from robot_stack.runtime.launch_config import LaunchSpec
-from robot_stack.runtime.lockstep import run_lockstep, schedule, write_header
+from robot_stack.runtime.lockstep import attach_scenes, run_lockstep, schedule, write_header
 from robot_stack.runtime.node import build_node, load_node_class
 from robot_stack.runtime.node_process import low_latency_transport, stack_dump_path
 from robot_stack.runtime.process_cpu import cpu_between, thread_cpu_ns
@@ -259,16 +259,19 @@ class ProcessSet:
         eps.update({g: endpoint(p) for g, p in zip(procs, ports[1:])})
         # Each process connects to the launcher and to the processes started before it: a full mesh.
         eps["_connect"] = {g: [eps["_launcher"]] + [eps[m] for m in procs[:i]] for i, g in enumerate(procs)}
+        display_hz = 0.0
+        if self.record_path:
+            self.recorder = Recorder(self.record_path, self.run_id)  # its threads keep the normal policy
+            display_hz = attach_scenes(self.recorder, spec)
         run_dir = Path(tempfile.mkdtemp(prefix=f"robot_stack_{self.run_id}_"))
         run_json = run_dir / "run.json"
         self.run_json = str(run_json)
         run_json.write_text(json.dumps({"spec": spec.to_dict(), "run_id": self.run_id, "mode": self.mode,
-                                        "endpoints": eps, "launcher_pid": os.getpid()}))
+                                        "endpoints": eps, "launcher_pid": os.getpid(),
+                                        "display_rate_hz": display_hz}))
         self.stopping = False
         self.started = False
         old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        if self.record_path:
-            self.recorder = Recorder(self.record_path, self.run_id)  # its threads keep the normal policy
         # The watchdog runs below every node's priority but above the rest of the machine.
         fifo = self.mode == "realtime" and spec.realtime_policy == "fifo" and \
             set_realtime_policy("fifo", watchdog_priority(spec)) is None

@@ -21,7 +21,7 @@ from robot_stack.machine import machine_info
 from robot_stack.runtime.launch_config import LaunchSpec
 from robot_stack.runtime.node import build_node, load_node_class
 from robot_stack.runtime.node_runner import NodeRunner
-from robot_stack.runtime.recording import Recorder
+from robot_stack.runtime.recording import Recorder, scene_class_paths
 
 TELEMETRY_CAPACITY = 4096
 
@@ -74,6 +74,9 @@ def run_lockstep(spec: LaunchSpec, duration_s: float, record_path: str | None = 
     if record_path:
         recorder = Recorder(record_path, str(uuid.uuid4()))
         write_header(recorder, spec, "lockstep", {r.spec.name: os.getpid() for r in runners})
+        rate = attach_scenes(recorder, spec)
+        for r in runners:
+            r.set_display(rate)
     result = LockstepResult()
     batches: dict[str, list] = {r.spec.name: [] for r in runners}
     last_t = [None] * len(runners)
@@ -124,6 +127,13 @@ def run_lockstep(spec: LaunchSpec, duration_s: float, record_path: str | None = 
             rows = np.concatenate([b.rows for b in bs], axis=0)
             result.columns[name] = {c: rows[:, j] for j, c in enumerate(bs[0].columns)}
     return result
+
+
+def attach_scenes(recorder: Recorder, spec: LaunchSpec) -> float:
+    """Build the scene loggers the set's node classes name (recording.py); the display rate
+    [Hz of sim time] the nodes are to give frames at (0: no scene)."""
+    recorder.attach_scenes(spec.to_dict(), scene_class_paths([load_node_class(ns.class_path) for ns in spec.nodes]))
+    return recorder.settings.display_rate_hz if recorder.scenes else 0.0
 
 
 def write_header(recorder: Recorder, spec: LaunchSpec, mode: str, pids: dict[str, int]) -> None:

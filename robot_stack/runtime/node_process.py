@@ -125,6 +125,7 @@ def main(argv: list[str]) -> int:
             hosts.append(host)
             if not host.build():
                 return EXIT_BUILD
+            host.runner.set_display(float(run.get("display_rate_hz", 0.0)))   # the recording's 3D scene
         if len(hosts) == 1:
             return hosts[0].serve(run["mode"], [warning, affinity_warning], collect_on_start=True)
         # Several nodes: one control thread each (its own priority); the process's garbage is

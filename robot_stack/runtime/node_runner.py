@@ -8,6 +8,12 @@ then `record(...)` the tick's timing. Columns it records per tick:
     in/<topic>/age_ms, in/<topic>/fresh, in/<topic>/stale,  scalar/<name>
     in/<topic>/arrival_ms   (inputs with record_arrival: arrival - source wall stamp of a
                              message at the tick that first uses it, NaN otherwise)
+
+Display frames (`set_display`): a node with a `display(t) -> dict[str, array] | None`
+method is asked for one at the first tick at or after each display instant (every tick if
+its class sets `DISPLAY_EVERY_TICK = True`), once the tick's outputs are published and
+before its `after_publish` hook; the frame goes to the recorder with the next telemetry
+batch. It reads the node's state and must not change it.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import numpy as np
 from robot_stack.runtime.launch_config import NodeSpec
 from robot_stack.runtime.messages import (Message, MessageError, UnknownVersion, WrongSchema, decode,
                                           encode)
-from robot_stack.runtime.telemetry import TelemetryBatch, TelemetryBuffer
+from robot_stack.runtime.telemetry import DisplayFrame, TelemetryBatch, TelemetryBuffer
 
 # cpu_ms: the CPU time the node's thread itself spent in the tick (compute_ms minus the time
 # it was preempted or stalled off the CPU); loop_cpu_ms: the thread's CPU time over the whole
@@ -78,6 +84,33 @@ class NodeRunner:
         self._scalar_cols = [(n, self._col[f"scalar/{n}"]) for n in self._scalar_names]
         self.events: list[tuple[str, str]] = []  # (level, text), drained by the caller
         self.last_outputs_seq: dict[str, int] = {}
+        display = getattr(node, "display", None)
+        self._display = display if callable(display) else None
+        self._display_every_tick = bool(getattr(cls, "DISPLAY_EVERY_TICK", False))
+        self._display_period = 0.0       # s; 0: no display frames
+        self._next_display = 0.0
+
+    def set_display(self, rate_hz: float) -> None:
+        """Ask the node for display frames at `rate_hz` of sim time (0: never)."""
+        self._display_period = 1.0 / rate_hz if rate_hz > 0 else 0.0
+        self._next_display = 0.0
+
+    def _capture_display(self, t: float) -> None:
+        if self._display is None or not self._display_period:
+            return
+        if not self._display_every_tick and t < self._next_display - 1e-9:
+            return
+        self._next_display = (math.floor(t / self._display_period + 1e-6) + 1) * self._display_period
+        try:
+            fields = self._display(t)
+            frame = DisplayFrame(t, math.nan, {k: np.array(v, dtype=float) for k, v in (fields or {}).items()})
+        except Exception:   # a display bug must not stop the node: no more frames from it
+            self._display = None
+            self.events.append(("WARN", f"node {self.spec.name}: display raised at t={t:.6f}; no more display "
+                                        f"frames:\n{traceback.format_exc()}"))
+            return
+        if frame.fields:
+            self.telemetry.frames.append(frame)   # its wall time is the tick's, set by `record`
 
     # -- inputs ---------------------------------------------------------------
     def offer(self, port: str, payload: bytes, arrival_wall_s: float = math.nan) -> bool:
@@ -113,11 +146,13 @@ class NodeRunner:
     # -- tick -------------------------------------------------------------------
     def after_publish(self, t: float) -> None:
         """The node's optional `after_publish(t)` (see robot_stack.runtime.node); exceptions
-        are counted, logged and propagate as in `tick`."""
+        are counted, logged and propagate as in `tick`. A display frame due at this tick is taken
+        first (see the module docstring)."""
         hook = self._after_publish
-        if hook is None:
-            return
         try:
+            self._capture_display(t)
+            if hook is None:
+                return
             hook(t)
         except Exception:
             self.counters["errors"] += 1
@@ -228,13 +263,18 @@ class NodeRunner:
             for name, i in self._scalar_cols:
                 row[i] = float(values.get(name, np.nan))
         self.telemetry.commit()
+        frames = self.telemetry.frames
+        if frames and math.isnan(frames[-1].wall_s):
+            frames[-1].wall_s = wall_s
         if self.telemetry.full():
             return self.take_batch()
         return None
 
     def set_telemetry_capacity(self, rows: int) -> None:
         """Rows per shipped batch (the buffer is emptied)."""
+        frames = self.telemetry.frames
         self.telemetry = TelemetryBuffer(self.spec.name, self.telemetry.columns, rows)
+        self.telemetry.frames = frames
 
     def take_batch_template(self) -> TelemetryBatch:
         """An empty batch with this node's columns and counters (to size messages)."""

@@ -16,33 +16,135 @@ Entity paths:
     /nodes/<node>/summary                  final counters (JSON): ticks, misses, rejected, stale
 
 Timelines: `sim_time` (the set's clock) and `wall_time` (seconds since the common start).
+
+Scenes: a node class may name a scene logger (`RECORDING_SCENE = "package.module:Class"`,
+built with the launch spec's dict): it gets the display frames of every node
+(`NodeRunner.set_display`, at `[recording] display_rate_hz` of configs/recording.toml), logs
+its static parts once and its frames on each flush under its own entity paths (e.g. /scene,
+/plans, /learning), and may give the recording's default blueprint. Its methods:
+`log_static(rec)`, `add(node, frames)`, `flush(rec)`, `blueprint()` (a `rerun.blueprint.Blueprint`
+or None). The runtime knows no robot: everything robot-specific is in the scene logger.
+
+On close the file is compacted (`rerun rrd optimize`: few large chunks per entity, so
+`rerun rrd stats` reports no excess) unless `[recording] compact = false`.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import subprocess
+import sys
 from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from robot_stack.config import Config, repo_configs_dir
 from robot_stack.runtime.telemetry import TelemetryBatch
 
 APPLICATION_ID = "robot_stack"
+COMPACT_TIMEOUT_S = 300.0
+
+
+@dataclass(frozen=True)
+class RecordingSettings:
+    """The [recording] table of configs/recording.toml (defaults if the file or a key is absent)."""
+
+    display_rate_hz: float = 40.0     # 3D scene frames per second of sim time; 0: none
+    compact: bool = True              # `rerun rrd optimize` the file on close
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "RecordingSettings":
+        p = Path(path) if path is not None else repo_configs_dir() / "recording.toml"
+        if not p.is_file():
+            return cls()
+        t = Config.load(p).table("recording", {})
+        d = cls()
+        return cls(display_rate_hz=t.number("display_rate_hz", d.display_rate_hz, min=0.0),
+                   compact=t.get("compact", d.compact, type=bool))
+
+
+def scene_class_paths(node_classes: list[type]) -> list[str]:
+    """The distinct `RECORDING_SCENE` class paths the node classes name, in order."""
+    out: list[str] = []
+    for cls in node_classes:
+        path = getattr(cls, "RECORDING_SCENE", None)
+        if isinstance(path, str) and path not in out:
+            out.append(path)
+    return out
+
+
+def rerun_cli() -> str | None:
+    """The `rerun` executable beside this Python (rerun-sdk's CLI), else on PATH; None if absent."""
+    here = Path(sys.executable).parent / "rerun"
+    return str(here) if here.is_file() else shutil.which("rerun")
+
+
+def compact_recording(path: str | Path) -> str | None:
+    """Rewrite `path` with `rerun rrd optimize` (the object-store profile: chunks of up to 64 Ki
+    rows and 2 MiB, the target `rerun rrd stats` checks against); None if done,
+    else why not (no CLI, or it failed: the file is then left as it was)."""
+    cli = rerun_cli()
+    if cli is None:
+        return "no rerun CLI"
+    p = Path(path)
+    tmp = p.with_name(p.name + ".compact")
+    try:
+        res = subprocess.run([cli, "rrd", "optimize", "--profile", "object-store", str(p), "-o", str(tmp)],
+                             capture_output=True, text=True, timeout=COMPACT_TIMEOUT_S)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        tmp.unlink(missing_ok=True)
+        return f"rerun rrd optimize failed: {exc}"
+    if res.returncode != 0 or not tmp.is_file():
+        tmp.unlink(missing_ok=True)
+        return f"rerun rrd optimize failed: {res.stderr.strip()[-500:]}"
+    os.replace(tmp, p)
+    return None
 
 
 class Recorder:
     """Accumulates telemetry batches and writes them with `send_columns` on `flush()`."""
 
-    def __init__(self, path: str, recording_id: str) -> None:
+    def __init__(self, path: str, recording_id: str, settings: RecordingSettings | None = None) -> None:
         import rerun as rr
 
         self._rr = rr
         self.path = path
         self.recording_id = recording_id
+        self.settings = settings or RecordingSettings.load()
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
         self._rec.save(path)
         self._pending: dict[str, list[TelemetryBatch]] = defaultdict(list)
         self.counters: dict[str, dict[str, float]] = {}
+        self.scenes: list = []
+        self.compaction: str | None = None   # after close: None (compacted), or why not
+
+    def attach_scenes(self, spec_dict: dict, class_paths: list[str]) -> None:
+        """Build the scene loggers `class_paths` names (see the module docstring) for the launch
+        spec, log their static parts and the first blueprint one gives. A scene that fails to
+        build is logged to /launch/events and left out."""
+        import importlib
+        import traceback
+
+        if self.settings.display_rate_hz <= 0:
+            return
+        blueprint = None
+        for path in class_paths:
+            module, _, name = path.partition(":")
+            try:
+                scene = getattr(importlib.import_module(module), name)(spec_dict)
+                scene.log_static(self._rec)
+            except Exception:
+                self.event("/launch/events", "WARN", f"scene {path} left out:\n{traceback.format_exc()}")
+                continue
+            self.scenes.append(scene)
+            if blueprint is None:
+                blueprint = scene.blueprint()
+        if blueprint is not None:
+            self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
 
     def log_json(self, entity: str, obj: object) -> None:
         self._rec.log(entity, self._rr.TextDocument(json.dumps(obj, indent=1), media_type="text/plain"),
@@ -56,11 +158,16 @@ class Recorder:
     def add(self, batch: TelemetryBatch) -> None:
         self._pending[batch.node].append(batch)
         self.counters[batch.node] = batch.counters
+        if batch.frames:
+            for scene in self.scenes:
+                scene.add(batch.node, batch.frames)
 
     def flush(self) -> None:
-        """Write every pending batch (one send_columns per column and node)."""
+        """Write every pending batch (one send_columns per column and node), then the scenes' frames."""
         rr = self._rr
         pending, self._pending = self._pending, defaultdict(list)
+        for scene in self.scenes:
+            scene.flush(self._rec)
         for node, batches in pending.items():
             columns = batches[-1].columns
             same = [b for b in batches if b.columns == columns]
@@ -117,3 +224,5 @@ class Recorder:
                 self.log_json(f"/nodes/{node}/summary", extra)
         self._rec.flush()
         self._rec.disconnect()
+        if self.settings.compact:
+            self.compaction = compact_recording(self.path)

@@ -4,13 +4,18 @@ A node's runner appends one row per tick into a preallocated matrix; a batch is 
 filled rows plus cumulative counters, encoded as a small JSON header followed by the
 raw float64 matrix, and sent to the recorder (over Zenoh from a process, or directly
 in-process).
+
+A batch may also carry display frames: named float64 arrays a node hands over at the
+recording's display rate (`NodeRunner.set_display`), e.g. the robot's state for a 3D scene.
+They follow the rows in the body, their names and shapes in the header; a batch without
+frames encodes as before.
 """
 
 from __future__ import annotations
 
 import json
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,20 +23,38 @@ _LEN = struct.Struct("<I")
 
 
 @dataclass
+class DisplayFrame:
+    """What a node shows at one display instant: sim time t_s [s], wall_s [s since the common
+    start] and named float64 arrays."""
+
+    t_s: float
+    wall_s: float
+    fields: dict[str, np.ndarray]
+
+
+@dataclass
 class TelemetryBatch:
-    """Rows of one node: `columns` names the columns of `rows` (n_rows, n_columns); counters are cumulative."""
+    """Rows of one node: `columns` names the columns of `rows` (n_rows, n_columns); counters are cumulative;
+    `frames` the node's display frames since the previous batch."""
 
     node: str
     columns: list[str]
     rows: np.ndarray
     counters: dict[str, float]
+    frames: list[DisplayFrame] = field(default_factory=list)
 
     def to_bytes(self) -> bytes:
-        header = json.dumps({"node": self.node, "columns": self.columns, "counters": self.counters,
-                             "n_rows": int(self.rows.shape[0])}).encode()
+        head = {"node": self.node, "columns": self.columns, "counters": self.counters,
+                "n_rows": int(self.rows.shape[0])}
+        parts = [np.ascontiguousarray(self.rows, dtype="<f8").tobytes()]
+        if self.frames:
+            head["frames"] = [{"t": f.t_s, "wall": f.wall_s,
+                               "fields": [[k, list(np.shape(v))] for k, v in f.fields.items()]} for f in self.frames]
+            parts += [np.ascontiguousarray(v, dtype="<f8").tobytes() for f in self.frames for v in f.fields.values()]
+        header = json.dumps(head).encode()
         pad = (-(_LEN.size + len(header))) % 8
         header += b" " * pad
-        return _LEN.pack(len(header)) + header + np.ascontiguousarray(self.rows, dtype="<f8").tobytes()
+        return _LEN.pack(len(header)) + header + b"".join(parts)
 
     @classmethod
     def from_bytes(cls, payload: bytes) -> "TelemetryBatch":
@@ -43,13 +66,26 @@ class TelemetryBatch:
             header = json.loads(payload[_LEN.size:_LEN.size + n])
             columns = list(header["columns"])
             n_rows = int(header["n_rows"])
+            frame_heads = [(float(f["t"]), float(f["wall"]), [(str(k), tuple(int(d) for d in shape))
+                                                               for k, shape in f["fields"]])
+                           for f in header.get("frames", [])]
         except (ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"telemetry header unreadable: {exc}") from exc
         body = payload[_LEN.size + n:]
-        if len(body) != 8 * n_rows * len(columns):
+        n_frame_values = sum(int(np.prod(shape)) for _, _, fields in frame_heads for _, shape in fields)
+        if len(body) != 8 * (n_rows * len(columns) + n_frame_values):
             raise ValueError("telemetry body size does not match its header")
-        rows = np.frombuffer(body, dtype="<f8").reshape(n_rows, len(columns))
-        return cls(str(header["node"]), columns, rows, dict(header["counters"]))
+        values = np.frombuffer(body, dtype="<f8")
+        rows = values[:n_rows * len(columns)].reshape(n_rows, len(columns))
+        frames, at = [], n_rows * len(columns)
+        for t, wall, fields in frame_heads:
+            arrays = {}
+            for name, shape in fields:
+                size = int(np.prod(shape))
+                arrays[name] = values[at:at + size].reshape(shape)
+                at += size
+            frames.append(DisplayFrame(t, wall, arrays))
+        return cls(str(header["node"]), columns, rows, dict(header["counters"]), frames)
 
 
 class TelemetryBuffer:
@@ -63,6 +99,7 @@ class TelemetryBuffer:
         self.index = {c: i for i, c in enumerate(self.columns)}
         self._rows = np.full((capacity, len(columns)), np.nan)
         self.n = 0
+        self.frames: list[DisplayFrame] = []
 
     def row(self) -> np.ndarray:
         """The next row to fill (NaN-initialised); call `commit()` after filling it."""
@@ -77,9 +114,11 @@ class TelemetryBuffer:
         return self.n >= self._rows.shape[0]
 
     def take(self, counters: dict[str, float]) -> TelemetryBatch | None:
-        """The filled rows as a batch (copied) and an empty buffer; None if nothing was filled."""
-        if self.n == 0:
+        """The filled rows and display frames as a batch (copied) and an empty buffer; None if
+        nothing was filled."""
+        if self.n == 0 and not self.frames:
             return None
-        batch = TelemetryBatch(self.node, self.columns, self._rows[:self.n].copy(), dict(counters))
+        batch = TelemetryBatch(self.node, self.columns, self._rows[:self.n].copy(), dict(counters), self.frames)
         self.n = 0
+        self.frames = []
         return batch
