@@ -58,6 +58,10 @@ class Config:
                 data = tomllib.load(f)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+        except UnicodeDecodeError as exc:   # TOML is UTF-8
+            raise ConfigError(f"{p}: not valid TOML: not UTF-8 text ({exc})") from exc
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot be read: {exc}") from exc
         return cls(data, source=str(p))
 
     @classmethod
@@ -132,7 +136,7 @@ class Config:
         value = self.get(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{self._where(key)} must be a number, got {value!r}")
-        value = float(value)
+        value = _as_float(value, self._where(key))
         if not math.isfinite(value):
             raise ConfigError(f"{self._where(key)} must be finite, got {value}")
         if min is not None and (value <= min if strict_min else value < min):
@@ -169,7 +173,7 @@ class Config:
             raise ConfigError(f"{self._where(key)} must be a list of numbers, got {value!r}")
         if length is not None and len(value) != length:
             raise ConfigError(f"{self._where(key)} must have {length} entries, got {len(value)}")
-        out = [float(v) for v in value]
+        out = [_as_float(v, self._where(key)) for v in value]
         if not all(math.isfinite(v) for v in out):
             raise ConfigError(f"{self._where(key)} must contain finite numbers")
         return out
@@ -186,11 +190,19 @@ def parse_value(raw: str) -> Any:
         return raw
 
 
+def _as_float(value: int | float, where: str) -> float:
+    """float(value); a ConfigError for an integer beyond the float range (TOML reads any)."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise ConfigError(f"{where} must be finite, got an integer beyond the float range") from None
+
+
 def _check_type(value: Any, expected: type | tuple, where: str) -> Any:
     if isinstance(value, bool) and expected in (int, float):
         raise ConfigError(f"{where} must be {expected.__name__}, got a boolean")
     if expected is float and isinstance(value, int):
-        return float(value)
+        return _as_float(value, where)
     if not isinstance(value, expected):
         name = expected.__name__ if isinstance(expected, type) else " or ".join(t.__name__ for t in expected)
         raise ConfigError(f"{where} must be {name}, got {value!r}")

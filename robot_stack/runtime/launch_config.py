@@ -73,11 +73,36 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-from robot_stack.config import Config, ConfigError
+from robot_stack.config import Config, ConfigError, check_keys
 from robot_stack.runtime.node import load_node_class
 
 MODES = ("realtime", "lockstep", "distributed-lockstep")
 DATA_PLANES = ("express", "plain")
+
+# The keys each table may hold (any other is a ConfigError naming it, with its close matches).
+TABLE_KEYS = {
+    "": ("launch", "transport", "health", "timing", "budgets", "nodes"),
+    "launch": ("name", "seed", "duration_s", "mode"),
+    "transport": ("prefix", "zenoh_config", "data_plane", "lowlatency"),
+    "health": ("heartbeat_period_s", "heartbeat_timeout_s", "startup_timeout_s", "stop_timeout_s", "on_failure"),
+    "timing": ("spin_s", "realtime_policy", "realtime_priority", "telemetry_period_s"),
+    "budgets": ("max_deadline_miss_fraction",),
+}
+NODE_KEYS = ("class", "rate_hz", "offset_s", "tick_grid_s", "priority", "transport_priority", "cpus", "stamp_from",
+             "process", "inputs", "outputs", "params", "budget")
+INPUT_KEYS = ("topic", "max_age_s", "record_arrival", "wait_s", "wait_age_s", "wait_poll_s")
+BUDGET_KEYS = ("min_rate_hz", "compute_p99_ms", "latency_p99_ms", "arrival_latency_p99_ms")
+KEY_RESERVED = "*$?#"   # Zenoh's wildcards and reserved characters: not in a topic or a prefix
+
+
+def _key_expr(table: Config, key: str, default: object = None) -> str:
+    """The string at `key` of `table` as one part of a Zenoh key: non-empty '/'-separated
+    chunks without wildcards; a ConfigError naming the key otherwise."""
+    value = table.string(key) if default is None else table.string(key, default)
+    if not value or any(not chunk for chunk in value.split("/")) or any(c in value for c in KEY_RESERVED):
+        raise ConfigError(f"{table.source}: key '{table._key(key)}' must be a Zenoh key: non-empty chunks "
+                          f"separated by '/', none of {list(KEY_RESERVED)}; got {value!r}")
+    return value
 
 
 @dataclass(frozen=True)
@@ -206,6 +231,15 @@ def _fifo_priority(cfg: Config, nt, name: str, key: str) -> int | None:
     return value
 
 
+def _realtime_priority(cfg: Config, timing: Config) -> int:
+    """[timing] realtime_priority: the SCHED_FIFO priority of Zenoh's threads, 1..99."""
+    value = timing.integer("realtime_priority", min=1)
+    if value > 99:
+        raise ConfigError(f"{cfg.source}: key 'timing.realtime_priority' must be a SCHED_FIFO priority 1..99, "
+                          f"got {value}")
+    return value
+
+
 def load_launch_config(path: str | os.PathLike, overrides: Iterable[str] = ()) -> LaunchSpec:
     """Read and validate a launch TOML; ConfigError naming the key on any problem."""
     cfg = Config.load(path)
@@ -217,6 +251,9 @@ def load_launch_config(path: str | os.PathLike, overrides: Iterable[str] = ()) -
 
 def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec:
     """Validate a launch config table (see the module docstring) into a LaunchSpec."""
+    for table, keys in TABLE_KEYS.items():
+        if not table or table in cfg:
+            check_keys(cfg.table(table) if table else cfg, keys)
     launch = cfg.table("launch")
     transport = cfg.table("transport", {})
     health = cfg.table("health")
@@ -242,13 +279,13 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
     classes: dict[str, type] = {}
     for index, name in enumerate(nodes_table.keys()):
         nt = nodes_table.table(name)
-        where = f"{cfg.source}: node '{name}'"
         if not name.replace("_", "").isalnum():
-            raise ConfigError(f"{where}: a node name may hold letters, digits and '_' only")
+            raise ConfigError(f"{cfg.source}: key 'nodes.{name}': a node name may hold letters, digits and '_' only")
+        check_keys(nt, NODE_KEYS)
         class_path = nt.string("class")
         try:
             cls = load_node_class(class_path)
-        except ValueError as exc:
+        except Exception as exc:   # ValueError naming the path; an import may raise anything
             raise ConfigError(f"{cfg.source}: key 'nodes.{name}.class': {exc}") from exc
         classes[name] = cls
         rate_hz = nt.positive("rate_hz")
@@ -271,6 +308,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}': {class_path} has no input "
                                   f"port {port!r} (it has {sorted(cls.INPUTS)})")
             it = inputs_t.table(port)
+            check_keys(it, INPUT_KEYS)
             record_arrival = it.get("record_arrival", False, type=bool)
             wait_s = it.number("wait_s", 0.0, min=0.0)
             if wait_s >= 1.0 / rate_hz:
@@ -281,7 +319,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             if wait_poll_s > 0 and not wait_poll_s < wait_s:
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.inputs.{port}.wait_poll_s' must be < its "
                                   f"wait_s ({wait_s} s)")
-            inputs[port] = InputSpec(port, it.string("topic"), it.positive("max_age_s"), record_arrival,
+            inputs[port] = InputSpec(port, _key_expr(it, "topic"), it.positive("max_age_s"), record_arrival,
                                      wait_s, wait_age_s, wait_poll_s)
         for port in cls.INPUTS:
             if port not in inputs:
@@ -293,11 +331,12 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             if port not in cls.OUTPUTS:
                 raise ConfigError(f"{cfg.source}: key 'nodes.{name}.outputs.{port}': {class_path} has no output "
                                   f"port {port!r} (it has {sorted(cls.OUTPUTS)})")
-            outputs[port] = outputs_t.string(port)
-        stamp_from = nt.get("stamp_from", getattr(cls, "STAMP_FROM", None))
+            outputs[port] = _key_expr(outputs_t, port)
+        stamp_from = nt.string("stamp_from") if "stamp_from" in nt else getattr(cls, "STAMP_FROM", None)
         if stamp_from is not None and stamp_from not in inputs:
             raise ConfigError(f"{cfg.source}: key 'nodes.{name}.stamp_from': {stamp_from!r} is not an input port")
         budget = nt.table("budget", {})
+        check_keys(budget, BUDGET_KEYS)
         latency = budget.table("latency_p99_ms", {})
         latency_p99 = {topic: latency.positive(topic) for topic in latency.keys()}
         for topic in latency_p99:
@@ -335,7 +374,8 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             raise ConfigError(f"{cfg.source}: key 'nodes.{members[0].name}.process': {proc!r} is another node's "
                               f"own process; name the shared process differently")
         if len({m.cpus for m in members}) > 1:
-            raise ConfigError(f"{cfg.source}: nodes {[m.name for m in members]} share process {proc!r} but not "
+            raise ConfigError(f"{cfg.source}: key 'nodes.{members[-1].name}.cpus': nodes {[m.name for m in members]} "
+                              f"share process {proc!r} but not "
                               f"their cpus ({[list(m.cpus) for m in members]}): a process has one CPU set")
 
     # The graph: one publisher per topic, every read topic published, schemas agree.
@@ -344,8 +384,8 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         for port, topic in n.outputs.items():
             if topic in publishers:
                 other = publishers[topic]
-                raise ConfigError(f"{cfg.source}: topic {topic!r} is published by both "
-                                  f"'{other[0]}.{other[1]}' and '{n.name}.{port}'")
+                raise ConfigError(f"{cfg.source}: key 'nodes.{n.name}.outputs.{port}': topic {topic!r} is published by "
+                                  f"both 'nodes.{other[0]}.outputs.{other[1]}' and 'nodes.{n.name}.outputs.{port}'")
             publishers[topic] = (n.name, port)
     for n in nodes:
         for port, inp in n.inputs.items():
@@ -356,8 +396,8 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             sent = classes[pub_node].OUTPUTS[pub_port]
             read = classes[n.name].INPUTS[port]
             if sent != read:
-                raise ConfigError(f"{cfg.source}: topic {inp.topic!r}: '{pub_node}.{pub_port}' sends "
-                                  f"{sent.key} but '{n.name}.{port}' reads {read.key}")
+                raise ConfigError(f"{cfg.source}: key 'nodes.{n.name}.inputs.{port}': topic {inp.topic!r}: "
+                                  f"'{pub_node}.{pub_port}' sends {sent.key} but '{n.name}.{port}' reads {read.key}")
 
     hb_period = health.positive("heartbeat_period_s")
     hb_timeout = health.positive("heartbeat_timeout_s")
@@ -380,7 +420,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         seed=seed,
         duration_s=launch.positive("duration_s"),
         mode=launch.string("mode", "realtime", choices=MODES),
-        prefix=transport.string("prefix", "robot_stack"),
+        prefix=_key_expr(transport, "prefix", "robot_stack"),
         zenoh_config=zenoh_config,
         data_plane=data_plane,
         lowlatency=lowlatency,
@@ -391,7 +431,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         on_failure=health.string("on_failure", "stop", choices=("stop", "continue")),
         spin_s=timing.number("spin_s", min=0.0),
         realtime_policy=timing.string("realtime_policy", choices=("fifo", "other")),
-        realtime_priority=timing.integer("realtime_priority", min=1),
+        realtime_priority=_realtime_priority(cfg, timing),
         telemetry_period_s=timing.positive("telemetry_period_s"),
         max_deadline_miss_fraction=budgets.number("max_deadline_miss_fraction", min=0.0, max=1.0),
         nodes=nodes,
