@@ -104,10 +104,10 @@ class NodeRunner:
         try:
             fields = self._display(t)
             frame = DisplayFrame(t, math.nan, {k: np.array(v, dtype=float) for k, v in (fields or {}).items()})
-        except Exception:   # a display bug must not stop the node: no more frames from it
+        except Exception:  # noqa: BLE001 (a display bug must not stop the node: no more frames from it)
             self._display = None
-            self.events.append(("WARN", f"node {self.spec.name}: display raised at t={t:.6f}; no more display "
-                                        f"frames:\n{traceback.format_exc()}"))
+            self.events.append(("WARN", (f"node {self.spec.name}: display raised at t={t:.6f}; no more display "
+                                         f"frames:\n{traceback.format_exc()}")))
             return
         if frame.fields:
             self.telemetry.frames.append(frame)   # its wall time is the tick's, set by `record`

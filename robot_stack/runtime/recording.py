@@ -57,7 +57,7 @@ class RecordingSettings:
     compact: bool = True              # `rerun rrd optimize` the file on close
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> "RecordingSettings":
+    def load(cls, path: str | Path | None = None) -> RecordingSettings:
         p = Path(path) if path is not None else repo_configs_dir() / "recording.toml"
         if not p.is_file():
             return cls()
@@ -94,7 +94,7 @@ def compact_recording(path: str | Path) -> str | None:
     tmp = p.with_name(p.name + ".compact")
     try:
         res = subprocess.run([cli, "rrd", "optimize", "--profile", "object-store", str(p), "-o", str(tmp)],
-                             capture_output=True, text=True, timeout=COMPACT_TIMEOUT_S)
+                             check=False, capture_output=True, text=True, timeout=COMPACT_TIMEOUT_S)
     except (OSError, subprocess.TimeoutExpired) as exc:
         tmp.unlink(missing_ok=True)
         return f"rerun rrd optimize failed: {exc}"
@@ -137,7 +137,7 @@ class Recorder:
             try:
                 scene = getattr(importlib.import_module(module), name)(spec_dict)
                 scene.log_static(self._rec)
-            except Exception:
+            except Exception:  # noqa: BLE001 (a scene's failure must not lose the run's recording)
                 self.event("/launch/events", "WARN", f"scene {path} left out:\n{traceback.format_exc()}")
                 continue
             self.scenes.append(scene)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 import pytest
 
@@ -23,8 +25,8 @@ def test_batch_with_frames_round_trips_and_old_batches_decode():
 
 
 class _Shown:
-    INPUTS: dict = {}
-    OUTPUTS: dict = {}
+    INPUTS: ClassVar[dict] = {}
+    OUTPUTS: ClassVar[dict] = {}
 
     def __init__(self) -> None:
         self.k = 0
