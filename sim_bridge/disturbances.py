@@ -27,10 +27,17 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from robot_stack.config import Config, ConfigError
+from robot_stack.config import Config, ConfigError, check_keys
 
 _BODY = mujoco.mjtObj.mjOBJ_BODY
 DISTURBANCE_TYPES = ("load_force_constant", "load_force_sine", "load_force_sine_exp", "door_human_pulses")
+# The keys of each type's table (besides `type`); any other is a ConfigError naming it.
+DISTURBANCE_KEYS = {
+    "load_force_constant": ("value", "height_offset"),
+    "load_force_sine": ("amplitude", "frequency", "height_offset"),
+    "load_force_sine_exp": ("amplitude", "exp_gain", "frequency", "exponent", "height_offset"),
+    "door_human_pulses": ("rate", "duration", "force", "lever", "direction", "shape", "start_time"),
+}
 
 
 class LoadForce:
@@ -188,6 +195,7 @@ class DoorHumanPulses:
 def make_disturbance(cfg: Config, model: mujoco.MjModel, rng: np.random.Generator):
     """The disturbance object of one `[[disturbances]]` table."""
     kind = cfg.string("type", choices=DISTURBANCE_TYPES)
+    check_keys(cfg, ("type",) + DISTURBANCE_KEYS[kind])
     if kind == "load_force_constant":
         return LoadForceConstant(cfg, model)
     if kind == "load_force_sine":

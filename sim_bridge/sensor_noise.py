@@ -61,11 +61,12 @@ class SensorNoise:
     def __init__(self, cfg: Config, channels: list[str], rng: np.random.Generator) -> None:
         missing = [c for c in channels if c not in cfg]
         if missing:
-            raise ConfigError(f"{cfg.source}: table '{cfg.path}' is missing noise levels for {missing}")
+            raise ConfigError(f"{cfg.source}: key '{cfg._key(missing[0])}' is missing: table '{cfg.path}' is missing "
+                              f"noise levels for {missing}")
         unknown = sorted(set(cfg.keys()) - set(channels))
         if unknown:
-            raise ConfigError(f"{cfg.source}: table '{cfg.path}' has noise for channels this plant "
-                              f"does not output: {unknown} (channels: {channels})")
+            raise ConfigError(f"{cfg.source}: key '{cfg._key(unknown[0])}': table '{cfg.path}' has noise for "
+                              f"channels this plant does not output: {unknown} (channels: {channels})")
         self.sigma = {c: cfg.number(c, min=0.0) for c in channels}
         self.rng = rng
         self._layouts: dict[tuple[int, ...], NoiseLayout] = {}

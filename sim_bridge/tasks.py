@@ -12,7 +12,10 @@ A task file holds
     rate_hz = 1000.0                # physics rate (timestep = 1 / rate_hz)
 
 `load_task(name, **overrides)` deep-merges keyword overrides over the file like
-`scenes.build` does (`load_task("load_sin", disturbances=[...], seed=3)`).
+`scenes.build` does (`load_task("load_sin", disturbances=[...], seed=3)`); `load_task_file(path)`
+reads a task file outside configs/tasks/ (its `extends` names a file beside it). A key the
+task format does not have is a ConfigError when the task is loaded; the values are checked
+where they are used (the plant reads every table when it is built).
 """
 
 from __future__ import annotations
@@ -26,9 +29,50 @@ from typing import Any
 
 import numpy as np
 
-from robot_stack.config import Config, ConfigError, repo_configs_dir
+from robot_stack.config import Config, ConfigError, check_keys, repo_configs_dir
 from sim_bridge import scenes
 from sim_bridge.scenes import _deep_merge, merge_overrides
+
+
+TASK_KEYS = ("scene", "seed", "extends", "scene_overrides", "disturbances", "noise", "plant")
+PLANT_KEYS = ("rate_hz",)
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "a list"
+    return "a table" if isinstance(value, dict) else type(value).__name__
+
+
+def _check_overrides(over: Config, scene: dict, scene_name: str, top: bool = True) -> None:
+    """Each key of `over` (a task's scene overrides) one of the scene's (or, at the top, an
+    optional table of scenes.merge_overrides), each value of the kind of the scene's value it
+    replaces (a number for a number, a list of as many entries of the same kinds ...): the
+    scene builder would name the scene file, this names the task's key."""
+    for key in over.keys():
+        where = f"{over.source}: key '{over._key(key)}'"
+        if key not in scene:
+            if top and key in scenes._OPTIONAL_TABLES:
+                continue   # checked where it is used
+            name = over._key(key).split(".", 1)[1]
+            raise ConfigError(f"{where}: override '{name}' names no key of scene {scene_name!r} "
+                              f"(keys here: {sorted(scene)})")
+        value, ref = over.get(key), scene[key]
+        if isinstance(ref, dict) and isinstance(value, dict):
+            _check_overrides(over.table(key), ref, scene_name, top=False)
+            continue
+        same = _kind(value) == _kind(ref)
+        if same and isinstance(ref, list):
+            same = len(value) == len(ref) and all(_kind(v) == _kind(r) for v, r in zip(value, ref))
+        if not same:
+            shape = f" of {len(ref)} entries" if isinstance(ref, list) else ""
+            raise ConfigError(f"{where} must be {_kind(ref)}{shape} like the scene's value {ref!r}, got {value!r}")
 
 
 def task_names() -> list[str]:
@@ -53,9 +97,12 @@ class Task:
 
     def scene_config(self) -> Config:
         """The scene config with this task's overrides and plant rate."""
-        overrides = self.config.table("scene_overrides", {}).to_dict()
-        rate = self.config.table("plant").positive("rate_hz")
-        overrides = _deep_merge(overrides, {"physics": {"timestep": 1.0 / rate}})
+        over = self.config.table("scene_overrides", {})
+        plant = self.config.table("plant")
+        check_keys(plant, PLANT_KEYS)
+        rate = plant.positive("rate_hz")
+        _check_overrides(over, scenes.scene_config(self.scene).to_dict(), self.scene)
+        overrides = _deep_merge(over.to_dict(), {"physics": {"timestep": 1.0 / rate}})
         return scenes.scene_config(self.scene, **overrides)
 
     def fingerprint(self) -> str:
@@ -95,15 +142,29 @@ def _task_path(name: str) -> Path:
 
 def load_task(name: str, **overrides: Any) -> Task:
     """Task `name` (a file stem of configs/tasks/), with `extends` resolved and overrides merged."""
-    path = _task_path(name)
+    return _load(_task_path(name), name, overrides)
+
+
+def load_task_file(path: str | Path, **overrides: Any) -> Task:
+    """The task in the file at `path` (named after its stem), as `load_task` reads one of configs/tasks/."""
+    path = Path(path)
+    return _load(path, path.stem, overrides)
+
+
+def _load(path: Path, name: str, overrides: dict[str, Any]) -> Task:
     data = Config.load(path).to_dict()
     chain = [name]
     while "extends" in data:
         parent = data.pop("extends")
         if not isinstance(parent, str) or parent in chain:
             raise ConfigError(f"{path}: key 'extends' must name another task, got {parent!r}")
+        parent_path = path.parent / f"{parent}.toml"
+        if "/" in parent or not parent_path.is_file():
+            known = sorted(p.stem for p in path.parent.glob("*.toml"))
+            raise ConfigError(f"{path}: key 'extends' names no task file: {parent!r}; expected one of {known}")
         chain.append(parent)
-        data = _deep_merge(Config.load(_task_path(parent)).to_dict(), data)
+        data = _deep_merge(Config.load(parent_path).to_dict(), data)
+    check_keys(Config(data, str(path)), TASK_KEYS)
     # `disturbances` (an array) is replaced whole; `scene_overrides` is checked by the scene.
     replaced = {k: overrides.pop(k) for k in ("disturbances", "scene_overrides") if k in overrides}
     data = merge_overrides(data, overrides, str(path))
@@ -112,8 +173,11 @@ def load_task(name: str, **overrides: Any) -> Task:
     if "scene_overrides" in replaced:
         extra = replaced["scene_overrides"]
         extra = extra.to_dict() if isinstance(extra, Config) else extra
+        if not isinstance(data.get("scene_overrides", {}), dict):
+            raise ConfigError(f"{path}: key 'scene_overrides' must be a table")
         data["scene_overrides"] = _deep_merge(data.get("scene_overrides", {}), extra)
     task = Task(name, Config(data, source=str(path) + (" (+ overrides)" if overrides else "")))
     task.scene  # validate early: unknown scene names fail here
     task.seed
+    check_keys(task.config.table("plant"), PLANT_KEYS)
     return task

@@ -9,6 +9,7 @@ few seconds in all."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import shutil
@@ -269,6 +270,207 @@ def test_a_bad_launch_config_is_a_config_error_naming_the_file_and_the_key(workd
     loads_to_config_error(_launch, data, workdir / file.name, *keys)
 
 
+# -- scenario configs ------------------------------------------------------------------------------
+
+def _scenario_settings() -> dict[str, type]:
+    from robot_stack.scenarios.b1_z1_door.door_settings import DoorScenarioSettings
+    from robot_stack.scenarios.b1_z1_load.load_settings import LoadScenarioSettings
+    from robot_stack.scenarios.ballbot.ballbot_settings import BallbotScenarioSettings
+
+    return {"b1_z1_door": DoorScenarioSettings, "b1_z1_load": LoadScenarioSettings, "ballbot": BallbotScenarioSettings}
+
+
+SCENARIO_SETTINGS = _scenario_settings()
+QP_OPTION_TABLES = ("hpipm", "proxqp", "ipopt", "sqpmethod")
+
+
+def _solver_keys() -> tuple[frozenset[str], frozenset[str]]:
+    from robot_stack.codegen import CodegenOptions
+    from robot_stack.mpc import SolverOptions
+
+    return (frozenset(f.name for f in dataclasses.fields(SolverOptions)),
+            frozenset(f.name for f in dataclasses.fields(CodegenOptions)))
+
+
+SOLVER_KEYS, CODEGEN_KEYS = _solver_keys()
+SCALAR_TYPES = (float, int, str, bool)
+
+
+@dataclasses.dataclass(frozen=True)
+class Slot:
+    """What a settings class says about one key of a scenario file."""
+
+    tp: Any                  # its type (X of `X | None`)
+    required: bool
+    meta: dict
+    table_keys: frozenset[str] | None = None   # a table's keys (None: any key; not a table)
+
+
+def _slot(cls: type, path: Path_) -> Slot | None:
+    """The settings slot at `path` below the settings class `cls` (None: inside a raw table)."""
+    from robot_stack.config import _strip_optional
+
+    slot = Slot(cls, True, {}, frozenset(f.name for f in dataclasses.fields(cls)))
+    for part in path:
+        tp = slot.tp
+        if not (isinstance(tp, type) and dataclasses.is_dataclass(tp)):
+            if typing.get_origin(tp) is dict and part in (slot.table_keys or ()):
+                return Slot(Any, False, {})   # an entry of a dict field with its keys given
+            return None
+        hints = typing.get_type_hints(tp)
+        fields = {f.name: f for f in dataclasses.fields(tp) if f.init}
+        f = fields.get(part)
+        if f is None or f.metadata.get("rest"):
+            rest = next((g for g in fields.values() if g.metadata.get("rest")), None)
+            if rest is None:
+                return None
+            inner = typing.get_args(_strip_optional(hints[rest.name]))[1]
+            required, meta, inner = False, {k: v for k, v in rest.metadata.items() if k != "rest"}, _strip_optional(inner)
+        else:
+            inner = _strip_optional(hints[f.name])
+            required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+            meta = dict(f.metadata)
+        keys = None
+        if isinstance(inner, type) and dataclasses.is_dataclass(inner):
+            if not any(g.metadata.get("rest") for g in dataclasses.fields(inner)):
+                keys = frozenset(g.name for g in dataclasses.fields(inner))
+        elif typing.get_origin(inner) is dict and "keys" in meta:
+            allowed = meta["keys"]
+            keys = frozenset(allowed() if callable(allowed) else allowed)
+        slot = Slot(inner, required, meta, keys)
+    return slot
+
+
+def _typed(tp: Any) -> bool:
+    """A value type the settings reader checks itself (scalars, lists of them, tables)."""
+    if tp in SCALAR_TYPES or (isinstance(tp, type) and dataclasses.is_dataclass(tp)):
+        return True
+    origin = typing.get_origin(tp)
+    return origin in (list, tuple) and all(a is Ellipsis or _typed(a) for a in typing.get_args(tp))
+
+
+@st.composite
+def scenario_mutations(draw):
+    file = draw(st.sampled_from(SCENARIO_FILES))
+    cls = SCENARIO_SETTINGS[file.stem]
+    data = _read(file)
+    slots = [(p, v, _slot(cls, p)) for p, v in walk(data)]
+    slots = [(p, v, sl) for p, v, sl in slots if sl is not None]
+    # [solver] is a raw table that SolverOptions checks (its QP solvers' own option tables pass through)
+    solver = [(p, v) for p, v in walk(data) if p[0] == "solver" and len(p) > 1 and p[1] not in QP_OPTION_TABLES]
+    what = draw(st.sampled_from(["drop", "type", "unknown", "rate"]))
+    if what == "drop":
+        path = draw(st.sampled_from([p for p, v, sl in slots if sl.required]))
+        return file, mutated(data, path, drop), [dotted(path)]
+    if what == "type":
+        path, value = draw(st.sampled_from([(p, v) for p, v, sl in slots if _typed(sl.tp)] + solver))
+        return file, mutated(data, path, replace(draw(other_kind(value)))), [dotted(path)]
+    if what == "unknown":
+        tables = [((), frozenset(f.name for f in dataclasses.fields(cls)))]
+        tables += [(p, sl.table_keys) for p, v, sl in slots if isinstance(v, dict) and sl.table_keys is not None]
+        tables += [(("solver",), SOLVER_KEYS)] + ([(("solver", "codegen"), CODEGEN_KEYS)] if "codegen" in data["solver"] else [])
+        table, known = draw(st.sampled_from(tables))
+        key = draw(names_not_in(set(known) | set(get(data, table))))
+        value = draw(st.one_of(SCALARS["number"], SCALARS["str"], SCALARS["bool"]))
+        return file, mutated(data, table + (key,), replace(value)), [dotted(table + (key,))]
+    numbers = [(p, sl) for p, v, sl in slots if sl.tp in (float, int) and kind(v) == "number"
+               and (sl.meta.get("positive") or sl.meta.get("min") is not None or str(p[-1]).endswith("_hz"))]
+    path, sl = draw(st.sampled_from(numbers))
+    zero_ok = not (sl.meta.get("positive") or str(path[-1]).endswith("_hz")) and (sl.meta.get("min") or 0) <= 0
+    low = sl.meta.get("min") if sl.meta.get("min") is not None and sl.meta["min"] > 0 else 0
+    bad = draw(st.one_of(st.integers(-10**6, low - 1), st.just(0) if not zero_ok else st.nothing(),
+                         st.floats(-1e9, -1e-9) if sl.tp is float else st.nothing()))
+    return file, mutated(data, path, replace(bad)), [dotted(path)]
+
+
+def test_the_committed_scenario_configs_load():
+    for f in SCENARIO_FILES:
+        SCENARIO_SETTINGS[f.stem].load(path=f)
+
+
+@settings(PROPERTY, max_examples=150)
+@given(case=scenario_mutations())
+def test_a_bad_scenario_config_is_a_config_error_naming_the_file_and_the_key(workdir, case):
+    file, data, keys = case
+    loads_to_config_error(lambda p: SCENARIO_SETTINGS[file.stem].load(path=p), data, workdir / file.name, *keys)
+
+
+# -- task configs ----------------------------------------------------------------------------------
+
+def _task(path: Path) -> None:
+    """What a plant node does with its task when it is built (in preflight): every table read."""
+    from sim_bridge.plant import Plant
+    from sim_bridge.tasks import load_task_file
+
+    Plant(load_task_file(path))
+
+
+def _resolved_task(file: Path) -> dict:
+    """The task file with its `extends` merged in (a file that stands alone)."""
+    from sim_bridge.tasks import load_task
+
+    return load_task(file.stem).config.to_dict()
+
+
+TASKS = {f: _resolved_task(f) for f in TASK_FILES}
+TASK_TABLE_KEYS = {"scene", "seed", "extends", "scene_overrides", "disturbances", "noise", "plant", "rate_hz",
+                   "type", "value", "amplitude", "frequency", "height_offset", "exp_gain", "exponent", "rate",
+                   "duration", "force", "lever", "direction", "shape", "start_time"}
+TASK_POSITIVE = {"rate_hz", "rate", "lever"}
+
+
+def _task_paths(data: dict) -> list[tuple[Path_, Any]]:
+    """Every key of a resolved task but the ballbot's model perturbation (robot_stack.models checks it)."""
+    return [(p, v) for p, v in walk(data) if p[:2] != ("scene_overrides", "perturbation")]
+
+
+@st.composite
+def task_mutations(draw):
+    file = draw(st.sampled_from(TASK_FILES))
+    data = TASKS[file]
+    paths = _task_paths(data)
+    what = draw(st.sampled_from(["drop", "type", "unknown", "rate", "extends", "scene"]))
+    if what == "drop":
+        required = [("scene",), ("seed",), ("plant",), ("plant", "rate_hz"), ("noise",)]
+        required += [p for p, v in paths if p[0] == "noise" and len(p) == 2]
+        required += [p for p, v in paths if p[0] == "disturbances" and len(p) == 3 and p[2] != "height_offset"]
+        path = draw(st.sampled_from(required))
+        return file, mutated(data, path, drop), [dotted(path)]
+    if what == "type":
+        path, value = draw(st.sampled_from(paths))
+        return file, mutated(data, path, replace(draw(other_kind(value)))), [(dotted(path), dotted(path[:1]))]
+    if what == "unknown":
+        tables = [(), ("plant",), ("noise",)] + [p for p, v in paths if isinstance(v, dict) and p[0] != "noise"]
+        table = draw(st.sampled_from(tables))
+        key = draw(names_not_in(TASK_TABLE_KEYS | set(get(data, table))))
+        value = draw(st.one_of(SCALARS["number"], SCALARS["str"], SCALARS["bool"]))
+        return file, mutated(data, table + (key,), replace(value)), [dotted(table + (key,))]
+    if what == "rate":
+        keys = [p for p, v in paths if isinstance(p[-1], str) and p[-1] in TASK_POSITIVE | {"seed"}]
+        path = draw(st.sampled_from(keys))
+        bad = draw(st.one_of(st.integers(-10**6, -1), st.floats(-1e9, -1e-9) if path[-1] != "seed" else st.nothing(),
+                             st.just(0) if path[-1] != "seed" else st.nothing()))
+        return file, mutated(data, path, replace(bad)), [dotted(path)]
+    if what == "extends":
+        parent = draw(st.one_of(names_not_in({f.stem for f in TASK_FILES}), SCALARS["number"], st.just(file.stem)))
+        return file, {"extends": parent, **data}, ["extends"]
+    scene = draw(st.one_of(names_not_in({"b1_z1", "b1_z1_load", "b1_z1_door", "ballbot"}), st.just("")))
+    return file, {**data, "scene": scene}, ["scene"]
+
+
+def test_the_committed_task_configs_build_their_plants(workdir):
+    for f in TASK_FILES:
+        (workdir / f.name).write_text(dumps(TASKS[f]), encoding="utf-8")
+        _task(workdir / f.name)
+
+
+@settings(PROPERTY, max_examples=150)
+@given(case=task_mutations())
+def test_a_bad_task_config_is_a_config_error_naming_the_file_and_the_key(workdir, case):
+    file, data, keys = case
+    loads_to_config_error(_task, data, workdir / file.name, *keys)
+
+
 # -- regressions: mistakes that escaped as another exception, passed, or named no key ----------
 
 DEMO = CONFIGS / "launch" / "demo.toml"
@@ -305,3 +507,25 @@ def test_a_file_that_is_not_utf8_is_a_config_error(workdir):
     path.write_bytes(b'[launch]\nname = "caf\xe9"\n')   # was a UnicodeDecodeError
     with pytest.raises(ConfigError, match=f"{path}: not valid TOML: not UTF-8"):
         load_launch_config(path)
+
+
+@pytest.mark.parametrize("task, edit, key", [
+    ("load_sin_w2", lambda d: d.__setitem__("sede", 1), "sede"),                                  # was accepted
+    ("load_sin_w2", lambda d: d["plant"].__setitem__("rate", 500.0), "plant.rate"),               # was accepted
+    ("load_sin_w2", lambda d: d["disturbances"][0].__setitem__("amplitdue", 1.0),
+     "disturbances[0].amplitdue"),                                                                # was accepted
+    ("door_human", lambda d: d["disturbances"][0].__setitem__("levr", 1.0), "disturbances[0].levr"),  # was accepted
+    ("door_human", lambda d: d["scene_overrides"]["door"].__setitem__("damping", "high"),
+     "scene_overrides.door.damping"),                                           # named the scene file, not the task
+    ("door_human", lambda d: d["scene_overrides"]["door"].__setitem__("dampng", 1.0),
+     "scene_overrides.door.dampng"),                                            # named the scene file, not the task
+    ("door_human", lambda d: d["scene_overrides"]["door"].__setitem__("angle_range", [0.0]),
+     "scene_overrides.door.angle_range"),
+    ("load_sin_w2", lambda d: d.__setitem__("extends", "nope"), "extends"),    # named neither the file nor the key
+    ("load_sin_w2", lambda d: d["noise"].__setitem__("lidar", 0.1), "noise.lidar"),               # named no key
+    ("load_sin_w2", lambda d: d["noise"].pop("object_q"), "noise.object_q"),                      # named no key
+])
+def test_task_config_regressions(workdir, task, edit, key):
+    data = copy.deepcopy(TASKS[CONFIGS / "tasks" / f"{task}.toml"])
+    edit(data)
+    loads_to_config_error(_task, data, workdir / f"{task}.toml", key)
