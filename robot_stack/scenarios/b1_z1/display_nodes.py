@@ -34,6 +34,7 @@ from robot_stack.scenarios.b1_z1.nodes import (
 
 FEET = ("FR_foot", "FL_foot", "RR_foot", "RL_foot")
 SCENE = "robot_stack.scenarios.b1_z1.scene_recording:ManipulationScene"
+_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)   # a plain int: comparing an array with the enum is slow
 
 
 class DisplayedPlantNode(ManipulationPlantNode):
@@ -45,37 +46,46 @@ class DisplayedPlantNode(ManipulationPlantNode):
         super().__init__(params, rng, rate_hz)
         m = self.plant.model
         self._foot_bodies = np.array([m.body(name).id for name in FEET])
-        self._foot_geoms = {int(g): i for i, b in enumerate(self._foot_bodies)
-                            for g in np.flatnonzero(m.geom_bodyid == b)}
-        self._tool_site = next((s for s in ("tool_point",) if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) >= 0),
-                               None)
+        self._foot_of_geom = np.full(m.ngeom, -1)
+        for i, b in enumerate(self._foot_bodies):
+            self._foot_of_geom[m.geom_bodyid == b] = i
+        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool_point")
+        self._tool_site = site if site >= 0 else None
         self._grasp = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "grasp")
         self._f6 = np.zeros(6)
 
     def display(self, t: float) -> dict[str, np.ndarray]:
-        """The truth at t (the physics has not yet stepped past this tick: see after_publish)."""
+        """The truth at t (the physics has not yet stepped past this tick: see after_publish).
+        MuJoCo's contact and constraint arrays are read whole (a Python object per contact
+        would cost tens of microseconds each on the plant's thread)."""
         gt = self._truth
         if not gt:
             return {}
         m, d = self.plant.model, self.plant.data
         force, contact = np.zeros((4, 3)), np.zeros(4)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom[0]), int(c.geom[1])
-            foot, sign = (self._foot_geoms[g2], 1.0) if g2 in self._foot_geoms else \
-                (self._foot_geoms.get(g1), -1.0)   # the normal points from geom 1 to geom 2
-            if foot is None or c.efc_address < 0:
-                continue
-            mujoco.mj_contactForce(m, d, i, self._f6)
-            force[foot] += sign * (c.frame.reshape(3, 3).T @ self._f6[:3])
-            contact[foot] = 1.0
-        ee_pos = d.site_xpos[m.site(self._tool_site).id].copy() if self._tool_site else np.full(3, np.nan)
+        if d.ncon:
+            con = d.contact
+            geom = con.geom
+            f1, f2 = self._foot_of_geom[geom[:, 0]], self._foot_of_geom[geom[:, 1]]
+            feet = np.maximum(f1, f2)
+            idx = np.flatnonzero((feet >= 0) & (con.efc_address >= 0))
+            if idx.size:
+                local = np.empty((idx.size, 3))
+                for row, i in enumerate(idx):
+                    mujoco.mj_contactForce(m, d, int(i), self._f6)
+                    local[row] = self._f6[:3]
+                # world force = sum_k f_k * axis_k (the frame's rows); the normal points from
+                # geom 1 to geom 2, so the force on a foot that is geom 1 is the opposite
+                world = np.einsum("ki,kij->kj", local, con.frame[idx].reshape(-1, 3, 3))
+                world[f2[idx] < 0] *= -1.0
+                np.add.at(force, feet[idx], world)
+                contact[feet[idx]] = 1.0
+        ee_pos = d.site_xpos[self._tool_site] if self._tool_site is not None else np.full(3, np.nan)
         ee_force = np.zeros(3)
-        if self._grasp >= 0:
-            rows = np.flatnonzero((d.efc_type[:d.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
-                                  & (d.efc_id[:d.nefc] == self._grasp))
+        if self._grasp >= 0 and d.nefc:
+            rows = np.flatnonzero((d.efc_id == self._grasp) & (d.efc_type == _EQUALITY))
             if rows.size >= 3:
-                ee_force = -d.efc_force[rows[:3]]   # the constraint's force on its first site is +efc
+                ee_force = -d.efc_force[rows[:3]]   # the constraint's force on its first site (tool) is +efc
         return {"qpos": gt["qpos_mj"], "foot_pos": d.xpos[self._foot_bodies], "foot_force": force,
                 "foot_contact": contact, "ee_pos": ee_pos, "ee_force": ee_force,
                 "object_q": gt.get("object_q", np.zeros(0))}
