@@ -42,20 +42,15 @@ from robot_stack.models.b1_z1_description import example_robot_data_dir, robot_c
 from robot_stack.models.visual_meshes import Geometry, converted_mesh, urdf_geometry
 from robot_stack.runtime.node import load_node_class
 from robot_stack.runtime.telemetry import DisplayFrame
+from robot_stack.scenarios.mujoco_geoms import log_geom
+from robot_stack.scenarios.mujoco_geoms import rgba8 as _rgba8
+from robot_stack.scenarios.mujoco_geoms import xyzw as _xyzw
 
 TRUTH_RGBA = (0.72, 0.72, 0.75, 1.0)
 ESTIMATE_RGBA = (1.0, 0.55, 0.1, 0.45)
 FOOT_FORCE_M_PER_N = 0.002      # arrow length per newton
 EE_FORCE_M_PER_N = 0.01
 FOOT_NAMES = ("FR", "FL", "RR", "RL")
-
-
-def _rgba8(rgba) -> list[int]:
-    return [round(255 * min(max(c, 0.0), 1.0)) for c in rgba]
-
-
-def _xyzw(wxyz: np.ndarray) -> np.ndarray:
-    return np.asarray(wxyz)[..., [1, 2, 3, 0]]
 
 
 def _rotation_xyzw(R: np.ndarray) -> np.ndarray:
@@ -138,7 +133,7 @@ class ManipulationScene:
         for b in self.object_bodies:
             base = f"/scene/objects/{m.body(b).name}"
             for g in np.flatnonzero(m.geom_bodyid == b):
-                self._log_geom(rec, f"{base}/{m.geom(g).name or f'geom_{g}'}", int(g))
+                log_geom(rec, f"{base}/{m.geom(g).name or f'geom_{g}'}", m, int(g))
             for j in np.flatnonzero(m.jnt_bodyid == b):
                 if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE:
                     axis, pos = m.jnt_axis[j], m.jnt_pos[j]
@@ -193,25 +188,6 @@ class ManipulationScene:
             elif geom.kind == "sphere":
                 rec.log(p, rr.Ellipsoids3D(half_sizes=[[geom.radius] * 3], colors=[rgba], fill_mode="solid"),
                         static=True)
-
-    def _log_geom(self, rec, path: str, g: int) -> None:
-        import rerun as rr
-
-        m = self.model
-        size, rgba, kind = m.geom_size[g], [_rgba8(m.geom_rgba[g])], m.geom_type[g]
-        rec.log(path, rr.Transform3D(translation=m.geom_pos[g], quaternion=_xyzw(m.geom_quat[g])), static=True)
-        T = mujoco.mjtGeom
-        if kind == T.mjGEOM_BOX:
-            rec.log(path, rr.Boxes3D(half_sizes=[size], colors=rgba, fill_mode="solid"), static=True)
-        elif kind == T.mjGEOM_SPHERE:
-            rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=rgba, fill_mode="solid"), static=True)
-        elif kind == T.mjGEOM_ELLIPSOID:
-            rec.log(path, rr.Ellipsoids3D(half_sizes=[size], colors=rgba, fill_mode="solid"), static=True)
-        elif kind == T.mjGEOM_CYLINDER:
-            rec.log(path, rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=rgba, fill_mode="solid"),
-                    static=True)
-        elif kind == T.mjGEOM_CAPSULE:
-            rec.log(path, rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], colors=rgba), static=True)
 
     # -- frames ---------------------------------------------------------------------------
     def add(self, node: str, frames: list[DisplayFrame]) -> None:
