@@ -18,11 +18,31 @@ innovation y - phi'K exceeds that many predicted standard deviations, sqrt(phi'P
 sigma_r), leaves the component's K unchanged (the random-walk step still widens P) and is
 counted in `gated`. It keeps K from chasing errors the features cannot represent (a push
 that is a function of time, not of z) once K has settled.
+
+`inflation_level` (adaptive process noise; None = off, the paper's filter, bit for bit): a
+chi-square level in (0, 1). Per component and sample, after the random-walk step, the
+squared normalised innovation nu^2 / S (nu = y - phi'K in units of y, S = phi'P phi +
+sigma_r in squared units of y) is compared with gamma = chi2_1^-1(inflation_level), the
+level's quantile of a chi-square with one degree of freedom (dimensionless; 0.9999 gives
+15.1). If nu^2 > gamma S the sample is inconsistent with the filter's own predictive (a task
+switch, a jump of the true K), and P is inflated isotropically, like a larger random-walk
+step:
+
+    P <- P + q I,   q = (nu^2 / gamma - S) / (phi' phi)   [units of K^2]
+
+the smallest isotropic inflation after which the sample is consistent at the level
+(phi'P phi + sigma_r = nu^2 / gamma). The update then uses the inflated P, so K moves
+further towards the new task; P shrinks again through the following updates. Consistent
+samples (nu^2 <= gamma S) leave P exactly as without the option. Samples that inflate are
+counted in `inflated`, and the largest q in `max_inflation`. With an innovation gate as well,
+the gate is tested on the inflated S (so with gate^2 >= gamma an inflated sample is never
+gated).
 """
 
 from __future__ import annotations
 
 import math
+from statistics import NormalDist
 from typing import Sequence
 
 import numpy as np
@@ -59,7 +79,7 @@ class KalmanAdapter:
     def __init__(self, model: ErrorModel, sigma_q: float | Sequence[float],
                  sigma_r: float | Sequence[float] | None = None, init_batch: int = 50,
                  sigma_r_bounds: tuple[float, float] = (1e-3, 1e3), on_invalid: str = "raise",
-                 innovation_gate: float = math.inf) -> None:
+                 innovation_gate: float = math.inf, inflation_level: float | None = None) -> None:
         if not isinstance(model, ErrorModel):
             raise ValueError(f"model must be an ErrorModel, got {type(model).__name__}")
         if on_invalid not in ("raise", "skip"):
@@ -82,6 +102,10 @@ class KalmanAdapter:
         if not gate > 0:
             raise ValueError(f"innovation_gate must be > 0 standard deviations (inf: off), got {innovation_gate}")
         self.innovation_gate2 = gate * gate
+        self.inflation_level = None if inflation_level is None else float(inflation_level)
+        self.inflation_threshold = inflation_threshold(self.inflation_level)
+        self.inflated = 0
+        self.max_inflation = 0.0
         self.gated = 0
         self.rejected = 0
         self.n_updates = 0
@@ -175,6 +199,8 @@ class KalmanAdapter:
             Pphi = P @ phi
             s_var = phi @ Pphi + self.sigma_r[j]
             innovation = y_row[j] - phi @ self.mean[j]
+            if self.inflation_threshold is not None and innovation * innovation > self.inflation_threshold * s_var:
+                Pphi, s_var = self._inflate(j, phi, innovation, s_var)
             if innovation * innovation > self.innovation_gate2 * s_var:
                 self.gated += 1
                 continue
@@ -188,6 +214,19 @@ class KalmanAdapter:
                 P += P.T
                 P *= 0.5
             self._since_sym = 0
+
+    def _inflate(self, j: int, phi: np.ndarray, innovation: float, s_var: float) -> tuple[np.ndarray, float]:
+        """P^j += q I with q making innovation^2 / S equal the threshold; returns (P phi, S) after it."""
+        phi2 = float(phi @ phi)
+        if phi2 <= 0.0:
+            return self.cov[j] @ phi, s_var  # phi = 0: no inflation of P changes S
+        q = (innovation * innovation / self.inflation_threshold - s_var) / phi2
+        P = self.cov[j]
+        P.flat[:: P.shape[0] + 1] += q
+        self.inflated += 1
+        self.max_inflation = max(self.max_inflation, q)
+        Pphi = P @ phi
+        return Pphi, phi @ Pphi + self.sigma_r[j]
 
     def _estimate_sigma_r(self) -> None:
         z = np.vstack(self._buffer_z)
@@ -226,6 +265,17 @@ class KalmanAdapter:
         if len(means) == 1:
             return means[0], vars_[0]
         return np.column_stack(means), np.column_stack(vars_)
+
+
+def inflation_threshold(level: float | None) -> float | None:
+    """gamma = chi2_1^-1(level), the level's quantile of a chi-square with one degree of freedom
+    (dimensionless): (Phi^-1((1 + level) / 2))^2; None for None (inflation off)."""
+    if level is None:
+        return None
+    level = float(level)
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"inflation_level must be a chi-square level in (0, 1) (None: off), got {level}")
+    return NormalDist().inv_cdf(0.5 * (1.0 + level)) ** 2
 
 
 def _golden_min(f, lo: float, hi: float, iters: int = 60) -> float:
