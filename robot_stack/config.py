@@ -20,6 +20,7 @@ import dataclasses
 import difflib
 import math
 import os
+import re
 import tomllib
 import types
 import typing
@@ -57,7 +58,7 @@ class Config:
             with p.open("rb") as f:
                 data = tomllib.load(f)
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+            raise ConfigError(f"{p}: not valid TOML: {exc}{_quoted_line(p, str(exc))}") from exc
         except UnicodeDecodeError as exc:   # TOML is UTF-8
             raise ConfigError(f"{p}: not valid TOML: not UTF-8 text ({exc})") from exc
         except OSError as exc:
@@ -188,6 +189,19 @@ def parse_value(raw: str) -> Any:
         return tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         return raw
+
+
+def _quoted_line(path: Path, message: str) -> str:
+    """': "<text>"' of the line a TOML decoding error names (it gives the line, not the key)."""
+    found = re.search(r"\(at line (\d+),", message)
+    if not found:
+        return ""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return ""
+    n = int(found.group(1))
+    return f": {lines[n - 1].strip()!r}" if 0 < n <= len(lines) else ""
 
 
 def _as_float(value: int | float, where: str) -> float:

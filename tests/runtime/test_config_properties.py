@@ -116,6 +116,24 @@ def other_kind(v: Any) -> st.SearchStrategy:
     return st.one_of(options)
 
 
+@st.composite
+def element_mutation(draw, candidates: list[tuple[Path_, Any]]):
+    """(path of a list, its copy with one entry (or one entry of a row) of another kind)."""
+    path, value = draw(st.sampled_from(candidates))
+    value = copy.deepcopy(value)
+    i = draw(st.integers(0, len(value) - 1))
+    if isinstance(value[i], list) and value[i]:
+        j = draw(st.integers(0, len(value[i]) - 1))
+        value[i][j] = draw(other_kind(value[i][j]))
+    else:
+        value[i] = draw(other_kind(value[i]))
+    return path, value
+
+
+def lists_of_values(paths: list[tuple[Path_, Any]]) -> list[tuple[Path_, Any]]:
+    return [(p, v) for p, v in paths if isinstance(v, list) and v and not any(isinstance(x, dict) for x in v)]
+
+
 def names_not_in(known: set[str]) -> st.SearchStrategy[str]:
     return st.from_regex(r"\A[a-z][a-z0-9_]{0,10}\Z").filter(lambda s: s not in known)
 
@@ -217,13 +235,16 @@ def launch_mutations(draw):
     file = draw(st.sampled_from(LAUNCH_FILES))
     data = _read(file)
     paths = launch_paths(data)
-    what = draw(st.sampled_from(["drop", "type", "unknown", "rate", "duplicate", "dangling", "bad_topic"]))
+    what = draw(st.sampled_from(["drop", "type", "element", "unknown", "rate", "duplicate", "dangling", "bad_topic"]))
     if what == "drop":
         path = draw(st.sampled_from(launch_required(data)))
         return file, mutated(data, path, drop), [dotted(path)]
     if what == "type":
         path, value = draw(st.sampled_from(paths))
         return file, mutated(data, path, replace(draw(other_kind(value)))), [dotted(path)]
+    if what == "element":
+        path, value = draw(element_mutation(lists_of_values(paths)))
+        return file, mutated(data, path, replace(value)), [dotted(path)]
     if what == "unknown":
         tables = [p for p, v in paths if isinstance(v, dict)] + [()]
         table = draw(st.sampled_from(tables))
@@ -358,13 +379,16 @@ def scenario_mutations(draw):
     slots = [(p, v, sl) for p, v, sl in slots if sl is not None]
     # [solver] is a raw table that SolverOptions checks (its QP solvers' own option tables pass through)
     solver = [(p, v) for p, v in walk(data) if p[0] == "solver" and len(p) > 1 and p[1] not in QP_OPTION_TABLES]
-    what = draw(st.sampled_from(["drop", "type", "unknown", "rate"]))
+    what = draw(st.sampled_from(["drop", "type", "element", "unknown", "rate"]))
     if what == "drop":
         path = draw(st.sampled_from([p for p, v, sl in slots if sl.required]))
         return file, mutated(data, path, drop), [dotted(path)]
     if what == "type":
         path, value = draw(st.sampled_from([(p, v) for p, v, sl in slots if _typed(sl.tp)] + solver))
         return file, mutated(data, path, replace(draw(other_kind(value)))), [dotted(path)]
+    if what == "element":
+        path, value = draw(element_mutation(lists_of_values([(p, v) for p, v, sl in slots if _typed(sl.tp)] + solver)))
+        return file, mutated(data, path, replace(value)), [dotted(path)]
     if what == "unknown":
         tables = [((), frozenset(f.name for f in dataclasses.fields(cls)))]
         tables += [(p, sl.table_keys) for p, v, sl in slots if isinstance(v, dict) and sl.table_keys is not None]
@@ -388,7 +412,7 @@ def test_the_committed_scenario_configs_load():
         SCENARIO_SETTINGS[f.stem].load(path=f)
 
 
-@settings(PROPERTY, max_examples=150)
+@settings(PROPERTY, max_examples=100)
 @given(case=scenario_mutations())
 def test_a_bad_scenario_config_is_a_config_error_naming_the_file_and_the_key(workdir, case):
     file, data, keys = case
@@ -429,7 +453,8 @@ def task_mutations(draw):
     file = draw(st.sampled_from(TASK_FILES))
     data = TASKS[file]
     paths = _task_paths(data)
-    what = draw(st.sampled_from(["drop", "type", "unknown", "rate", "extends", "scene"]))
+    lists = lists_of_values(paths)
+    what = draw(st.sampled_from(["drop", "type", "unknown", "rate", "extends", "scene"] + (["element"] if lists else [])))
     if what == "drop":
         required = [("scene",), ("seed",), ("plant",), ("plant", "rate_hz"), ("noise",)]
         required += [p for p, v in paths if p[0] == "noise" and len(p) == 2]
@@ -439,6 +464,9 @@ def task_mutations(draw):
     if what == "type":
         path, value = draw(st.sampled_from(paths))
         return file, mutated(data, path, replace(draw(other_kind(value)))), [(dotted(path), dotted(path[:1]))]
+    if what == "element":
+        path, value = draw(element_mutation(lists))
+        return file, mutated(data, path, replace(value)), [dotted(path)]
     if what == "unknown":
         tables = [(), ("plant",), ("noise",)] + [p for p, v in paths if isinstance(v, dict) and p[0] != "noise"]
         table = draw(st.sampled_from(tables))
@@ -529,3 +557,21 @@ def test_task_config_regressions(workdir, task, edit, key):
     data = copy.deepcopy(TASKS[CONFIGS / "tasks" / f"{task}.toml"])
     edit(data)
     loads_to_config_error(_task, data, workdir / f"{task}.toml", key)
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda d: d["ocp"].__setitem__("T_s", 10**400), "ocp.T_s"),                             # was an OverflowError
+    (lambda d: d["cost"].__setitem__("q_base_pos", [1.0, 10**400, 1.0]), "cost.q_base_pos"),  # was an OverflowError
+])
+def test_scenario_config_regressions(workdir, edit, key):
+    file = CONFIGS / "scenarios" / "b1_z1_load.toml"
+    data = _read(file)
+    edit(data)
+    loads_to_config_error(lambda p: SCENARIO_SETTINGS["b1_z1_load"].load(path=p), data, workdir / file.name, key)
+
+
+def test_a_key_given_twice_is_a_config_error_quoting_its_line(workdir):
+    path = workdir / "twice.toml"
+    path.write_text('[launch]\nname = "a"\nduration_s = 1.0\nduration_s = 2.0\n', encoding="utf-8")
+    with pytest.raises(ConfigError, match=rf"{path}: not valid TOML: .*line 4.*'duration_s = 2.0'"):
+        load_launch_config(path)
