@@ -57,3 +57,27 @@ def test_runner_takes_frames_at_the_display_rate():
     np.testing.assert_allclose([f.t_s for f in frames], np.arange(40) / 40.0, atol=1e-12)
     np.testing.assert_allclose([f.wall_s for f in frames], 10.0 + np.arange(40) / 40.0, atol=1e-12)
     assert [int(f.fields["k"][0]) for f in frames] == [1 + 10 * i for i in range(40)]
+
+
+def test_inspect_reads_a_plain_and_a_compacted_recording_alike(tmp_path, monkeypatch):
+    """A recording as the recorder wrote it before scenes and compaction (no scene, not
+    compacted) and one compacted on close give the same report."""
+    from robot_stack.config import repo_configs_dir
+    from robot_stack.runtime import recording
+    from robot_stack.runtime.inspect_recording import inspect_recording
+    from robot_stack.runtime.launch_config import load_launch_config
+    from robot_stack.runtime.lockstep import run_lockstep
+
+    spec = load_launch_config(repo_configs_dir() / "launch" / "demo.toml")
+    reports = []
+    for compact in (False, True):
+        monkeypatch.setattr(recording.RecordingSettings, "load",
+                            classmethod(lambda cls, path=None, c=compact: cls(compact=c)))
+        path = tmp_path / f"demo_{compact}.rrd"
+        run_lockstep(spec, 1.0, str(path))
+        report = inspect_recording(path)
+        # what does not depend on this machine's speed (compute times are measured anew)
+        reports.append([(n["name"], n["ticks"], n["rate_hz"], n["deadline_misses"], n["exit_code"],
+                         [(i["topic"], i["latency_ms"], i["stale_ticks"], i["rejected"]) for i in n["inputs"]],
+                         [c["check"] for c in n["checks"]]) for n in report["nodes"]])
+    assert reports[0] and all(n[1] > 0 for n in reports[0]) and reports[0] == reports[1]
