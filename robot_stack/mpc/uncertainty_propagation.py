@@ -24,12 +24,13 @@ Equivalently x_k = M_k dK with M_{k+1} = A_k M_k + G_k and Sigma_k = M_k P M_k' 
 Mode INDEPENDENT is the approximation of zero-order GP-MPC, where every stage draws its own
 error, independent of the other stages:
 
-    Sigma_{k+1} = A_k Sigma_k A_k' + B_e,d Var_k B_e,d',   Var_k = Phi_k' P Phi_k = G-form: G_k P G_k'
+    Sigma_{k+1} = A_k Sigma_k A_k' + B_e,d Var_k B_e,d',   Var_k = Phi_k' P Phi_k,
 
-(Var_k = diag(phi^j(z_k)' P^j phi^j(z_k)) for a block-diagonal P). It drops the cross terms:
-an error that is the same at every stage adds up coherently (variance ~ k^2 for an
-integrator) but is counted as independent draws (~ k), so it underestimates the spread of
-states that integrate the error and overestimates where the system cancels it.
+i.e. A_k Sigma_k A_k' + G_k P G_k' (Var_k = diag(phi^j(z_k)' P^j phi^j(z_k)) for a
+block-diagonal P). It drops the cross terms: an error that is nearly the same at every stage
+adds up coherently (variance ~ k^2 through an integrator) but is counted as independent draws
+(~ k), so it underestimates the spread of states that integrate the error (and can
+overestimate it where the dynamics make successive errors cancel).
 
 Zero-order: Sigma_k is computed at the current iterate and treated as a number for the QP
 (no derivative of Sigma with respect to the trajectory); a constrained quantity c(x) gets the
