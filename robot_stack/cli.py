@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "launch": ("robot_stack.runtime.launch_command", "run a process set from a launch TOML (real time or lockstep)"),
     "inspect": ("robot_stack.runtime.inspect_command", "per-node timing of a recording against its budgets"),
     "experiment": ("robot_stack.experiments.command", "run a paper protocol (list | NAME) and write its results"),
+    "report": ("robot_stack.experiments.report", "one markdown report of every experiment's records beside the paper's numbers"),
     "setup": ("robot_stack.mpc.setup_command", "install an optional native part (hpipm: the AVX2 HPIPM of qp_solver 'hpipm-ocp'; acados: its own environment for the comparison)"),
 }
 
