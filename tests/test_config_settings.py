@@ -200,7 +200,7 @@ def test_load_settings_values():
     assert s.closed_loop.height_reference[1] == (1.0, 0.15) and s.collect.duration_s == 8.0
     assert s.bounds.joint_limits is True and len(s.bounds.base_box_search) == 6
     assert s.sin_exp.nn_hidden == (50, 50) and len(s.sin_exp.training_ab) == 15
-    assert s.training.multitask == {}          # [training.multitask] absent: fit_multitask's defaults
+    assert s.training.multitask == {"context_size": 5}   # Eq. 3's D_t size (chosen on the training tasks)
     assert s.wbc.overrides[0] == "tasks.arm.weight=0.05"
 
 
@@ -218,7 +218,7 @@ def test_ballbot_settings_values_and_nested_tables():
     assert s.ocp.name == "ballbot" and s.ocp.expand is False
     assert s.trajectories.test == "test_mix" and set(s.trajectories.training) < set(s.trajectories.named)
     assert s.trajectories.named["move_x"].targets[1] == (1.0, 0.55, 0.0, 1.05)
-    assert s.learning.guard.enabled is True and s.learning.guard.smoothness == 0.05
+    assert s.learning.guard.enabled is False and s.learning.guard.smoothness == 0.05
     assert s.learning.sigma_q_per_model == {} and s.learning.sigma_q == 1e-5   # one sigma_q (the protocol)
     per_model, _ = BallbotScenarioSettings.load(["learning.sigma_q_per_model.multitask=1e-6"])
     assert per_model.learning.sigma_q_per_model == {"multitask": 1e-6}          # the named option
@@ -303,7 +303,7 @@ def test_tables_read_by_libraries_are_checked_against_them():
     # what the library accepts goes through
     s, _ = LoadScenarioSettings.load(["training.multitask.n_restarts=1", "solver.codegen.codegen=false",
                                       'wbc.overrides=["self_collision.enabled=false"]', "solver.hpipm.tol=1e-6"])
-    assert s.training.multitask == {"n_restarts": 1} and s.solver.table("hpipm").number("tol") == 1e-6
+    assert s.training.multitask == {"context_size": 5, "n_restarts": 1} and s.solver.table("hpipm").number("tol") == 1e-6
 
 
 def test_the_overrides_the_scenarios_use_are_accepted():

@@ -26,6 +26,9 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from typing import Callable
+
+from robot_stack.experiments.protocol import RunKey
 
 DEFAULT_OUT = Path("docs") / "results"
 
@@ -96,18 +99,20 @@ def _progress(i: int, n: int, key, wall_s: float, elapsed_s: float) -> str:
             f"(elapsed {elapsed_s / 60:.1f} min, ETA {eta / 60:.1f} min)")
 
 
-def pilots_first(keys: list, parallel_safe: bool, parallel: bool) -> tuple[list, list]:
+def pilots_first(keys: list, parallel_safe: bool, parallel: bool,
+                 model_of: Callable[[RunKey], object] | None = None) -> tuple[list, list]:
     """(keys to run here first, keys for the executor): with a parallel executor, the first key of
-    each controller runs first (a model trained on first use is then trained once); an experiment
-    that is not parallel-safe runs every key here."""
+    each model (`model_of(key)`, by default its controller) runs first (a model trained on first
+    use is then trained once); an experiment that is not parallel-safe runs every key here."""
     if not parallel:
         return [], keys
     if not parallel_safe:
         return keys, []
+    model_of = model_of or (lambda k: k.controller)
     seen, first = set(), []
     for k in keys:
-        if k.controller not in seen:
-            seen.add(k.controller)
+        if model_of(k) not in seen:
+            seen.add(model_of(k))
             first.append(k)
     return first, [k for k in keys if k not in first]
 
@@ -159,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     todo = rec.pending(keys, existing)
     log = sys.stderr
     parallel = args.workers > 1 or args.executor == "ray"
-    here, rest = pilots_first(todo, getattr(mod, "PARALLEL_SAFE", True), parallel)
+    here, rest = pilots_first(todo, getattr(mod, "PARALLEL_SAFE", True), parallel, getattr(mod, "model_of", None))
     print(f"{args.name}: {len(keys)} runs, {len(keys) - len(todo)} already in {out / rec.RECORDS_FILE}, "
           f"{len(todo)} to run" + (f" ({len(here)} here first, {len(rest)} on {args.workers} workers "
                                    f"via {args.executor})" if parallel else ""), file=log, flush=True)

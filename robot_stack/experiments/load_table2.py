@@ -4,7 +4,9 @@ For each task (Task 1: load_constant, 2: load_sin_w2, 3: load_sin_w6, 4 (unseen 
 load_sin_w4) and each noise seed (the plant's sensor-noise realisation) every controller and the
 ground-truth MPC run in lockstep; a cell is the median over the seeds of J(controller) -
 J(ground_truth) of the same task and seed (paper Eq. 11 summed over the run; lower is better).
-Learned models are trained on first use and cached under out/models/b1_z1_load/.
+As in the paper's table, single-task (m) is the single-task MPC trained on Task m: it runs on
+Task m and on the unseen Task 4 only. Learned models are trained once per training seed
+(the config's [training] seed) on first use and cached under out/models/b1_z1_load/.
 """
 
 from __future__ import annotations
@@ -21,19 +23,27 @@ DEFAULT_SEEDS = 10
 DEFAULT_DURATION_S = None          # the scenario config's duration_s (6 s)
 # the paper's task numbers -> plant tasks
 TASKS = {"1": "load_constant", "2": "load_sin_w2", "3": "load_sin_w6", "4": "load_sin_w4"}
-CONTROLLERS = ("nominal", "offset", "singletask", "multitask", "nn")
+TRAINING = {"1": "load_constant", "2": "load_sin_w2", "3": "load_sin_w6"}   # single-task (m) of Task m
+SINGLETASK = tuple(f"singletask@{t}" for t in TRAINING.values())
+CONTROLLERS = ("nominal", *SINGLETASK, "offset", "multitask", "nn")
+LABELS = {f"singletask@{t}": f"single-task ({m})" for m, t in TRAINING.items()}
+UNSEEN = ("load_sin_w4",)
 REFERENCE = "ground_truth"
 FIGURES = ("closed_loop_cost", "tracking_rmse", "fell", "mpc_failures", "wbc_fallback_ticks", "k_final", "model_key")
 
 
 def runs(options: ExperimentOptions) -> list[RunKey]:
-    """task x seed x (ground truth, then the compared controllers)."""
+    """task x seed x (ground truth, then the compared controllers; single-task (m) on Task m and
+    the unseen task only)."""
     from robot_stack.scenarios import scenario
 
     scenario(SCENARIO).config(options.overrides)   # a bad --set fails here, before any run
     tasks = chosen(options.tasks, list(TASKS.values()), "task")
     controllers = with_reference(REFERENCE, options.controllers, CONTROLLERS)
-    return [RunKey(NAME, c, t, s) for t in tasks for s in options.seed_range for c in controllers]
+    def runs_on(c: str, t: str) -> bool:
+        return not c.startswith("singletask@") or t in UNSEEN or c == f"singletask@{t}"
+
+    return [RunKey(NAME, c, t, s) for t in tasks for s in options.seed_range for c in controllers if runs_on(c, t)]
 
 
 def run_one(key: RunKey, options: ExperimentOptions) -> dict:
@@ -54,6 +64,7 @@ def table(records: Sequence[dict]) -> str:
     tasks = rec.ordered((r["task"] for r in records), list(TASKS.values()))
     controllers = [c for c in rec.ordered((r["controller"] for r in records), CONTROLLERS) if c != REFERENCE]
     caption = rec.sweep_caption(records, "Median closed-loop cost regret vs ground truth")
-    rows = [[c] + [rec.fmt(rec.median(rec.regrets(records, t, c, REFERENCE))) for t in tasks] for c in controllers]
+    rows = [[LABELS.get(c, c)] + [rec.fmt(rec.median(rec.regrets(records, t, c, REFERENCE))) for t in tasks]
+            for c in controllers]
     header = ["controller"] + [f"Task {numbers[t]}" if t in numbers else t for t in tasks]
     return caption + "\n\n" + rec.markdown_table(header, rows)

@@ -28,7 +28,7 @@ REFERENCE = "ground_truth"
 FIGURES = ("closed_loop_cost", "tracking_rmse", "fell", "mpc_failures", "wbc_fallback_ticks")
 
 
-def _test_tasks(options: ExperimentOptions) -> dict[str, tuple[float, float]]:
+def test_tasks(options: ExperimentOptions) -> dict[str, tuple[float, float]]:
     """Task name -> (a, b) of the config's test_ab."""
     from robot_stack.scenarios import scenario
     from robot_stack.scenarios.b1_z1_load import sin_exp
@@ -39,7 +39,7 @@ def _test_tasks(options: ExperimentOptions) -> dict[str, tuple[float, float]]:
 
 def runs(options: ExperimentOptions) -> list[RunKey]:
     """test task x seed x (ground truth, then the compared controllers); the task's (a, b) in the key."""
-    tests = _test_tasks(options)
+    tests = test_tasks(options)
     tasks = chosen(options.tasks, list(tests), "task")
     controllers = with_reference(REFERENCE, options.controllers, CONTROLLERS)
     return [RunKey(NAME, c, t, s, {"a": tests[t][0], "b": tests[t][1]})

@@ -11,6 +11,15 @@ from robot_stack.learning.splits import Split, task_splits
 from robot_stack.learning.task_data import TaskData
 
 
+# The split options of every fit and their defaults: one block split per task (paper Eq. 3), its
+# D_t the whole training half or context_size samples drawn from it (with all of them the
+# posterior forgets the prior and the prior variances are not identified; the paper gives no
+# size); few_shot_weight > 0 adds the few-shot splits (an extension). They enter every cached model's
+# training key (model_cache.training_key), so changing a default retrains instead of reusing.
+SPLIT_DEFAULTS: dict = {"n_blocks": 10, "context_size": None, "few_shot_sizes": (2, 5, 10), "few_shot_weight": 0.0}
+SPLIT_OPTIONS = tuple(SPLIT_DEFAULTS)
+
+
 @dataclass
 class ComponentData:
     """z and scaled y of every task for component j; y_true = y_scaled * y_scale."""
@@ -25,14 +34,17 @@ class ComponentData:
         return np.vstack(self.z)
 
 
-def component_data(tasks: Sequence[TaskData], j: int, seed: int, n_blocks: int = 10,
-                   few_shot_sizes: Sequence[int] = (2, 5, 10), few_shot_weight: float = 0.5) -> ComponentData:
-    """Data of component j with seeded splits (the same splits for every component of a task)."""
+def component_data(tasks: Sequence[TaskData], j: int, seed: int, n_blocks: int = SPLIT_DEFAULTS["n_blocks"],
+                   few_shot_sizes: Sequence[int] = SPLIT_DEFAULTS["few_shot_sizes"],
+                   few_shot_weight: float = SPLIT_DEFAULTS["few_shot_weight"],
+                   context_size: int | None = SPLIT_DEFAULTS["context_size"]) -> ComponentData:
+    """Data of component j with seeded splits (the same splits for every component of a task);
+    the defaults (SPLIT_DEFAULTS) are paper Eq. 3: one training/validation split per task."""
     y = [t.y[:, j] for t in tasks]
     rms = float(np.sqrt(np.mean(np.concatenate(y) ** 2)))
     scale = rms if rms > 0 else 1.0
-    splits = [task_splits(t, n_blocks, few_shot_sizes, few_shot_weight, np.random.default_rng([seed, m]))
-              for m, t in enumerate(tasks)]
+    splits = [task_splits(t, n_blocks, few_shot_sizes, few_shot_weight, np.random.default_rng([seed, m]),
+                          context_size) for m, t in enumerate(tasks)]
     return ComponentData(z=[t.z for t in tasks], y=[v / scale for v in y], y_scale=scale, splits=splits)
 
 
@@ -42,7 +54,6 @@ def check_positive_int(value: int, name: str) -> int:
     return int(value)
 
 
-SPLIT_OPTIONS = ("n_blocks", "few_shot_sizes", "few_shot_weight")
 
 
 def pop_split_options(options: dict) -> tuple[dict, dict]:

@@ -17,6 +17,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from robot_stack.learning.component_data import SPLIT_DEFAULTS
 from robot_stack.learning.error_model import ErrorModel
 from robot_stack.learning.task_data import TaskData
 
@@ -25,9 +26,11 @@ KEY_FIELD = "training_key"
 
 def training_key(tasks: Sequence[TaskData], settings: Mapping) -> str:
     """Hex SHA-256 of the tasks' names, input / output names and samples (z, y, in order) and
-    of `settings` (JSON-serialisable values: method, seed, the config table of the fit)."""
+    of `settings` (JSON-serialisable values: method, seed, the config table of the fit), and of
+    the library's default split options (SPLIT_DEFAULTS: a changed default changes every key)."""
     h = hashlib.sha256()
     h.update(json.dumps(settings, sort_keys=True, default=repr).encode())
+    h.update(json.dumps({"split_defaults": SPLIT_DEFAULTS}, sort_keys=True, default=repr).encode())
     for t in tasks:
         h.update(json.dumps([t.name, t.input_names and list(t.input_names), t.output_names and list(t.output_names)]).encode())
         for a in (t.z, t.y):

@@ -27,7 +27,8 @@ def fit_multitask(tasks: Sequence[TaskData], n_frequencies: int, seed: int = 0,
                   progress: ProgressFn | None = None, **options) -> ErrorModel:
     """Train one trigonometric model per error component on several tasks.
 
-    Options: split (n_blocks=10, few_shot_sizes=(2, 5, 10), few_shot_weight=0.5)
+    Options: split (n_blocks=10, few_shot_sizes=(2, 5, 10), few_shot_weight=0.0: Eq. 3;
+    > 0 adds few-shot splits)
     and search (`TrigSearchOptions`: n_restarts, bias, tie_lambda, max_cycles,
     grid_per_cycle, n_random_candidates, spectral_scale, max_iter, polish_iter,
     tol, lam_bounds, noise_bounds). `progress` receives one line per step.

@@ -75,7 +75,7 @@ def say_function(quiet: bool):
 
 def check_run_options(scenario: Scenario, options: RunOptions) -> None:
     """ValueError naming what is wrong with options for this scenario."""
-    if options.controller not in scenario.controllers:
+    if options.controller.split("@", 1)[0] not in scenario.controllers:   # "NAME@TASK": a variant of NAME
         raise ValueError(f"unknown controller {options.controller!r} for {scenario.name}; "
                          f"choose one of {', '.join(scenario.controllers)}")
     if options.mode not in scenario.modes:

@@ -80,3 +80,29 @@ def test_ballbot_tables():
     table = sq.table(records)
     assert "| arm_fold | offset | 1e-04 | 0.4000 | 0.0200 | FELL |" in table
     assert "- offset: sigma_q = 1e-05 (mean joint RMSE 0.2250)" in table
+
+
+def test_load_training_seeds_spreads_the_per_seed_medians():
+    records = []
+    for s in range(3):
+        records.append({"controller": "ground_truth", "task": "load_sin_w2", "seed": s, "closed_loop_cost": 1.0,
+                        "duration_s": 6.0, "fell": False, "table": 2})
+        for k in (0, 1, 2, 3, 4):   # regret k + s / 10: per training seed the median k + 0.1
+            records.append({"controller": "multitask", "task": "load_sin_w2", "seed": s, "training_seed": k,
+                            "closed_loop_cost": 1.0 + k + s / 10, "duration_s": 6.0, "fell": k == 4, "table": 2})
+    rows = _rows(experiment("load-training-seeds").table(records))
+    label = "multi-task (E = 3), Table II"
+    assert rows[label] == ["load_sin_w2", "2.1000 [0.1000, 4.1000]", "0.1000 / 1.1000 / 2.1000 / 3.1000 / 4.1000", "3"]
+
+
+def test_load_training_seeds_trains_each_model_once_before_the_parallel_runs():
+    from robot_stack.experiments import load_training_seeds as lts
+    from robot_stack.experiments.command import pilots_first
+    from robot_stack.experiments.protocol import ExperimentOptions
+
+    keys = lts.runs(ExperimentOptions(seeds=2, tasks=("load_sin_w2",)))
+    assert len(keys) == 2 * (1 + 5)
+    first, rest = pilots_first(keys, parallel_safe=True, parallel=True, model_of=lts.model_of)
+    assert [(k.controller, k.extra.get("training_seed")) for k in first] == \
+        [("ground_truth", None)] + [("multitask", k) for k in range(5)]
+    assert all(k.seed == 1 for k in rest)

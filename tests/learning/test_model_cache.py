@@ -117,7 +117,7 @@ def test_task_data_of_a_changed_task_config_is_collected_again(tmp_path: Path):
     """A data file records the fingerprint of the task it was collected from; when the task's
     config (or its scene's) changes, trained_model collects it again and retrains. Files
     without a fingerprint (older collections, synthetic data) are used as they are."""
-    from robot_stack.scenarios.b1_z1.controllers import stale_task_data, trained_model
+    from robot_stack.scenarios.b1_z1.controllers import NOISE_META, stale_task_data, trained_model
     from sim_bridge.tasks import load_task
 
     cfg = _scenario_settings(["door_free"], "door_free")
@@ -127,11 +127,13 @@ def test_task_data_of_a_changed_task_config_is_collected_again(tmp_path: Path):
     assert now == load_task("door_free").fingerprint()                       # deterministic
     assert now != load_task("door_free", scene_overrides={"door": {"hinge_friction_torque": 0.0}}).fingerprint()
 
-    def write(fingerprint: str | None, shift: float) -> None:
+    def write(fingerprint: str | None, shift: float, noise: bool = True) -> None:
         t = _tasks(shift)[0]
         t.name = "door_free"
         if fingerprint is not None:
             t.meta["task_fingerprint"] = fingerprint
+            if noise:
+                t.meta[NOISE_META] = {"mean": 0.0, "var": 0.1, "n": t.n_samples}
         t.save(tasks_dir / "door_free.npz")
 
     collected, said = [], []
@@ -152,6 +154,8 @@ def test_task_data_of_a_changed_task_config_is_collected_again(tmp_path: Path):
     model = trained_model("offset", cfg, tmp_path, collect, said.append)
     assert collected == [["door_free"]] and any("older config" in s for s in said)
     assert sum("training on" in s for s in said) == 2          # retrained on the new data
+    write(now, 0.0, noise=False)     # collected by a version that did not record y's noise
+    assert stale_task_data(tasks_dir, ["door_free"]) == ["door_free"]
 
 
 def test_models_are_cached_per_training_seed_whatever_the_run_seed(tmp_path: Path):

@@ -8,7 +8,13 @@ its initial coefficients and whether the Kalman adapter updates K online.
   `ground_truth_model`), no adaptation.
 - offset, singletask, multitask, nn: trained with robot_stack.learning on task data collected
   under the nominal controller, cached by their training key (robot_stack.learning.model_cache),
-  adapted online from the prior.
+  adapted online from the prior. "singletask" is trained on [training] singletask_task,
+  "singletask@TASK" on the training task TASK (paper Table II: one single-task MPC per
+  training task).
+
+Every collected task records the mean and variance of its measured minus true error y
+(meta NOISE_META); a learned model carries the pooled variance over its training tasks in
+info[NOISE_VAR_INFO], the Kalman filter's sigma_r in [adaptation] sigma_r_mode "true_variance".
 """
 
 from __future__ import annotations
@@ -21,18 +27,54 @@ import numpy as np
 from robot_stack.learning import (ComponentModel, ConstantFeatures, ErrorModel, TaskData, fit_multitask, fit_nn,
                                   fit_offset, fit_singletask)
 from robot_stack.learning.model_cache import trained_or_cached
-from robot_stack.scenarios.b1_z1.loop import Controller
+from robot_stack.scenarios.b1_z1.loop import NOISE_VAR_INFO, Controller
 from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
 from robot_stack.scenarios.b1_z1.settings import B1Z1ScenarioSettings
 
 CONTROLLERS = ("nominal", "ground_truth", "offset", "singletask", "multitask", "nn")
 LEARNED = ("offset", "singletask", "multitask", "nn")
+SINGLETASK_ON = "singletask@"      # "singletask@TASK": the single-task model of training task TASK
+NOISE_META = "measurement_noise"   # TaskData.meta: {"mean", "var", "n"} of measured minus true error y
 
 
-def check_controller(scenario: str, name: str) -> str:
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r} for {scenario}; choose one of {', '.join(CONTROLLERS)}")
+def controller_family(name: str) -> str:
+    """"singletask" for "singletask@TASK", else the name itself."""
+    return "singletask" if name.startswith(SINGLETASK_ON) else name
+
+
+def check_controller(scenario: str, name: str, training_tasks: tuple[str, ...] | None = None) -> str:
+    """`name` if it is a controller of the scenario (a "singletask@TASK" one: TASK among
+    `training_tasks` when given), else ValueError."""
+    if controller_family(name) not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r} for {scenario}; choose one of {', '.join(CONTROLLERS)} "
+                         f"or {SINGLETASK_ON}TASK")
+    if name.startswith(SINGLETASK_ON) and training_tasks is not None and name[len(SINGLETASK_ON):] not in training_tasks:
+        raise ValueError(f"controller {name!r}: {name[len(SINGLETASK_ON):]!r} is not one of the training tasks "
+                         f"{list(training_tasks)}")
     return name
+
+
+def singletask_task(name: str, settings: B1Z1ScenarioSettings) -> str:
+    """The training task of single-task controller `name`."""
+    return name[len(SINGLETASK_ON):] if name.startswith(SINGLETASK_ON) else settings.training.singletask_task
+
+
+def noise_record(y: np.ndarray, y_true: np.ndarray) -> dict:
+    """The NOISE_META record of a collection: mean, variance and count of y - y_true."""
+    noise = np.asarray(y, float) - np.asarray(y_true, float)
+    return {"mean": float(np.mean(noise)), "var": float(np.var(noise)), "n": int(noise.size)}
+
+
+def pooled_noise_var(tasks: list[TaskData]) -> float | None:
+    """The variance of measured minus true error over all samples of `tasks` (from their
+    NOISE_META), None if a task has no such record (synthetic data, or an older collection)."""
+    stats = [t.meta.get(NOISE_META) for t in tasks]
+    if not stats or any(s is None for s in stats):
+        return None
+    n = sum(int(s["n"]) for s in stats)
+    mean = sum(int(s["n"]) * float(s["mean"]) for s in stats) / n
+    second = sum(int(s["n"]) * (float(s["var"]) + float(s["mean"]) ** 2) for s in stats) / n
+    return max(second - mean**2, 0.0)
 
 
 def nominal_model(input_names: list[str], output_names: list[str]) -> tuple[ErrorModel, np.ndarray]:
@@ -45,7 +87,8 @@ def nominal_model(input_names: list[str], output_names: list[str]) -> tuple[Erro
 def stale_task_data(tasks_dir: Path, names: list[str]) -> list[str]:
     """The tasks among `names` whose data file in tasks_dir records a task fingerprint
     (sim_bridge.tasks.Task.fingerprint, written by the collection) other than the task's
-    current one. Files without a fingerprint (synthetic data) count as current."""
+    current one, or a fingerprint but no noise record (NOISE_META: collected by an older
+    version). Files without a fingerprint (synthetic data) count as current."""
     from sim_bridge.tasks import load_task
 
     stale = []
@@ -53,8 +96,9 @@ def stale_task_data(tasks_dir: Path, names: list[str]) -> list[str]:
         path = tasks_dir / f"{n}.npz"
         if not path.exists():
             continue
-        recorded = TaskData.load(path).meta.get("task_fingerprint")
-        if recorded is not None and recorded != load_task(n).fingerprint():
+        meta = TaskData.load(path).meta
+        recorded = meta.get("task_fingerprint")
+        if recorded is not None and (recorded != load_task(n).fingerprint() or NOISE_META not in meta):
             stale.append(n)
     return stale
 
@@ -70,7 +114,8 @@ def trained_model(name: str, settings: B1Z1ScenarioSettings, root: Path, collect
     settings, else collect missing (or stale) task data, train it with the training seed
     ([training] seed: the same model for every noise seed of a sweep) and cache it. A cached model
     whose task data were deleted is used as it is."""
-    if name not in LEARNED:
+    family = controller_family(name)
+    if family not in LEARNED:
         raise ValueError(f"controller {name!r} is not a learned one ({', '.join(LEARNED)})")
     seed = settings.training.seed
     path = model_path(settings, root, name)
@@ -90,27 +135,42 @@ def trained_model(name: str, settings: B1Z1ScenarioSettings, root: Path, collect
     tr = settings.training
     mt_options = dict(tr.multitask)  # [training.multitask]: fit_multitask's search options
 
+    single = singletask_task(name, settings)
+    trained_on = [single] if family == "singletask" else names
+
     def train() -> ErrorModel:
-        say(f"{name}: training on {names}")
-        if name == "multitask":
+        say(f"{name}: training on {trained_on}")
+        if family == "multitask":
             return fit_multitask(tasks, tr.n_frequencies, seed=seed, progress=say, **mt_options)
-        if name == "singletask":
-            return fit_singletask(tasks[names.index(tr.singletask_task)], tr.n_frequencies, seed=seed, progress=say)
-        if name == "offset":
+        if family == "singletask":
+            return fit_singletask(tasks[names.index(single)], tr.n_frequencies, seed=seed, progress=say)
+        if family == "offset":
             return fit_offset(tasks, seed=seed, progress=say)
         return fit_nn(tasks, n_features=tr.nn_features, seed=seed, progress=say, n_iter=tr.nn_iter)
 
-    used = {"multitask": ["n_frequencies"], "singletask": ["n_frequencies", "singletask_task"], "offset": [],
-            "nn": ["nn_features", "nn_iter"]}[name]   # the [training] keys this fit reads
-    key = {"method": name, "seed": seed, **{k: getattr(tr, k) for k in used},
-           **({"multitask": mt_options} if name == "multitask" and mt_options else {})}
-    return trained_or_cached(path, tasks, key, train, lambda s: say(f"{name}: {s}"))
+    used = {"multitask": ["n_frequencies"], "singletask": ["n_frequencies"], "offset": [],
+            "nn": ["nn_features", "nn_iter"]}[family]   # the [training] keys this fit reads
+    key = {"method": family, "seed": seed, **{k: getattr(tr, k) for k in used},
+           **({"singletask_task": single} if family == "singletask" else {}),
+           **({"multitask": mt_options} if family == "multitask" and mt_options else {})}
+    var = pooled_noise_var([tasks[names.index(n)] for n in trained_on])
+
+    def train_and_note_noise() -> ErrorModel:
+        model = train()
+        if var is not None:
+            model.info[NOISE_VAR_INFO] = var   # of the data it was trained on (saved with the model)
+        return model
+
+    model = trained_or_cached(path, tasks, key, train_and_note_noise, lambda s: say(f"{name}: {s}"))
+    if var is not None:
+        model.info[NOISE_VAR_INFO] = var
+    return model
 
 
 def make_controller(name: str, obj: ManipulatedObject, task: str, root: Path, collect: Callable[[list[str]], list[str]],
                     say: Callable[[str], None]) -> Controller:
     """The controller `name` for a run on `task` (a learned model trained on first use)."""
-    check_controller(obj.name, name)
+    check_controller(obj.name, name, obj.settings.training_tasks)
     if name == "nominal":
         return Controller(name, *nominal_model(obj.input_names, obj.output_names), adapt=False)
     if name == "ground_truth":

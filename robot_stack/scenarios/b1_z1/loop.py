@@ -56,12 +56,36 @@ def make_wbc(settings: B1Z1ScenarioSettings) -> WholeBodyController:
     return WholeBodyController.from_config_file(overrides=list(settings.wbc.overrides))
 
 
-def make_adapter(settings: B1Z1ScenarioSettings, error_model: ErrorModel) -> KalmanAdapter:
-    """The Kalman adapter of K with the scenario's [adaptation] tuning (variances)."""
+# ErrorModel.info key: the variance of measured minus true error y on the model's training data
+NOISE_VAR_INFO = "measurement_noise_var"
+
+
+def kalman_sigma_r(settings: B1Z1ScenarioSettings, error_model: ErrorModel) -> float | None:
+    """The Kalman filter's measurement variance of y per [adaptation] sigma_r_mode: the training
+    data's true noise variance (the model's info[NOISE_VAR_INFO]), None (estimated online by
+    the adapter) or the fixed sigma_r."""
+    a = settings.adaptation
+    if a.sigma_r_mode == "fixed":
+        return a.sigma_r
+    if a.sigma_r_mode == "estimated":
+        return None
+    var = error_model.info.get(NOISE_VAR_INFO)
+    if var is None or not math.isfinite(float(var)) or float(var) <= 0:
+        raise ValueError(f"sigma_r_mode 'true_variance': the {error_model.method} model has no positive "
+                         f"{NOISE_VAR_INFO} of its training data (got {var!r}); recollect its tasks "
+                         "(robot-stack collect) or set adaptation.sigma_r_mode")
+    return float(var)
+
+
+def make_adapter(settings: B1Z1ScenarioSettings, controller: Controller) -> KalmanAdapter | None:
+    """The Kalman adapter of K with the scenario's [adaptation] tuning (variances); None for a
+    controller that does not adapt."""
+    if not controller.adapt:
+        return None
     a = settings.adaptation
     gate = a.innovation_gate_std   # 0: no gate
-    return KalmanAdapter(error_model, sigma_q=a.sigma_q, sigma_r=a.sigma_r,
-                         innovation_gate=gate if gate > 0 else math.inf)
+    return KalmanAdapter(controller.error_model, sigma_q=a.sigma_q, sigma_r=kalman_sigma_r(settings, controller.error_model),
+                         init_batch=a.sigma_r_batch, innovation_gate=gate if gate > 0 else math.inf)
 
 
 def solver_options(settings: B1Z1ScenarioSettings) -> SolverOptions:
@@ -133,7 +157,7 @@ class ManipulationLoop:
         self.planner = ObjectPlanner(self.object, controller.error_model, q, solver_options(settings))
         self.planner.warm_up_at_start(q, np.asarray(controller.k0, float))   # as the MPC node does
         self.planner.set_origin(q, v, self.out0["sensors"]["object_q"])
-        self.adapter = make_adapter(settings, controller.error_model)
+        self.adapter = make_adapter(settings, controller)
         self.estimator = None
         if self.timing.state_source == "estimator":
             from robot_stack.estimation import FloatingBaseEstimator
@@ -149,6 +173,7 @@ class ManipulationLoop:
         em = self.controller.error_model
         acc_filter = obj.acceleration_filter()
         meas = obj.measurement(list(em.input_names))
+        meas_true = obj.measurement(list(em.input_names))   # y at the plant's true object state (LoopLog.y_true)
         rest = obj.rest_input()
         k = np.asarray(self.controller.k0, float).copy()
         out = self.out0
@@ -182,7 +207,9 @@ class ManipulationLoop:
                     k = self.adapter.stacked_mean()
                 plan, ref = planner.step(t, q, v, obj_q, obj_v, k)
                 plan_t = t
-                rows.add(self, t, sens, gt, plan, ref, sample, k, f_now)
+                true = meas_true.measure(t, obj.acceleration_of_interest(gt["object_acc"]),
+                                         np.concatenate([gt["object_q"], gt["object_v"]]), f_now)
+                rows.add(self, t, sens, gt, plan, ref, sample, k, f_now, float(true.y[0]))
                 if abs(gt["q_pin"][2] - base_z0) > 4 * tm.fall_height_tolerance_m:
                     say(f"t={t:.2f}s: the robot fell (base height {gt['q_pin'][2]:.3f} m); stopping")
                     fell = True
@@ -215,9 +242,10 @@ class _Rows:
     def __init__(self) -> None:
         self.t, self.oq, self.ov, self.oq_true, self.ref, self.f_plan, self.f_now = [], [], [], [], [], [], []
         self.zb, self.k, self.y, self.z, self.e, self.ms, self.d, self.g, self.bz, self.tau = ([] for _ in range(10))
+        self.y_true: list[float] = []
         self.statuses: list[str] = []
 
-    def add(self, loop: ManipulationLoop, t, sens, gt, plan, ref, sample, k, f_now) -> None:
+    def add(self, loop: ManipulationLoop, t, sens, gt, plan, ref, sample, k, f_now, y_true: float) -> None:
         em = loop.controller.error_model
         self.t.append(t)
         self.oq.append(np.array(sens["object_q"], float))
@@ -229,6 +257,7 @@ class _Rows:
         self.zb.append(float(gt["q_pin"][2]))
         self.k.append(k.copy())
         self.y.append(float(sample.y[0]))
+        self.y_true.append(y_true)
         self.z.append(sample.z.copy())
         self.e.append(error_mean(em, sample.z, k))
         self.ms.append(plan.total_ms)
@@ -250,4 +279,5 @@ class _Rows:
                        disturbance=np.array(self.d), grasp_error_m=np.array(self.g),
                        base_plan_height_m=np.array(self.bz), statuses=self.statuses,
                        wbc_fallback_ticks=int(fallbacks), fell=fell,
-                       tau_plan=np.array(self.tau) if self.tau else None, tau_max=tau_max, q_final=q_final)
+                       tau_plan=np.array(self.tau) if self.tau else None, tau_max=tau_max, q_final=q_final,
+                       y_true=np.array(self.y_true))

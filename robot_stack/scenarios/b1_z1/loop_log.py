@@ -35,6 +35,8 @@ class LoopLog:
     tau_plan: np.ndarray | None = None   # (n, 18) N m, joint torques of the plan's first input (torque rows only)
     tau_max: np.ndarray | None = None    # (18,) N m, the MPC's torque bounds (None: no torque rows)
     q_final: np.ndarray | None = None    # (26,) the robot's true Pinocchio q at the end (lockstep only)
+    y_true: np.ndarray | None = None     # (n,) the true error: y at the plant's true object state and
+                                         # acceleration (lockstep only); y - y_true is y's noise
 
 
 def loop_statistics(log: LoopLog) -> dict:

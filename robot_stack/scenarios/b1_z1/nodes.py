@@ -158,7 +158,7 @@ class ManipulationMpcNode:
         self.obj = sc.object_type(settings)
         q0 = self.obj.start_configuration()
         self.planner = ObjectPlanner(self.obj, self.error_model, q0, solver_options(settings))
-        self.adapter = make_adapter(settings, self.error_model)
+        self.adapter = make_adapter(settings, self.controller)
         self.settle_s = settings.closed_loop.settle_s
         self.rest = self.obj.rest_input()
         self.prepare_after_publish = params.string("prepare", "with_measurement",

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from robot_stack.config import Config, repo_configs_dir
-from robot_stack.scenarios.b1_z1.controllers import CONTROLLERS, make_controller
+from robot_stack.scenarios.b1_z1.controllers import CONTROLLERS, NOISE_META, make_controller, noise_record
 from robot_stack.scenarios.b1_z1.loop import Controller, ManipulationLoop
 from robot_stack.scenarios.b1_z1.loop_log import LoopLog, loop_statistics
 from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
@@ -84,7 +84,8 @@ class ManipulationScenario:
                             input_names=list(self.object_type.input_names),
                             output_names=list(self.object_type.output_names),
                             meta={"scenario": self.name, "controller": "nominal", "seed": seed,
-                                  "task_fingerprint": load_task(name).fingerprint()})
+                                  "task_fingerprint": load_task(name).fingerprint(),
+                                  NOISE_META: noise_record(log.y[keep], log.y_true[keep])})
             path = Path(out_dir) / f"{name}.npz"
             data.save(path)
             files.append(str(path))

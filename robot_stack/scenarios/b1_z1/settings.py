@@ -75,7 +75,13 @@ class AdaptationSettings:
     """[adaptation]: the KalmanAdapter of the learned controllers."""
 
     sigma_q: float = setting(positive=True)               # random-walk variance of K per MPC tick
-    sigma_r: float = setting(positive=True)               # measurement variance of y (object's acceleration unit^2)
+    # measurement variance of y (object's acceleration unit^2): "true_variance" = the variance of
+    # measured minus true error on the training data (the simulator knows the true error),
+    # "estimated" = KalmanAdapter's marginal likelihood on the first sigma_r_batch samples of a
+    # run, "fixed" = sigma_r
+    sigma_r_mode: str = setting("true_variance", choices=("true_variance", "estimated", "fixed"))
+    sigma_r: float = setting(1.0, positive=True)          # the "fixed" variance
+    sigma_r_batch: int = setting(50, min=2)               # samples of the "estimated" one
     innovation_gate_std: float = setting(0.0, min=0.0)    # predicted std of y beyond which K is kept; 0: off
 
 

@@ -26,8 +26,8 @@ import numpy as np
 
 from robot_stack.learning import ErrorModel, TaskData, fit_multitask, fit_nn
 from robot_stack.learning.model_cache import trained_or_cached
-from robot_stack.scenarios.b1_z1.controllers import nominal_model
-from robot_stack.scenarios.b1_z1.loop import Controller, ManipulationLoop
+from robot_stack.scenarios.b1_z1.controllers import NOISE_META, noise_record, nominal_model, pooled_noise_var
+from robot_stack.scenarios.b1_z1.loop import NOISE_VAR_INFO, Controller, ManipulationLoop
 from robot_stack.scenarios.b1_z1.loop_log import LoopLog
 from robot_stack.scenarios.b1_z1_load.load_object import INPUT_NAMES_2D, OUTPUT_NAMES, LoadObject, ground_truth_model
 from robot_stack.scenarios.b1_z1_load.load_settings import LoadScenarioSettings, SinExpSettings
@@ -90,7 +90,7 @@ def collect(settings: LoadScenarioSettings, abs_: list[tuple[float, float]], roo
     tasks = []
     for ab in abs_:
         path = out_dir / f"{task_name(ab)}.npz"
-        if not path.exists():
+        if not path.exists() or NOISE_META not in TaskData.load(path).meta:   # none, or from an older version
             say(f"sin_exp: collecting {task_name(ab)} under the nominal MPC")
             nominal = Controller("nominal", *nominal_model(INPUT_NAMES_2D, OUTPUT_NAMES), adapt=False)
             loop = ManipulationLoop(settings, LoadObject, s.task, nominal, seed=seed,
@@ -103,20 +103,22 @@ def collect(settings: LoadScenarioSettings, abs_: list[tuple[float, float]], roo
             os.makedirs(out_dir, exist_ok=True)
             TaskData(z=r.z[keep], y=r.y[keep], name=task_name(ab), t=r.t_s[keep], input_names=INPUT_NAMES_2D,
                      output_names=OUTPUT_NAMES, meta={"scenario": "b1_z1_load", "controller": "nominal",
-                                                      "seed": seed, "a": ab[0], "b": ab[1]}).save(path)
+                                                      "seed": seed, "a": ab[0], "b": ab[1],
+                                                      NOISE_META: noise_record(r.y[keep], r.y_true[keep])}).save(path)
         tasks.append(TaskData.load(path))
     return tasks
 
 
-def trained_model(name: str, settings: LoadScenarioSettings, root: Path, say: Callable[[str], None],
-                  seed: int = 0) -> ErrorModel:
+def trained_model(name: str, settings: LoadScenarioSettings, root: Path, say: Callable[[str], None]) -> ErrorModel:
     """The cached model `name` of LEARNED if it was trained on the current task data and
-    [sin_exp] settings (robot_stack.learning.model_cache), else collect its training tasks,
-    train and cache it. A cached model whose task data were deleted is used as it is."""
+    [sin_exp] settings (robot_stack.learning.model_cache), else collect its training tasks
+    (noise seed 0), train it with the training seed ([training] seed) and cache it. A cached
+    model whose task data were deleted is used as it is."""
+    seed = settings.training.seed
     if name not in LEARNED:
         raise ValueError(f"{name!r} is not a learned sin_exp controller ({', '.join(LEARNED)})")
     s = sin_exp_settings(settings)
-    path = root / s.models_dir / f"{name}.json"
+    path = root / s.models_dir / f"{name}_seed{seed}.json"   # one cached model per training seed
     method, size, bias = LEARNED[name]
     n_tasks = s.multitask_tasks if method == "multitask" else s.nn_tasks
     training = pairs(settings, "training_ab")
@@ -125,23 +127,37 @@ def trained_model(name: str, settings: LoadScenarioSettings, root: Path, say: Ca
     tasks_dir = root / s.tasks_dir
     if path.exists() and not all((tasks_dir / f"{task_name(ab)}.npz").exists() for ab in training[:n_tasks]):
         return ErrorModel.load(path)  # nothing to check it against
-    tasks = collect(settings, training[:n_tasks], root, say, seed)
+    tasks = collect(settings, training[:n_tasks], root, say)
+
+    mt_options = dict(settings.training.multitask)   # the scenario's [training.multitask] (the protocol's split)
 
     def train() -> ErrorModel:
         say(f"sin_exp: training {name} on {[t.name for t in tasks]}")
         if method == "multitask":
-            return fit_multitask(tasks, size, seed=seed, progress=say, bias=bias)
+            return fit_multitask(tasks, size, seed=seed, progress=say, **{"bias": bias, **mt_options})
         return fit_nn(tasks, hidden=tuple(int(h) for h in s.nn_hidden), n_features=size, seed=seed, progress=say,
                       n_iter=s.nn_iter)
 
-    key = {"method": name, "seed": seed, "size": size, "bias": bias}
+    key = {"method": name, "seed": seed, "size": size, "bias": bias,
+           **({"multitask": mt_options} if method == "multitask" and mt_options else {})}
     if method != "multitask":
         key.update(nn_hidden=[int(h) for h in s.nn_hidden], nn_iter=s.nn_iter)
-    return trained_or_cached(path, tasks, key, train, lambda m: say(f"sin_exp: {name}: {m}"))
+    var = pooled_noise_var(tasks)
+
+    def train_and_note_noise() -> ErrorModel:
+        model = train()
+        if var is not None:
+            model.info[NOISE_VAR_INFO] = var
+        return model
+
+    model = trained_or_cached(path, tasks, key, train_and_note_noise, lambda m: say(f"sin_exp: {name}: {m}"))
+    if var is not None:
+        model.info[NOISE_VAR_INFO] = var   # the Kalman filter's sigma_r in sigma_r_mode "true_variance"
+    return model
 
 
 def make_controller(name: str, settings: LoadScenarioSettings, ab: tuple[float, float], root: Path,
-                    say: Callable[[str], None], seed: int = 0) -> Controller:
+                    say: Callable[[str], None]) -> Controller:
     """The controller `name` on the task (a, b) (a learned model trained on first use)."""
     if name not in CONTROLLERS:
         raise ValueError(f"unknown sin_exp controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
@@ -151,7 +167,7 @@ def make_controller(name: str, settings: LoadScenarioSettings, ab: tuple[float, 
         m = settings.model.load_mass_kg
         return Controller(name, *ground_truth_model(sin_exp_settings(settings).task, m, task_overrides(settings, ab)),
                           adapt=False)
-    model = trained_model(name, settings, root, say, seed)
+    model = trained_model(name, settings, root, say)
     return Controller(name, model, model.stacked_prior_mean(), adapt=True)
 
 

@@ -117,9 +117,9 @@ class LearningSettings:
     n_frequencies: int = setting(min=1)
     sigma_q: float = setting(min=0.0)                     # Kalman random-walk variance per MPC tick
     sigma_q_per_model: dict[str, float] = setting(default_factory=dict, keys=BALLBOT_LEARNED, min=0.0)
-    sigma_r_mode: str = setting("measurement", choices=("measurement", "fixed"))
+    sigma_r_mode: str = setting("true_variance", choices=("true_variance", "noise_plus_residual", "fixed"))
     sigma_r: float = setting(positive=True)               # (m/s^2)^2, the "fixed" measurement variance
-    sigma_r_min: float = setting(positive=True)           # (m/s^2)^2, floor of the "measurement" one
+    sigma_r_min: float = setting(positive=True)           # (m/s^2)^2, floor of the other two
     estimate_sigma_r: bool = False                        # sigma_r from the first sigma_r_batch samples
     sigma_r_batch: int = setting(50, min=2)
     train_stride: int = setting(1, min=1)                 # train on every n-th collected sample

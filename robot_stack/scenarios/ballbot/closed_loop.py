@@ -189,9 +189,10 @@ class MpcController:
 def kalman_sigma_r(learning: LearningSettings, model: ErrorModel, measurement_var: np.ndarray) -> np.ndarray:
     """Per-component measurement-noise variance of the Kalman filter [(m/s^2)^2, (rad/s^2)^2].
 
-    [learning] sigma_r_mode = "measurement" (paper Sec. IV: the measurement noise fixed to its
+    [learning] sigma_r_mode = "true_variance" (paper Sec. IV: the measurement noise fixed to its
     true value): the variance of the error sample's noise (`measurement_var`, from the sensor
-    noise, `slope_noise_var`) plus the model's own residual variance on its training tasks
+    noise, `slope_noise_var`), at least sigma_r_min. "noise_plus_residual" (an option): that
+    plus the model's own residual variance on its training tasks
     (`ComponentModel.default_noise_var`: what its features cannot explain), at least
     sigma_r_min. "fixed": sigma_r for every component.
     """
@@ -201,6 +202,8 @@ def kalman_sigma_r(learning: LearningSettings, model: ErrorModel, measurement_va
     if measurement_var.shape != (model.n_outputs,) or np.any(~np.isfinite(measurement_var)) \
             or np.any(measurement_var < 0):
         raise ValueError(f"measurement_var must be {model.n_outputs} finite variances >= 0, got {measurement_var}")
+    if learning.sigma_r_mode == "true_variance":
+        return np.maximum(measurement_var, learning.sigma_r_min)
     residual = np.array([c.default_noise_var for c in model.components])
     return np.maximum(measurement_var + residual, learning.sigma_r_min)
 

@@ -11,7 +11,7 @@ from robot_stack.config import Config, ConfigError
 from robot_stack.runtime.launch_config import load_launch_config
 from robot_stack.runtime.messages import Message
 from robot_stack.scenarios import scenario
-from robot_stack.scenarios.b1_z1.loop import solver_options
+from robot_stack.scenarios.b1_z1.loop import NOISE_VAR_INFO, solver_options
 from robot_stack.scenarios.b1_z1.nodes import (ManipulationEstimatorNode, ManipulationMpcNode, ManipulationPlantNode,
                                                ManipulationWbcNode)
 from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
@@ -175,7 +175,8 @@ def test_controllers_through_node_params(tmp_path, monkeypatch):
     from robot_stack.learning import ComponentModel, ConstantFeatures, ErrorModel
 
     model = ErrorModel([ComponentModel(ConstantFeatures(1), prior_var=[1.0], noise_var=[1.0], prior_mean=[-0.5])],
-                       input_names=["load_z"], output_names=["load_acc_z"], method="offset")
+                       input_names=["load_z"], output_names=["load_acc_z"], method="offset",
+                       info={NOISE_VAR_INFO: 1.0})
     from robot_stack.scenarios.b1_z1.controllers import model_path
 
     path = model_path(LOAD.settings(), tmp_path, "offset")

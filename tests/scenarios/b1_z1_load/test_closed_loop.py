@@ -94,7 +94,7 @@ def test_estimated_robot_state_keeps_the_robot_up():
 
 def test_kalman_adaptation_moves_an_offset_toward_the_constant_disturbance():
     """load_constant pushes the 1 kg load with -1.6 N: an adapted offset K starts at 0 and goes negative."""
-    settings = LOAD.settings(STEP)
+    settings = LOAD.settings(STEP + ['adaptation.sigma_r_mode="fixed"', "adaptation.sigma_r=2.0"])
     r = _run(settings, "load_constant", _nominal(adapt=True), 3.0)   # one constant feature, prior N(0, 1)
     assert r.k[0, 0] == 0.0
     assert -2.1 < r.k[-1, 0] < -1.2

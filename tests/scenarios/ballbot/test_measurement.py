@@ -124,10 +124,18 @@ def _offset_model(noise_var):
     return ErrorModel(comps, input_names=ERROR_INPUTS, output_names=ERROR_OUTPUTS)
 
 
-def test_kalman_sigma_r_is_measurement_plus_model_residual_with_a_floor():
+def test_kalman_sigma_r_is_the_true_noise_variance_with_a_floor_by_default():
+    model = _offset_model([1e-6, 0.2, 0.3, 1e-6, 0.1, 1.0, 2.0, 0.05])
+    lrn = SCENARIO.settings(["learning.sigma_r_min=0.01"]).learning
+    assert lrn.sigma_r_mode == "true_variance"
+    meas = np.array([0.44, 0.0, 0.3, 0.005, 0.44, 0.44, 0.1, 0.2])
+    np.testing.assert_array_equal(kalman_sigma_r(lrn, model, meas), np.maximum(meas, 0.01))
+
+
+def test_kalman_sigma_r_option_is_measurement_plus_model_residual_with_a_floor():
     model = _offset_model([1e-6, 0.2, 0.3, 1e-6, 0.1, 1.0, 2.0, 0.05])
     meas = np.full(8, 0.44)
-    lrn = SCENARIO.settings(["learning.sigma_r_mode=measurement", "learning.sigma_r_min=0.01"]).learning
+    lrn = SCENARIO.settings(["learning.sigma_r_mode=noise_plus_residual", "learning.sigma_r_min=0.01"]).learning
     np.testing.assert_allclose(kalman_sigma_r(lrn, model, meas),
                                meas + np.array([1e-6, 0.2, 0.3, 1e-6, 0.1, 1.0, 2.0, 0.05]))
     floor = kalman_sigma_r(lrn, model, np.zeros(8))

@@ -119,7 +119,8 @@ def test_guard_takes_the_range_of_the_model_s_training_tasks(tmp_path):
     np.testing.assert_allclose(y_min, ys["a"].min(axis=0))
     np.testing.assert_allclose(y_max, ys["a"].max(axis=0))
     model.info["y_range"] = {"min": [0.0] * 8, "max": [2.0] * 8}  # stored at training: preferred
-    guard = SCENARIO.settings(["learning.guard.margin=0.5", "learning.guard.min_width=0.1"]).learning.guard
+    guard = SCENARIO.settings(["learning.guard.enabled=true", "learning.guard.margin=0.5",
+                               "learning.guard.min_width=0.1"]).learning.guard
     g = guarded(guard, model, tmp_path)
     np.testing.assert_allclose(g.low, -1.0) and np.testing.assert_allclose(g.high, 3.0)
     assert guarded(SCENARIO.settings(["learning.guard.enabled=false"]).learning.guard, model, tmp_path) is model

@@ -58,7 +58,8 @@ def test_every_learned_controller_gets_the_guard_and_a_sigma_r_from_the_sensor_n
     from robot_stack.scenarios.ballbot.controllers import make_controller
     from robot_stack.scenarios.ballbot.prediction_guard import BoundedErrorModel, prediction_bounds
 
-    settings = SCENARIO.settings(["solver.codegen.codegen=false", "closed_loop.state_source=sensors"])
+    settings = SCENARIO.settings(["solver.codegen.codegen=false", "closed_loop.state_source=sensors",
+                                  "learning.guard.enabled=true"])
     names = trajectory_names(settings.trajectories)[0]
     _fake_tasks(tmp_path / "tasks" / "ballbot", names, [np.full(8, 0.1 * i) for i in range(len(names))])
     controller, _ = make_controller(settings, "offset", "ballbot_perturbed", tmp_path)
@@ -73,6 +74,6 @@ def test_every_learned_controller_gets_the_guard_and_a_sigma_r_from_the_sensor_n
     z_low, z_high = prediction_bounds(zs.min(axis=0), zs.max(axis=0), g.domain_margin, g.domain_min_width)
     np.testing.assert_allclose(model.z_low, z_low)
     np.testing.assert_allclose(model.z_high, z_high)
-    residual = np.array([c.default_noise_var for c in model.components])
-    np.testing.assert_allclose(controller.adapter.sigma_r, sampler_noise_var(settings, "ballbot_perturbed") + residual)
+    np.testing.assert_allclose(controller.adapter.sigma_r, np.maximum(sampler_noise_var(settings, "ballbot_perturbed"),
+                                                                     settings.learning.sigma_r_min))
     assert min(controller.adapter.sigma_r) > 0.4  # sensors: 0.44 (m/s^2)^2 from 0.01 velocity noise
