@@ -15,7 +15,8 @@ p_h(alpha) - p_b: it is what limits the opening angle when standing.
 Cost l = l_r + l_o: l_r on the base pose / velocity and the foot forces (to the static share
 M g / 4), l_o = 1/2 (x_o - x_o_des)' Q_o (x_o - x_o_des) + 1/2 f_ee' R_ee f_ee (paper Eq. 11)
 with x_o_des = (alpha_des(t), alpha_dot_des(t)), piecewise linear through [reference].points
-([collect].points in phase "collect"). Soft friction pyramids on the feet, a hard box on f_ee.
+([collect].points in phase "collect"), repeated every [reference].period_s if that is > 0.
+Soft friction pyramids on the feet, a hard box on f_ee.
 """
 
 from __future__ import annotations
@@ -130,9 +131,24 @@ def reference_points(rows, key: str = "reference.points") -> np.ndarray:
     return pts
 
 
-def door_reference(points: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(alpha_des rad, alpha_dot_des rad/s) at times t: piecewise linear, held outside the points."""
+def periodic_cycle(points: np.ndarray, period_s: float) -> np.ndarray:
+    """One period of the repeated reference: the points, then the first angle again period_s
+    (s) after the first time (the closing segment); period_s must exceed the points' span."""
+    span = float(points[-1, 0] - points[0, 0])
+    if not np.isfinite(period_s) or not period_s > span:
+        raise ValueError(f"reference.period_s must be longer than the points' span ({span} s), got {period_s}")
+    return np.vstack([points, [points[0, 0] + period_s, points[0, 1]]])
+
+
+def door_reference(points: np.ndarray, t: np.ndarray, period_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(alpha_des rad, alpha_dot_des rad/s) at times t (s): piecewise linear, held outside the
+    points; with period_s > 0 (s), from the first point on the points repeat every period_s
+    (periodic_cycle: open -> closed -> open ...), held at the first angle before it."""
     t = np.asarray(t, float)
+    if period_s > 0.0:
+        points = periodic_cycle(points, period_s)
+        t0 = points[0, 0]
+        t = np.where(t >= t0, t0 + np.mod(t - t0, period_s), t)
     alpha = np.interp(t, points[:, 0], points[:, 1])
     if points.shape[0] < 2:
         return alpha, np.zeros_like(t)
@@ -203,6 +219,7 @@ class DoorObject(ManipulatedObject):
         super().__init__(settings, phase)
         self.points = (reference_points(settings.collect.points, "collect.points") if phase == "collect"
                        else reference_points(settings.reference.points))
+        self.period_s = 0.0 if phase == "collect" else settings.reference.period_s   # s; 0: not repeated
         q0 = self.start_configuration() if q0 is None else np.asarray(q0, float)
         model = robot("b1_z1")
         data = model.createData()
@@ -245,7 +262,7 @@ class DoorObject(ManipulatedObject):
         """The door's reference is absolute: nothing to anchor."""
 
     def reference(self, t_stages: np.ndarray) -> np.ndarray:
-        a_des, ad_des = door_reference(self.points, t_stages)
+        a_des, ad_des = door_reference(self.points, t_stages, self.period_s)
         return np.stack([a_des, ad_des], axis=1)
 
     def start_object_state(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

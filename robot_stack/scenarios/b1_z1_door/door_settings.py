@@ -53,10 +53,13 @@ class DoorPlantSettings:
 
 @dataclass(frozen=True, kw_only=True)
 class DoorReferenceSettings:
-    """[reference]: the desired door angle, piecewise linear, held after the last point."""
+    """[reference]: the desired door angle, piecewise linear, held after the last point; with
+    period_s > 0 the points repeat every period_s seconds instead (the last joined linearly to
+    the first of the next period: open -> closed -> open ...)."""
 
     points: Rows2 = setting(min_length=1, increasing=True)  # [time s, angle rad] rows
     paper_target_rad: float | None = None                 # rad, for the record (not read)
+    period_s: float = setting(0.0, min=0.0)               # s; 0: no repetition (held after the last point)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -87,3 +90,7 @@ class DoorScenarioSettings(B1Z1ScenarioSettings):
         if not self.bounds.alpha_min_rad < self.bounds.alpha_max_rad:
             raise ValueError(f"bounds.alpha_min_rad {self.bounds.alpha_min_rad} must be below "
                              f"bounds.alpha_max_rad {self.bounds.alpha_max_rad}")
+        span = self.reference.points[-1][0] - self.reference.points[0][0]
+        if self.reference.period_s > 0.0 and not self.reference.period_s > span:
+            raise ValueError(f"reference.period_s {self.reference.period_s} must be 0 or longer than the span of "
+                             f"reference.points ({span} s)")
