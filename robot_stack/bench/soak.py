@@ -10,7 +10,9 @@ While it runs, this process reads the resident set size (VmRSS of /proc/<pid>/st
 launcher and of every node process every `--rss-period-s` seconds (10), from the set's start
 (the launcher's READY line gives the pids and the common t0) to just before its end. Afterwards
 the recording gives, per node and per minute (`--window-s`, 60 s of the wall-time timeline),
-the compute time p50 / p99, the late ticks and each input's latency p50 / p99.
+the compute time p50 / p99, the late ticks and each input's latency p50 / p99. The figures go
+to <out>/soak.json beside the recording (and to stdout with --json); the exit code is 0 on a
+pass, 1 on a fail.
 
 Verdict: pass when every process's RSS at the end is less than 5 % above its RSS at the
 first minute (the sample nearest to `--window-s`), no minute's compute p99 of any node is
@@ -450,15 +452,24 @@ def run(args: argparse.Namespace) -> int:
     for f in v["failures"]:
         print(f"  {f}")
     print(machine)
+    result = {"config": args.config, "command": cmd[3:], "duration_s": args.duration,
+              "reference_period_s": args.reference_period_s, "rss_period_s": args.rss_period_s,
+              "window_s": args.window_s, "recording": str(rec), "start_utc": started,
+              "exit_code": code, "machine": machine, "rss": rss, "minutes": minutes,
+              "nodes": {n["name"]: {"rate_hz": n["rate_hz"], "compute_p99_ms": n["compute_ms"]["p99"],
+                                    "misses": n["deadline_misses"], "late_ticks": n["late_ticks"],
+                                    "skipped_ticks": n["skipped_ticks"],
+                                    "miss_fraction": n["deadline_miss_fraction"],
+                                    "budgets_met": n["budgets_met"]} for n in report["nodes"]},
+              "budgets_met": report["budgets_met"], "verdict": v}
+    print(f"result: {write_result(out, result)}")
     if args.json:
-        print(json.dumps({"config": args.config, "command": cmd[3:], "duration_s": args.duration,
-                          "reference_period_s": args.reference_period_s, "rss_period_s": args.rss_period_s,
-                          "window_s": args.window_s, "recording": str(rec), "start_utc": started,
-                          "exit_code": code, "machine": machine, "rss": rss, "minutes": minutes,
-                          "nodes": {n["name"]: {"rate_hz": n["rate_hz"], "compute_p99_ms": n["compute_ms"]["p99"],
-                                                "misses": n["deadline_misses"], "late_ticks": n["late_ticks"],
-                                                "skipped_ticks": n["skipped_ticks"],
-                                                "miss_fraction": n["deadline_miss_fraction"],
-                                                "budgets_met": n["budgets_met"]} for n in report["nodes"]},
-                          "budgets_met": report["budgets_met"], "verdict": v}, default=float))
+        print(json.dumps(result, default=float))
     return 0 if v["pass"] else 1
+
+
+def write_result(out: Path, result: dict) -> Path:
+    """The run's JSON (what --json prints) as <out>/soak.json, beside the recording."""
+    path = Path(out) / "soak.json"
+    path.write_text(json.dumps(result, default=float, indent=1) + "\n", encoding="utf-8")
+    return path

@@ -116,6 +116,12 @@ def test_sampling_a_stand_in_launcher_and_its_timeout():
     assert code is None and pids == {} and samples == {}
 
 
+def test_the_result_is_written_beside_the_recording(tmp_path):
+    path = soak.write_result(tmp_path, {"verdict": {"pass": False}, "p99": np.float64(1.5)})
+    assert path == tmp_path / "soak.json"
+    assert json.loads(path.read_text()) == {"verdict": {"pass": False}, "p99": 1.5}
+
+
 def test_bad_arguments_are_refused(tmp_path, capsys):
     base = dict(duration=100.0, config=DOOR, reference_period_s=8.0, rss_period_s=10.0, window_s=60.0, set=[],
                 out=str(tmp_path), timeout_s=10.0, json=False)
@@ -178,6 +184,7 @@ def test_a_60_s_soak_of_the_door_set_samples_rss_and_reports_per_minute(tmp_path
     for node, rows in result["minutes"].items():
         assert len(rows) == 3 and all(r["ticks"] > 0 for r in rows), node
     assert "verdict: " in out and "machine: " in out and "RSS per process" in out
+    assert json.loads((tmp_path / "soak.json").read_text())["verdict"] == result["verdict"]
     # the door's reference went open -> closed -> open
     ref = read_recording(result["recording"]).scalars["/nodes/mpc/scalars/object_ref_0"]
     t, a = ref["sim_time"], ref["value"]
