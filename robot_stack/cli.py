@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("robot_stack.scenarios.run_command", "one closed-loop run of a robot scenario with a chosen controller"),
     "collect": ("robot_stack.scenarios.collect_command", "collect training task data of a scenario under the nominal controller"),
     "launch": ("robot_stack.runtime.launch_command", "run a process set from a launch TOML (real time or lockstep)"),
+    "certs": ("robot_stack.runtime.certs_command", "make a private CA and a certificate per host for a set over TLS"),
     "inspect": ("robot_stack.runtime.inspect_command", "per-node timing of a recording against its budgets"),
     "experiment": ("robot_stack.experiments.command", "run a paper protocol (list | NAME) and write its results"),
     "report": ("robot_stack.experiments.report", "one markdown report of every experiment's records beside the paper's numbers"),
