@@ -14,6 +14,13 @@ Schema (TOML; every key is validated before any process starts):
                   priorities do not apply; it brings the cart-pole loop's p99 down by about
                   0.5 ms). Lockstep modes keep the default transport: this one has
                   lost messages, and their tick protocol needs every one.
+                  security = "none" (default: the embedded config above, unchanged) | "tls":
+                  every session on tls/ endpoints only, mutual TLS with the certificates
+                  of `certificates = "DIR"` (made by `robot-stack certs DIR`; relative to
+                  the launch file; its files are checked when the set starts, not at load),
+                  presenting host `certificate = "localhost"` (default) of DIR, and Zenoh's
+                  access control: deny by default, allow the run's own keys
+                  `<prefix>/<run_id>/**` to the hosts of DIR (zenoh_transport.run_security),
     [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s,
                   on_failure = "stop" (stop the set) | "continue" (keep the others running on
                   their fallbacks until the duration ends; the exit code still reports it)
@@ -78,12 +85,13 @@ from robot_stack.runtime.node import load_node_class
 
 MODES = ("realtime", "lockstep", "distributed-lockstep")
 DATA_PLANES = ("express", "plain")
+SECURITY_MODES = ("none", "tls")
 
 # The keys each table may hold (any other is a ConfigError naming it, with its close matches).
 TABLE_KEYS = {
     "": ("launch", "transport", "health", "timing", "budgets", "nodes"),
     "launch": ("name", "seed", "duration_s", "mode"),
-    "transport": ("prefix", "zenoh_config", "data_plane", "lowlatency"),
+    "transport": ("prefix", "zenoh_config", "data_plane", "lowlatency", "security", "certificates", "certificate"),
     "health": ("heartbeat_period_s", "heartbeat_timeout_s", "startup_timeout_s", "stop_timeout_s", "on_failure"),
     "timing": ("spin_s", "realtime_policy", "realtime_priority", "telemetry_period_s"),
     "budgets": ("max_deadline_miss_fraction",),
@@ -189,6 +197,9 @@ class LaunchSpec:
     telemetry_period_s: float
     max_deadline_miss_fraction: float
     nodes: list[NodeSpec] = field(default_factory=list)
+    security: str = "none"             # "none" | "tls" ([transport] security)
+    certificates: str | None = None    # the certificate directory (absolute), with "tls"
+    certificate: str = "localhost"     # the host certificate of that directory this set presents
 
     def node(self, name: str) -> NodeSpec:
         for n in self.nodes:
@@ -414,6 +425,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
     if lowlatency and zenoh_config is not None:
         raise ConfigError(f"{cfg.source}: key 'transport.lowlatency': set it in the Zenoh config file "
                           f"({zenoh_config}: transport/unicast/lowlatency), which replaces the embedded config")
+    security, certificates, certificate = _security(cfg, transport, base_dir)
     return LaunchSpec(
         name=launch.string("name"),
         source=cfg.source,
@@ -435,4 +447,37 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         telemetry_period_s=timing.positive("telemetry_period_s"),
         max_deadline_miss_fraction=budgets.number("max_deadline_miss_fraction", min=0.0, max=1.0),
         nodes=nodes,
+        security=security,
+        certificates=certificates,
+        certificate=certificate,
     )
+
+
+def _security(cfg: Config, transport: Config, base_dir: Path | None) -> tuple[str, str | None, str]:
+    """[transport] security, certificates (resolved against the launch file's directory) and
+    certificate (a host name of that directory). The files themselves are checked when the set
+    starts (zenoh_transport.run_security): they are made per machine and never committed."""
+    from robot_stack.runtime.certificates import CertificateError, check_host_name
+
+    security = transport.string("security", "none", choices=SECURITY_MODES)
+    if security == "none":
+        for key in ("certificates", "certificate"):
+            if key in transport:
+                raise ConfigError(f"{cfg.source}: key 'transport.{key}' is set but security is 'none' "
+                                  f"(set security = \"tls\" to use it)")
+        return security, None, "localhost"
+    if "certificates" not in transport:
+        raise ConfigError(f"{cfg.source}: key 'transport.certificates' is missing: security = \"tls\" needs "
+                          f"the directory made by `robot-stack certs DIR`")
+    raw = transport.string("certificates")
+    if not raw:
+        raise ConfigError(f"{cfg.source}: key 'transport.certificates' must name a directory, got ''")
+    path = Path(raw).expanduser()
+    if not path.is_absolute() and base_dir is not None:
+        path = base_dir / path
+    certificate = transport.string("certificate", "localhost")
+    try:
+        check_host_name(certificate)
+    except CertificateError as exc:
+        raise ConfigError(f"{cfg.source}: key 'transport.certificate': {exc}") from None
+    return security, str(path.resolve()), certificate

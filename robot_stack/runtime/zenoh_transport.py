@@ -6,6 +6,18 @@ connects to the launcher and to the processes started before it), multicast scou
 off. A Zenoh config file (`transport.zenoh_config`) replaces it entirely, e.g. to go
 through a router or span several hosts.
 
+Security (`[transport] security = "tls"`, see `run_security`): every endpoint is
+`tls/...` and TLS is the only link protocol; each session presents its host's
+certificate (robot_stack.runtime.certificates) when it listens and when it connects,
+and demands one signed by the same CA from the other end (mutual TLS), so a session
+without such a certificate cannot open a link. On top, Zenoh's access control denies
+every message by default and allows, from and to peers presenting one of the
+directory's host certificates, the nine message kinds (put, delete, query, reply,
+declarations of subscribers, queryables and liveliness tokens, liveliness queries)
+on the run's own keys `<prefix>/<run_id>/**` only. Zenoh checks a declaration by key
+inclusion: a subscriber on `**` or `<prefix>/**` is not inside the run's keys, so it
+is not announced to the other peers and receives nothing from them.
+
 Keys, under `<prefix>/<run_id>/`:
     data/<topic>         node messages (latest value: subscribers use RingChannel(1))
     hb/<node>            heartbeats from each control loop
@@ -20,6 +32,15 @@ from __future__ import annotations
 import json
 import socket
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from robot_stack.config import ConfigError
+from robot_stack.runtime.certificates import ca_certificate, host_files, host_names
+
+# The message kinds of Zenoh 1.x's access control, all allowed on a run's own keys.
+ACL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query")
 
 
 def free_tcp_ports(n: int) -> list[int]:
@@ -37,19 +58,90 @@ def free_tcp_ports(n: int) -> list[int]:
     return ports
 
 
-def endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
+@dataclass(frozen=True)
+class TlsSecurity:
+    """Mutual TLS and an access-control list for every session of one run.
+
+    `certificates`: the directory of `robot-stack certs` (ca.pem, <host>.pem, <host>.key);
+    `host`: whose certificate this side presents; `subjects`: the certificate common names
+    the access-control list admits (every host of the directory); `key_root`: the keys it
+    admits, `<key_root>/**` (a run's `<prefix>/<run_id>`)."""
+
+    certificates: str
+    host: str
+    subjects: tuple[str, ...]
+    key_root: str
+
+    def tls_json(self) -> dict[str, Any]:
+        """Zenoh's `transport/link/tls` section."""
+        files = host_files(self.certificates, self.host)
+        return {
+            "root_ca_certificate": str(ca_certificate(self.certificates)),
+            "listen_certificate": str(files.certificate), "listen_private_key": str(files.key),
+            "connect_certificate": str(files.certificate), "connect_private_key": str(files.key),
+            "enable_mtls": True, "verify_name_on_connect": True,
+        }
+
+    def access_control_json(self) -> dict[str, Any]:
+        """Zenoh's `access_control` section: deny by default; the run's keys for its hosts."""
+        return {
+            "enabled": True,
+            "default_permission": "deny",
+            "rules": [{"id": "run_keys", "permission": "allow", "flows": ["ingress", "egress"],
+                       "messages": list(ACL_MESSAGES), "key_exprs": [f"{self.key_root}/**"]}],
+            "subjects": [{"id": "set_hosts", "cert_common_names": list(self.subjects)}],
+            "policies": [{"rules": ["run_keys"], "subjects": ["set_hosts"]}],
+        }
+
+
+def run_security(spec, keys: "Keys") -> TlsSecurity | None:
+    """The security of one run of a launch spec (None unless `[transport] security = "tls"`).
+
+    Checks the certificate files now, before any session opens: a missing directory, CA or
+    host certificate is a ConfigError naming the launch file and `transport.certificates`
+    (the files are made by `robot-stack certs`, not kept with the config, so loading the
+    config does not look for them)."""
+    if getattr(spec, "security", "none") != "tls":
+        return None
+    where = f"{spec.source}: key 'transport.certificates'"
+    directory = Path(spec.certificates)
+    if not directory.is_dir():
+        raise ConfigError(f"{where}: directory not found: {directory} (make it with "
+                          f"`robot-stack certs {directory} --hosts {spec.certificate}`)")
+    ca = ca_certificate(directory)
+    files = host_files(directory, spec.certificate)
+    for path in (ca, files.certificate, files.key):
+        if not path.is_file():
+            raise ConfigError(f"{where}: file not found: {path} (`robot-stack certs {directory} --hosts "
+                              f"{spec.certificate}` makes it; key 'transport.certificate' names the host)")
+    return TlsSecurity(str(directory.resolve()), spec.certificate, tuple(host_names(directory)), keys.root)
+
+
+def endpoint(port: int, security: TlsSecurity | None = None) -> str:
+    """The loopback endpoint of a port: `tcp/127.0.0.1:PORT`, or `tls/...` with `security`."""
+    return f"{'tls' if security else 'tcp'}/127.0.0.1:{port}"
 
 
 def session_config(listen: list[str], connect: list[str], config_file: str | None = None,
-                   lowlatency: bool = False):
+                   lowlatency: bool = False, security: TlsSecurity | None = None):
     """A zenoh.Config: from `config_file` if given, else the embedded loopback peer config
     (with `lowlatency`, Zenoh's low-latency unicast transport, which needs QoS off; every
-    session of a set must agree on it)."""
+    session of a set must agree on it).
+
+    With `security`, TLS is the only link protocol (a `tcp/` endpoint is a ValueError, so a
+    secure set never falls back to plain TCP), with mutual authentication and the run's
+    access-control list; on a `config_file` they are set over what the file says."""
     import zenoh
 
+    if security is not None:
+        plain = [e for e in list(listen) + list(connect) if not e.startswith("tls/")]
+        if plain:
+            raise ValueError(f"a TLS session takes tls/ endpoints only, got {plain}")
     if config_file:
-        return zenoh.Config.from_file(config_file)
+        cfg = zenoh.Config.from_file(config_file)
+        if security is not None:
+            _secure(cfg, security)
+        return cfg
     cfg = zenoh.Config()
     cfg.insert_json5("mode", json.dumps("peer"))
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
@@ -64,7 +156,15 @@ def session_config(listen: list[str], connect: list[str], config_file: str | Non
     if lowlatency:
         cfg.insert_json5("transport/unicast/lowlatency", "true")
         cfg.insert_json5("transport/unicast/qos/enabled", "false")
+    if security is not None:
+        _secure(cfg, security)
     return cfg
+
+
+def _secure(cfg, security: TlsSecurity) -> None:
+    cfg.insert_json5("transport/link/protocols", json.dumps(["tls"]))
+    cfg.insert_json5("transport/link/tls", json.dumps(security.tls_json()))
+    cfg.insert_json5("access_control", json.dumps(security.access_control_json()))
 
 
 def data_publisher(session, key: str, data_plane: str, block: bool = False):
