@@ -37,7 +37,7 @@ from robot_stack.runtime.process_cpu import cpu_between, thread_cpu_ns
 from robot_stack.runtime.realtime_clock import set_normal_policy, set_realtime_policy
 from robot_stack.runtime.recording import Recorder
 from robot_stack.runtime.telemetry import TelemetryBatch
-from robot_stack.runtime.zenoh_transport import Keys, endpoint, free_tcp_ports, session_config
+from robot_stack.runtime.zenoh_transport import Keys, endpoint, free_tcp_ports, run_security, session_config
 
 START_DELAY_S = 0.2        # the common t0 lies this far after the start command
 MONITOR_PERIOD_S = 0.005   # the launcher's watch loop (a dead node is noticed within one period plus Zenoh's)
@@ -255,8 +255,9 @@ class ProcessSet:
         groups = spec.processes()   # OS process -> its nodes
         procs = list(groups)
         ports = free_tcp_ports(len(procs) + 1)
-        eps = {"_launcher": endpoint(ports[0])}
-        eps.update({g: endpoint(p) for g, p in zip(procs, ports[1:])})
+        security = run_security(spec, self.keys)   # None unless [transport] security = "tls"
+        eps = {"_launcher": endpoint(ports[0], security)}
+        eps.update({g: endpoint(p, security) for g, p in zip(procs, ports[1:])})
         # Each process connects to the launcher and to the processes started before it: a full mesh.
         eps["_connect"] = {g: [eps["_launcher"]] + [eps[m] for m in procs[:i]] for i, g in enumerate(procs)}
         display_hz = 0.0
@@ -275,7 +276,8 @@ class ProcessSet:
         # The watchdog runs below every node's priority but above the rest of the machine.
         fifo = self.mode == "realtime" and spec.realtime_policy == "fifo" and \
             set_realtime_policy("fifo", watchdog_priority(spec)) is None
-        session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config, low_latency_transport(spec, self.mode)))
+        session = zenoh.open(session_config([eps["_launcher"]], [], spec.zenoh_config, low_latency_transport(spec, self.mode),
+                                      security))
         try:
             self.hb_sub = session.declare_subscriber(self.keys.heartbeat(), zenoh.handlers.FifoChannel(100000))
             self.alive_sub = session.liveliness().declare_subscriber(self.keys.alive(), zenoh.handlers.FifoChannel(1000),

@@ -40,7 +40,7 @@ from robot_stack.runtime.launch_config import InputSpec, LaunchSpec, NodeSpec
 from robot_stack.runtime.node import build_node, load_node_class
 from robot_stack.runtime.node_runner import NodeRunner
 from robot_stack.runtime.realtime_clock import set_affinity, set_realtime_policy, sleep_until
-from robot_stack.runtime.zenoh_transport import Keys, data_publisher, session_config, telemetry_publisher
+from robot_stack.runtime.zenoh_transport import Keys, data_publisher, run_security, session_config, telemetry_publisher
 
 EXIT_OK, EXIT_BUILD, EXIT_RAISED, EXIT_PROTOCOL = 0, 2, 3, 4
 HEARTBEAT_MARGIN_S = 0.0005   # a beat between ticks only if it is due this long before the next tick
@@ -117,7 +117,7 @@ def main(argv: list[str]) -> int:
         if realtime else None
     endpoints = run["endpoints"]
     session = zenoh.open(session_config([endpoints[process]], endpoints["_connect"][process], spec.zenoh_config,
-                                        low_latency_transport(spec, run["mode"])))
+                                        low_latency_transport(spec, run["mode"]), run_security(spec, keys)))
     hosts: list[NodeHost] = []
     try:
         for name in names:
