@@ -44,6 +44,7 @@ MONITOR_PERIOD_S = 0.005   # the launcher's watch loop (a dead node is noticed w
 STACK_DUMP_WAIT_S = 0.05   # a hung node has this long after SIGUSR1 to write its stacks before SIGKILL
 RECORD_FLUSH_PERIOD_S = 5.0   # telemetry reaches the .rrd every 5 s: each flush costs ~1-2 ms a column
 LOCKSTEP_TICK_TIMEOUT_S = 10.0
+LOCKSTEP_RESEND_S = 0.5    # a tick command without a reply is repeated this often (a lost first command)
 EXIT_FAILED, EXIT_SIGINT, EXIT_SIGTERM = 1, 130, 143
 
 
@@ -396,8 +397,10 @@ class ProcessSet:
         for t_ns, i in schedule(self.spec, duration_s):
             name = self.spec.nodes[i].name
             expect = {topic: published[topic] for topic in node_inputs[name] if topic in published}
-            self.ctl_pub[f"tick/{name}"].put(json.dumps({"t_ns": t_ns, "expect": expect}))
+            command = json.dumps({"t_ns": t_ns, "expect": expect})
+            self.ctl_pub[f"tick/{name}"].put(command)
             give_up = time.monotonic() + LOCKSTEP_TICK_TIMEOUT_S
+            resend = time.monotonic() + LOCKSTEP_RESEND_S
             while True:
                 try:
                     who, payload = self.done_q.get(timeout=MONITOR_PERIOD_S)
@@ -405,13 +408,17 @@ class ProcessSet:
                     self._drain()
                     if self.failure or self.signal is not None:  # lockstep cannot go on without a node
                         return
-                    if time.monotonic() > give_up:
+                    now = time.monotonic()
+                    if now > give_up:
                         self._fail(name, f"no reply to tick t={t_ns * 1e-9:.6f} within {LOCKSTEP_TICK_TIMEOUT_S} s")
                         return
+                    if now > resend:   # the command (or its reply) was lost: the node answers a repeat once
+                        self.ctl_pub[f"tick/{name}"].put(command)
+                        resend = now + LOCKSTEP_RESEND_S
                     continue
-                if who == name:
+                reply = json.loads(payload)
+                if who == name and reply.get("t_ns", t_ns) == t_ns:   # (not a late answer to a repeated earlier tick)
                     break
-            reply = json.loads(payload)
             if reply.get("error"):
                 self._drain()
                 self._fail(name, "raised during its tick")

@@ -470,6 +470,7 @@ def lockstep_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
     port_topic = {p: i.topic for p, i in ns.inputs.items()}
     wall0 = time.monotonic()
     last_t = None
+    last_reply: tuple[int, str] | None = None   # (t_ns, reply) of the last tick run: a repeated command gets it again
     n_ticks = 0
     next_hb = 0.0
     while not stop.requested:
@@ -485,6 +486,10 @@ def lockstep_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         if kind != f"tick/{ns.name}":
             continue
         cmd = json.loads(payload)
+        if last_reply is not None and cmd["t_ns"] <= last_reply[0]:
+            if cmd["t_ns"] == last_reply[0]:   # the launcher repeated a command whose reply it missed
+                done_pub.put(last_reply[1])
+            continue
         t = cmd["t_ns"] * 1e-9
         expect = cmd["expect"]
         give_up = time.monotonic() + LOCKSTEP_INPUT_TIMEOUT_S
@@ -512,7 +517,8 @@ def lockstep_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
             done_pub.put(json.dumps({"error": True}))
             return EXIT_RAISED
         end = time.monotonic()
-        done_pub.put(json.dumps({"published": runner.last_outputs_seq}))
+        last_reply = (cmd["t_ns"], json.dumps({"t_ns": cmd["t_ns"], "published": runner.last_outputs_seq}))
+        done_pub.put(last_reply[1])
         period = ns.period_ns * 1e-9 if last_t is None else t - last_t
         last_t = t
         batch = runner.record(t, start - wall0, end - start, period, 0.0, False)
