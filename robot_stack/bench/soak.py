@@ -152,56 +152,18 @@ def node_minutes(compute: dict[str, np.ndarray], miss: dict[str, np.ndarray] | N
     return out
 
 
+def _timing_entity(entity: str) -> bool:
+    """The launch's documents and the nodes' timing and inputs: not the nodes' own scalars."""
+    return entity.startswith("/launch") or (entity.startswith("/nodes/") and "/scalars/" not in entity)
+
+
 def read_timing(path: str | Path):
     """The parts of a recording the inspect report and the per-minute figures need (documents,
     text logs, /nodes/*/timing/* and /nodes/*/inputs/*), as an inspect_recording.RecordingData;
     the nodes' own scalars and the scene are skipped (a long run's file holds mostly those)."""
-    import warnings
+    from robot_stack.runtime.inspect_recording import read_recording
 
-    import pyarrow as pa
-    from rerun.chunk import RrdReader
-
-    from robot_stack.runtime.inspect_recording import RecordingData
-
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"recording not found: {p}")
-    out = RecordingData()
-    parts: dict[str, dict[str, list[np.ndarray]]] = collections.defaultdict(lambda: collections.defaultdict(list))
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="RRD file has no footer")
-        reader = RrdReader(str(p))
-    for chunk in reader.stream():
-        entity = str(chunk.entity_path)
-        if not (entity.startswith("/launch") or entity.startswith("/nodes/")):
-            continue
-        if entity.startswith("/nodes/") and "/scalars/" in entity:
-            continue
-        batch = chunk.to_record_batch()
-        names = batch.schema.names
-        if "TextDocument:text" in names:
-            for texts in batch.column("TextDocument:text").to_pylist():
-                if texts:
-                    out.documents[entity] = texts[0]
-        if "TextLog:text" in names:
-            levels = batch.column("TextLog:level").to_pylist() if "TextLog:level" in names else None
-            for i, texts in enumerate(batch.column("TextLog:text").to_pylist()):
-                level = (levels[i] or ["INFO"])[0] if levels else "INFO"
-                for text in texts or []:
-                    out.logs[entity].append((level, text))
-        if "Scalars:scalars" in names:
-            parts[entity]["value"].append(batch.column("Scalars:scalars").flatten().to_numpy(zero_copy_only=False))
-            for timeline in ("sim_time", "wall_time"):
-                if timeline in names:
-                    col = batch.column(timeline).cast(pa.int64()).to_numpy(zero_copy_only=False)
-                    parts[entity][timeline].append(col.astype(np.float64) * 1e-9)
-    for entity, cols in parts.items():
-        arrays = {k: np.concatenate(v) for k, v in cols.items()}
-        if "wall_time" in arrays and len(arrays["wall_time"]) == len(arrays["value"]):
-            order = np.argsort(arrays["wall_time"], kind="stable")
-            arrays = {k: v[order] for k, v in arrays.items()}
-        out.scalars[entity] = arrays
-    return out
+    return read_recording(path, keep=_timing_entity)
 
 
 def minutes_from_recording(data, report: dict, window_s: float, n_windows: int) -> dict[str, list[dict]]:

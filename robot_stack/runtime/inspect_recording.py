@@ -16,6 +16,7 @@ import json
 import math
 import warnings
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,8 +32,9 @@ class RecordingData:
     logs: dict[str, list[tuple[str, str]]] = field(default_factory=lambda: defaultdict(list))
 
 
-def read_recording(path: str | Path) -> RecordingData:
-    """All documents, scalars (sorted by wall time) and text logs of an `.rrd` file."""
+def read_recording(path: str | Path, keep: Callable[[str], bool] | None = None) -> RecordingData:
+    """All documents, scalars (sorted by wall time) and text logs of an `.rrd` file (only the
+    entity paths for which `keep(path)` is true, when given)."""
     import pyarrow as pa
     from rerun.chunk import RrdReader
 
@@ -49,9 +51,11 @@ def read_recording(path: str | Path) -> RecordingData:
         except RuntimeError as exc:
             raise ValueError(f"{p}: not a readable Rerun recording: {exc}") from exc
     for chunk in reader.stream():
+        entity = str(chunk.entity_path)
+        if keep is not None and not keep(entity):
+            continue
         batch = chunk.to_record_batch()
         names = batch.schema.names
-        entity = str(chunk.entity_path)
         if "TextDocument:text" in names:
             for texts in batch.column("TextDocument:text").to_pylist():
                 if texts:
