@@ -196,9 +196,9 @@ def test_a_plant_node_below_the_physics_rate_steps_the_physics_to_each_tick():
     params = Config.from_dict({"task": "load_sin_w2", "seed": 1})
     slow = B1Z1PlantNode(params, np.random.default_rng(0), 400.0)
     fast = B1Z1PlantNode(params, np.random.default_rng(0), 1000.0)
-    tau = {"tau": _msg(B1Z1_TAU, {"tau": np.full(19, 0.5)}, 0.0)}
     ahead = B1Z1PlantNode(params, np.random.default_rng(0), 400.0)
     for k, (t, physics_t) in enumerate([(0.0, 0.0), (0.002, 0.002), (0.005, 0.005), (0.0075, 0.007)]):
+        tau = {"tau": _msg(B1Z1_TAU, {"tau": np.full(19, 0.5)}, t)}   # a new command each tick (no hold)
         out = slow.step(t, tau)["sensors"]
         assert slow.plant.time == pytest.approx(physics_t, abs=1e-12)
         # stepped ahead after publishing: the same readings at each tick, the physics at the next
@@ -208,7 +208,7 @@ def test_a_plant_node_below_the_physics_rate_steps_the_physics_to_each_tick():
         ahead.after_publish(t)
         assert ahead.plant.time == pytest.approx(math.floor((t + 0.0025) * 1000 + 1e-9) / 1000, abs=1e-12)
     for i in range(8):
-        fast.step(i * 0.001, tau)
+        fast.step(i * 0.001, {"tau": _msg(B1Z1_TAU, {"tau": np.full(19, 0.5)}, i * 0.001)})
     np.testing.assert_array_equal(slow.plant.data.qpos, fast.plant.data.qpos)
 
 
