@@ -33,8 +33,10 @@ scenario's `--set KEY=VALUE` strings).
 - `ManipulationWbcNode`: the plan interpolated at the tick time as a WholeBodyPlan, the proxsuite
   QP's torques. Before the node is ready, `warm_up_ticks` (param, default 20) QP solves at the
   start posture, then forgotten. Fallbacks: no fresh plan -> the WBC's posture hold (counted
-  by the WBC); no fresh estimate -> nothing published (the plant zeroes the torques once the
-  command is older than its max_age).
+  by the WBC: scalar `fallback_ticks`); no fresh estimate -> the same posture hold on the last
+  estimate (q, v) for at most `estimate_hold_s` (param, default 0.05 s) of tick time after the
+  last fresh one (scalar `estimate_hold_active` 1 meanwhile), then nothing published, and the
+  plant's joint drivers hold their position once the command is stale (B1Z1PlantNode).
 """
 
 from __future__ import annotations
@@ -252,13 +254,23 @@ class ManipulationWbcNode:
         self._wplan = None   # the WholeBodyPlan refilled every tick (whole_body_plan's out)
         # QP solves at the start posture before the run, then forgotten (WholeBodyController.warm_up)
         self.wbc.warm_up(q0, params.integer("warm_up_ticks", 20, min=0))
+        self.estimate_hold_s = params.number("estimate_hold_s", 0.05, min=0.0)
+        self._last_estimate: tuple[float, np.ndarray, np.ndarray] | None = None   # (tick t, q, v)
+        self.estimate_hold_active = False
 
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         est = inputs.get("estimate")
         if est is None:
-            return {}
+            # the posture hold on the last estimate, for at most estimate_hold_s
+            last = self._last_estimate
+            self.estimate_hold_active = last is not None and t - last[0] <= self.estimate_hold_s + 1e-9
+            if not self.estimate_hold_active:
+                return {}
+            return {"tau": {"tau": self.wbc.step(t, last[1], last[2], None)}}
+        self.estimate_hold_active = False
         plan = inputs.get("plan")
         q, v = np.asarray(est.data["q"]), np.asarray(est.data["v"])
+        self._last_estimate = (t, q, v)
         wplan = None
         if plan is not None:
             p = plan.data
@@ -273,4 +285,5 @@ class ManipulationWbcNode:
         return {"solve_ms": 1e3 * st.timings.solve, "wbc_ms": 1e3 * st.timings.total,
                 "build_ms": 1e3 * st.timings.build, "qp_iterations": float(st.qp_iterations),
                 "collision_rows": float(np.sum(sc.active_pairs >= 0)) if sc is not None else 0.0,
-                "qp": float(st.mode == "qp"), "fallback_ticks": float(self.wbc.fallback_ticks)}
+                "qp": float(st.mode == "qp"), "fallback_ticks": float(self.wbc.fallback_ticks),
+                "estimate_hold_active": float(self.estimate_hold_active)}

@@ -245,3 +245,30 @@ def test_mpc_node_prepares_after_publish_and_solves_that_qp_at_the_next_tick():
         same.step(t, {"estimate": _msg(B1Z1_ESTIMATE, out, t)})
         same.after_publish(t)
     assert len(n) == 2
+
+
+def test_wbc_node_holds_its_posture_on_the_last_estimate_for_estimate_hold_s_then_publishes_nothing():
+    """No fresh plan: the WBC's posture hold (counted in fallback_ticks). No fresh estimate: the
+    same posture hold on the last estimate while at most estimate_hold_s old (tick time), then
+    no torque at all (the plant's drivers hold); a fresh estimate ends it."""
+    rng = np.random.default_rng(0)
+    sensors = ManipulationPlantNode(_params("plant"), rng, 1000.0).step(0.0, {})["sensors"]
+    est = ManipulationEstimatorNode(_params("estimator"), rng, 1000.0).step(
+        0.0, {"sensors": _msg(B1Z1_SENSORS, sensors, 0.0)})["estimate"]
+    wbc = ManipulationWbcNode(Config.from_dict(dict(_params("wbc").to_dict(), estimate_hold_s=0.01)), rng, 400.0)
+    assert wbc.estimate_hold_s == 0.01
+    tau0 = wbc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, est, 0.0)})["tau"]["tau"]
+    assert wbc.scalars()["fallback_ticks"] == 1.0 and wbc.scalars()["estimate_hold_active"] == 0.0
+    for k, t in enumerate((0.0025, 0.005, 0.0075, 0.01)):
+        out = wbc.step(t, {})
+        assert wbc.scalars()["estimate_hold_active"] == 1.0
+        assert wbc.scalars()["fallback_ticks"] == 2.0 + k
+        # the posture hold at the same (q, v) as the first tick: the same torques
+        np.testing.assert_allclose(out["tau"]["tau"], tau0, rtol=0, atol=1e-9)
+    assert wbc.step(0.0125, {}) == {} and wbc.scalars()["estimate_hold_active"] == 0.0
+    assert wbc.scalars()["fallback_ticks"] == 5.0     # nothing computed
+    assert "tau" in wbc.step(0.015, {"estimate": _msg(B1Z1_ESTIMATE, est, 0.015)})
+    assert wbc.scalars()["estimate_hold_active"] == 0.0
+    default = ManipulationWbcNode(_params("wbc"), rng, 400.0)
+    assert default.estimate_hold_s == 0.05
+    assert default.step(0.0, {}) == {}                 # no estimate ever: nothing to hold on
