@@ -60,7 +60,6 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
 from robot_stack.config import Config
 from robot_stack.estimation.base_update import StanceUpdate, stance_update_function
@@ -68,6 +67,20 @@ from robot_stack.estimation.leg_kinematics import LegKinematics
 from robot_stack.estimation.lowpass import LowPass
 
 CONTACT_RULES = ("all", "input", "height")
+
+
+_DGESV = None
+
+
+def _dgesv():
+    """scipy's LAPACK dgesv, imported on first use (scipy.linalg takes ~0.25 s to import, and most
+    runs take the state from ground truth and never call it)."""
+    global _DGESV
+    if _DGESV is None:
+        from scipy.linalg import lapack
+
+        _DGESV = lapack.dgesv
+    return _DGESV
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -529,7 +542,7 @@ class FloatingBaseEstimator:
         Hx[0:n_pos] -= x.take(minus)
         # K = P H' S^-1 from S K' = H P: LAPACK's LU solve (dgesv, as numpy.linalg.solve) without
         # numpy's wrapper; PHt.T is the Fortran-ordered right-hand side it takes
-        _, _, Kt, info = lapack.dgesv(S, PHt.T)
+        _, _, Kt, info = _dgesv()(S, PHt.T)
         if info != 0:
             raise np.linalg.LinAlgError(f"singular innovation covariance (dgesv info {info})")
         K = np.ascontiguousarray(Kt).T   # (numpy.linalg.solve's layout: BLAS then sums K @ e in its order)

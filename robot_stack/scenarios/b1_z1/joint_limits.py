@@ -23,8 +23,12 @@ positions) keeps every leg joint inside its URDF range shrunk by a margin
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import os
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -77,18 +81,70 @@ def joint_limits_at(model: pin.Model, q0: np.ndarray, torque_limit_scale: float,
     the URDF effort, the base-pose box that keeps every leg joint leg_joint_margin_rad inside its
     range, searched up to base_box_search (dx, dy, dz m, dtheta_x, y, z rad).
 
-    The box search (a few hundred inverse-kinematics solves, ~0.4 s) is done once per process for
-    each (model, q0, settings): every run of a sweep starts from the same posture."""
-    key = (model.name, model.nq, model.nv, np.asarray(q0, float).tobytes(), float(torque_limit_scale),
-           float(leg_joint_margin_rad), tuple(float(v) for v in base_box_search))
-    if key not in _LIMITS_CACHE:
-        lo, hi = base_pose_box(model, q0, leg_joint_margin_rad, np.array(base_box_search, float))
-        _LIMITS_CACHE[key] = JointLimits(torque_limits(model, torque_limit_scale), lo, hi)
-    cached = _LIMITS_CACHE[key]
-    return JointLimits(cached.tau_max.copy(), cached.base_box_lo.copy(), cached.base_box_hi.copy())
+    The box search (a few hundred inverse-kinematics solves, ~0.4 s) runs once per (model, q0,
+    settings): its result is kept in this process and on disk, in
+    `$ROBOT_STACK_CACHE/joint_limits/` (default ~/.cache/robot_stack), under a digest of the
+    model's kinematics and limits, q0, the settings and this module's source (`box_cache_key`);
+    an unwritable cache only costs the search."""
+    key = box_cache_key(model, q0, leg_joint_margin_rad, base_box_search)
+    if key not in _BOX_CACHE:
+        _BOX_CACHE[key] = _load_box(key)
+    if _BOX_CACHE[key] is None:
+        _BOX_CACHE[key] = base_pose_box(model, q0, leg_joint_margin_rad, np.array(base_box_search, float))
+        _store_box(key, *_BOX_CACHE[key])
+    lo, hi = _BOX_CACHE[key]
+    return JointLimits(torque_limits(model, torque_limit_scale), lo.copy(), hi.copy())
 
 
-_LIMITS_CACHE: dict[tuple, JointLimits] = {}
+_BOX_CACHE: dict[str, tuple[np.ndarray, np.ndarray] | None] = {}
+
+
+def box_cache_key(model: pin.Model, q0: np.ndarray, leg_joint_margin_rad: float,
+                  base_box_search: tuple[float, ...]) -> str:
+    """sha256 hex digest of everything `base_pose_box` reads: the joint tree and placements, the
+    frames' placements, the position limits, q0, the margin, the search caps and this module's
+    source (a changed algorithm is a new key)."""
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    h.update(model.name.encode())
+    h.update(np.array([model.nq, model.nv, model.njoints], np.int64).tobytes())
+    h.update(np.asarray(model.parents, np.int64).tobytes())
+    for placement in model.jointPlacements:
+        h.update(np.ascontiguousarray(placement.homogeneous).tobytes())
+    for frame in model.frames:
+        h.update(frame.name.encode())
+        h.update(np.ascontiguousarray(frame.placement.homogeneous).tobytes())
+    for values in (model.lowerPositionLimit, model.upperPositionLimit, q0):
+        h.update(np.ascontiguousarray(values, dtype=float).tobytes())
+    h.update(np.array([leg_joint_margin_rad, *base_box_search], float).tobytes())
+    return h.hexdigest()
+
+
+def _box_path(key: str) -> Path:
+    from robot_stack.models.b1_z1_description import cache_dir
+
+    return cache_dir() / "joint_limits" / f"{key[:32]}.npz"
+
+
+def _load_box(key: str) -> tuple[np.ndarray, np.ndarray] | None:
+    try:
+        with np.load(_box_path(key)) as f:
+            if str(f["key"]) != key:
+                return None
+            return np.array(f["lo"], float), np.array(f["hi"], float)
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _store_box(key: str, lo: np.ndarray, hi: np.ndarray) -> None:
+    path = _box_path(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, partial = tempfile.mkstemp(suffix=".npz.part", dir=path.parent)
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, key=np.array(key), lo=lo, hi=hi)
+        os.replace(partial, path)     # readers never see a half-written file
+    except OSError:
+        pass
 
 
 def _frame_id(model: pin.Model, name: str) -> int:

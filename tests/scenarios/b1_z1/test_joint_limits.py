@@ -115,6 +115,34 @@ def test_base_pose_box_keeps_the_leg_joints_inside_their_limits(b1_z1):
         np.any(q[qi] < b1_z1.lowerPositionLimit[qi] + margin)
 
 
+def test_base_box_disk_cache_returns_the_search_and_keys_on_its_inputs(b1_z1, tmp_path, monkeypatch):
+    """The box read back from the disk cache equals a fresh search bit for bit; another margin,
+    q0 or model limit is another key (so never a stale box)."""
+    from sim_bridge.plant import Plant
+
+    monkeypatch.setenv("ROBOT_STACK_CACHE", str(tmp_path))
+    monkeypatch.setattr(jl, "_BOX_CACHE", {})
+    q0 = Plant("load_sin_w2").step(0.0, {})["ground_truth"]["q_pin"]
+    search = (0.05, 0.05, 0.05, 0.1, 0.1, 0.1)
+    first = jl.joint_limits_at(b1_z1, q0, 1.0, 0.05, search)
+    assert len(list((tmp_path / "joint_limits").glob("*.npz"))) == 1
+    monkeypatch.setattr(jl, "_BOX_CACHE", {})         # a new process: only the disk remains
+    monkeypatch.setattr(jl, "base_pose_box", lambda *a, **k: pytest.fail("searched despite the disk cache"))
+    again = jl.joint_limits_at(b1_z1, q0, 1.0, 0.05, search)
+    monkeypatch.undo()
+    fresh_lo, fresh_hi = jl.base_pose_box(b1_z1, q0, 0.05, np.array(search))
+    for limits in (first, again):
+        assert np.array_equal(limits.base_box_lo, fresh_lo) and np.array_equal(limits.base_box_hi, fresh_hi)
+    key = jl.box_cache_key(b1_z1, q0, 0.05, search)
+    assert jl.box_cache_key(b1_z1, q0, 0.06, search) != key
+    q1 = q0.copy()
+    q1[2] += 1e-3
+    assert jl.box_cache_key(b1_z1, q1, 0.05, search) != key
+    other = b1_z1.copy()
+    other.upperPositionLimit[9] -= 0.01
+    assert jl.box_cache_key(other, q0, 0.05, search) != key
+
+
 def test_joint_limit_arguments_are_checked(b1_z1):
     with pytest.raises(ValueError, match="scale"):
         jl.torque_limits(b1_z1, 0.0)
