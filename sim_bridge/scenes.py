@@ -6,7 +6,11 @@ Scenes:
   on a floor; keyframe 0 (`home`) is the standing posture.
 - `b1_z1_load`: + a `load` body (child of the tool point's body, centred on it).
 - `b1_z1_door`: + a hinged `door` (joint `door_hinge`) whose `door_handle` site is at the
-  tool point in the home posture, held by a `grasp` equality constraint.
+  tool point in the home posture, held by a `grasp` equality constraint. An optional
+  `[door_stop]` table (none in the scene file: without it the scene is as before) puts a
+  stop on the hinge: its range's upper end at `angle` [rad] with the limit's `solref`
+  ([s, damping ratio], default [0.005, 1.0]: stiffer than MuJoCo's default 0.02 s, so the door
+  presses into it by about a tenth of a degree rather than a degree).
 - `ballbot`: ball (free joint `ball_joint`) rolling on the floor, `base` on a ball joint
   (`base_joint`) at the ball centre with three motors (`motor_x/y/z`, torque about the
   base's axes on the base and its opposite on the ball), and a 3-DoF arm.
@@ -41,7 +45,7 @@ def _deep_merge(base: dict, extra: dict) -> dict:
 
 
 #: Tables an override may add although the scene file does not hold them.
-_OPTIONAL_TABLES = ("perturbation",)
+_OPTIONAL_TABLES = ("perturbation", "door_stop")
 
 
 def merge_overrides(data: dict, overrides: dict, source: str, optional: tuple[str, ...] = (),
@@ -255,11 +259,20 @@ def _add_door(spec: mujoco.MjSpec, cfg: Config) -> None:
     lo, hi = door.vector("angle_range", length=2)
     if not lo < 0.0 < hi:
         raise ConfigError(f"{door.source}: key '{door.path}.angle_range' must contain 0")
+    limit = {}
+    if "door_stop" in cfg:
+        stop = cfg.table("door_stop")
+        hi = min(hi, stop.positive("angle"))
+        solref = stop.vector("solref", [0.005, 1.0], length=2)
+        if solref[0] < 2.0 * cfg.table("physics").positive("timestep"):
+            raise ConfigError(f"{stop.source}: key '{stop.path}.solref' time constant must be >= 2 timesteps")
+        limit["solref_limit"] = solref
     body = spec.worldbody.add_body(name="door", pos=geo["hinge_pos"])
     body.add_joint(name="door_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=geo["axis"],
                    range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                    damping=door.number("damping", min=0.0), stiffness=door.number("stiffness", min=0.0),
-                   springref=0.0, frictionloss=door_friction_torque(door, -cfg.table("physics").vector("gravity", length=3)[2]))
+                   springref=0.0, frictionloss=door_friction_torque(door, -cfg.table("physics").vector("gravity", length=3)[2]),
+                   **limit)
     body.add_geom(name="door_panel", type=mujoco.mjtGeom.mjGEOM_BOX,
                   size=[thick / 2, width / 2, height / 2], pos=[thick / 2, -side * width / 2, gap + height / 2],
                   mass=door.positive("panel_mass"), rgba=[0.6, 0.45, 0.3, 1.0])

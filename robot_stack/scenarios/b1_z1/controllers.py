@@ -6,6 +6,9 @@ its initial coefficients and whether the Kalman adapter updates K online.
 - nominal: e = 0 (a constant feature with K = 0), no adaptation.
 - ground_truth: the task's true error, exactly representable (the object's
   `ground_truth_model`), no adaptation.
+- NAME_cautious (an object's `extra_controllers`, e.g. the door's multitask_cautious and
+  nominal_cautious): controller NAME's model with the object's cautious row on (the settings
+  overrides of `ManipulatedObject.controller_overrides`).
 - offset, singletask, multitask, nn: trained with robot_stack.learning on task data collected
   under the nominal controller, cached by their training key (robot_stack.learning.model_cache),
   adapted online from the prior. "singletask" is trained on [training] singletask_task,
@@ -42,12 +45,21 @@ def controller_family(name: str) -> str:
     return "singletask" if name.startswith(SINGLETASK_ON) else name
 
 
-def check_controller(scenario: str, name: str, training_tasks: tuple[str, ...] | None = None) -> str:
+CAUTIOUS = "_cautious"             # "NAME_cautious": controller NAME with the object's cautious row on
+
+
+def base_controller(name: str) -> str:
+    """NAME of "NAME_cautious" (the model it uses), else the name itself."""
+    return name[: -len(CAUTIOUS)] if name.endswith(CAUTIOUS) else name
+
+
+def check_controller(scenario: str, name: str, training_tasks: tuple[str, ...] | None = None,
+                     extra: tuple[str, ...] = ()) -> str:
     """`name` if it is a controller of the scenario (a "singletask@TASK" one: TASK among
-    `training_tasks` when given), else ValueError."""
-    if controller_family(name) not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r} for {scenario}; choose one of {', '.join(CONTROLLERS)} "
-                         f"or {SINGLETASK_ON}TASK")
+    `training_tasks` when given; `extra` the object's own names), else ValueError."""
+    if controller_family(name) not in CONTROLLERS and name not in extra:
+        raise ValueError(f"unknown controller {name!r} for {scenario}; choose one of "
+                         f"{', '.join(CONTROLLERS + tuple(extra))} or {SINGLETASK_ON}TASK")
     if name.startswith(SINGLETASK_ON) and training_tasks is not None and name[len(SINGLETASK_ON):] not in training_tasks:
         raise ValueError(f"controller {name!r}: {name[len(SINGLETASK_ON):]!r} is not one of the training tasks "
                          f"{list(training_tasks)}")
@@ -170,7 +182,11 @@ def trained_model(name: str, settings: B1Z1ScenarioSettings, root: Path, collect
 def make_controller(name: str, obj: ManipulatedObject, task: str, root: Path, collect: Callable[[list[str]], list[str]],
                     say: Callable[[str], None]) -> Controller:
     """The controller `name` for a run on `task` (a learned model trained on first use)."""
-    check_controller(obj.name, name, obj.settings.training_tasks)
+    check_controller(obj.name, name, obj.settings.training_tasks, obj.extra_controllers)
+    if name in obj.extra_controllers and base_controller(name) != name:
+        # the base controller's model; the cautious row itself is the object's (its settings)
+        base = make_controller(base_controller(name), obj, task, root, collect, say)
+        return Controller(name, base.error_model, base.k0, base.adapt)
     if name == "nominal":
         return Controller(name, *nominal_model(obj.input_names, obj.output_names), adapt=False)
     if name == "ground_truth":

@@ -85,7 +85,8 @@ def make_adapter(settings: B1Z1ScenarioSettings, controller: Controller) -> Kalm
     a = settings.adaptation
     gate = a.innovation_gate_std   # 0: no gate
     return KalmanAdapter(controller.error_model, sigma_q=a.sigma_q, sigma_r=kalman_sigma_r(settings, controller.error_model),
-                         init_batch=a.sigma_r_batch, innovation_gate=gate if gate > 0 else math.inf)
+                         init_batch=a.sigma_r_batch, innovation_gate=gate if gate > 0 else math.inf,
+                         inflation_level=a.inflation_level or None)
 
 
 def solver_options(settings: B1Z1ScenarioSettings) -> SolverOptions:
@@ -158,6 +159,7 @@ class ManipulationLoop:
         self.planner.warm_up_at_start(q, np.asarray(controller.k0, float))   # as the MPC node does
         self.planner.set_origin(q, v, self.out0["sensors"]["object_q"])
         self.adapter = make_adapter(settings, controller)
+        self.planner.attach_adapter(self.adapter)   # a cautious row's P: the adapter's
         self.estimator = None
         if self.timing.state_source == "estimator":
             from robot_stack.estimation import FloatingBaseEstimator

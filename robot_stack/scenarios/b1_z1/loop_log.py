@@ -37,6 +37,8 @@ class LoopLog:
     q_final: np.ndarray | None = None    # (26,) the robot's true Pinocchio q at the end (lockstep only)
     y_true: np.ndarray | None = None     # (n,) the true error: y at the plant's true object state and
                                          # acceleration (lockstep only); y - y_true is y's noise
+    caution: dict | None = None          # a cautious run's planned constrained state and back-off per tick
+                                         # (ObjectPlanner.caution_log; lockstep runs of `robot-stack run`)
 
 
 def loop_statistics(log: LoopLog) -> dict:

@@ -142,6 +142,19 @@ class ManipulatedObject(ABC):
         return arm_q0, None
 
     # -- controllers ------------------------------------------------------------------
+    #: controller names of this object beyond controllers.CONTROLLERS (e.g. the door's cautious ones)
+    extra_controllers: tuple[str, ...] = ()
+
+    @staticmethod
+    def controller_overrides(name: str) -> list[str]:
+        """Scenario --set overrides that the controller `name` implies (none by default)."""
+        return []
+
+    def caution(self, ocp: Ocp):
+        """A robot_stack.mpc.backoff.StageBackoff of the OCP's cautious row (with `state_index`,
+        the state it backs off), or None: no cautious row (the default)."""
+        return None
+
     @abstractmethod
     def ground_truth_model(self, task: str, task_overrides: dict | None = None) -> tuple[ErrorModel, np.ndarray]:
         """The task's true error as an error model with its exact K (ValueError if not representable)."""

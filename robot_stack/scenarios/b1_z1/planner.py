@@ -15,6 +15,8 @@ next QP after the plan has gone out; its first tick, with nothing prepared, is a
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from robot_stack.learning.error_model import ErrorModel
@@ -44,6 +46,10 @@ class ObjectPlanner:
         self.stage_parameters: dict[str, np.ndarray] | None = None   # the object's blocks of the last step
         self.x_ref_base = np.zeros(N_BASE)
         self._prepared_next = False   # a QP prepared by prepare_next awaits its feedback
+        # a cautious row's back-off (beta std per stage, set before every preparation), or None
+        self.caution = obj.caution(self.ocp)
+        self._caution_ms = 0.0
+        self._caution_rows: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self.set_origin(q0, np.zeros(self.model.nv), obj.start_object_state(q0)[0])
 
     def set_origin(self, q: np.ndarray, v: np.ndarray, object_q: np.ndarray) -> None:
@@ -60,6 +66,28 @@ class ObjectPlanner:
         ref[:, N_BASE:] = self.object.reference(t + self.horizon_t)
         return ref
 
+    def attach_adapter(self, adapter) -> None:
+        """The cautious back-off's P from now on: the adapter's posterior covariance (its blocks,
+        read at every tick); nothing without a cautious row or an adapter."""
+        if self.caution is not None and adapter is not None:
+            self.caution.covariance = lambda: adapter.cov
+
+    def caution_log(self) -> dict | None:
+        """Per tick of a cautious run: t (s), the planned constrained state over the horizon and its
+        back-off (n_ticks, N+1) in its units, the error's variance phi(z_0)' P phi(z_0) at the
+        iterate's first stage (n_ticks, n_e), beta and dt; None without a cautious row."""
+        if self.caution is None or not self._caution_rows:
+            return None
+        t, planned, backoff, var = zip(*self._caution_rows)
+        return {"t": np.array(t), "planned": np.array(planned), "backoff": np.array(backoff),
+                "error_var": np.array(var), "beta": self.caution.beta, "dt": self.dt}
+
+    def _note_caution(self, t: float, plan: Plan) -> None:
+        if self.caution is not None:
+            self._caution_rows.append((t, plan.x[:, self.caution.state_index].copy(),
+                                       self.solver.get_parameter(self.caution.parameter)[:, 0],
+                                       np.array(self.caution.error_var, float)))
+
     def step(self, t: float, q: np.ndarray, v: np.ndarray, object_q: np.ndarray, object_v: np.ndarray,
              k: np.ndarray) -> tuple[Plan, np.ndarray]:
         """(Plan, x_ref) of one RTI step at t from the Pinocchio state (q, v) and the object's, with K = k."""
@@ -73,7 +101,9 @@ class ObjectPlanner:
             return self.step(t, q, v, object_q, object_v, k)
         self._prepared_next = False
         x0 = self.object.mpc_state(base_vector(q, v), object_q, object_v)
-        return self.solver.feedback(x0, reuse_preparation=True), self.reference(t)
+        plan = self.solver.feedback(x0, reuse_preparation=True)
+        self._note_caution(t, plan)
+        return plan, self.reference(t)
 
     def prepare_next(self, t_next: float, q: np.ndarray, v: np.ndarray, k: np.ndarray) -> float:
         """Set the parameters for the tick expected at t_next (s) from the latest state (q, v)
@@ -81,7 +111,7 @@ class ObjectPlanner:
         _, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
         self._set_parameters(t_next, q, feet, com_offset, k)
         self._prepared_next = True
-        return self.solver.prepare()
+        return self.solver.prepare() + (self._caution_ms if self.caution is not None else 0.0)
 
     def warm_up_at_start(self, q0: np.ndarray, k: np.ndarray) -> Plan:
         """Re-anchor at the start posture q0 (at rest, the object at its start state) and solve the
@@ -89,14 +119,19 @@ class ObjectPlanner:
         v0 = np.zeros(self.model.nv)
         obj_q, obj_v = self.object.start_object_state(q0)
         self.set_origin(q0, v0, obj_q)
-        return self._solve(self.solver.solve_to_convergence, 0.0, q0, v0, obj_q, obj_v, k)[0]
+        plan = self._solve(self.solver.solve_to_convergence, 0.0, q0, v0, obj_q, obj_v, k)[0]
+        self._caution_rows.clear()
+        return plan
 
     def _solve(self, solve, t, q, v, object_q, object_v, k) -> tuple[Plan, np.ndarray]:
         self._prepared_next = False
         x_base, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
         x0 = self.object.mpc_state(x_base, object_q, object_v)
         ref = self._set_parameters(t, q, feet, com_offset, k)
-        return solve(x0), ref
+        plan = solve(x0)
+        plan.preparation_ms += self._caution_ms   # the back-off is part of this tick's preparation
+        self._note_caution(t, plan)
+        return plan, ref
 
     def _set_parameters(self, t: float, q: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
                         k: np.ndarray) -> np.ndarray:
@@ -110,4 +145,8 @@ class ObjectPlanner:
         s.set_parameter("com_offset", com_offset)
         s.set_parameter("x_ref", ref)
         s.set_parameter("K", k)
+        if self.caution is not None:   # beta std per stage at the iterate the preparation linearises at
+            t0 = time.perf_counter()
+            self.caution.update(s)
+            self._caution_ms = (time.perf_counter() - t0) * 1e3
         return ref

@@ -34,6 +34,7 @@ class ManipulationScenario:
     def __init__(self, object_type: type[ManipulatedObject], settings_type: type[B1Z1ScenarioSettings]) -> None:
         self.object_type = object_type
         self.settings_type = settings_type
+        self.controllers = CONTROLLERS + tuple(object_type.extra_controllers)
         self.name = object_type.name
 
     # -- config -----------------------------------------------------------------------
@@ -103,7 +104,7 @@ class ManipulationScenario:
         """One closed-loop run: lockstep in this process, or with --record / realtime the node set
         (process_set.py), the summary and the PNG plots."""
         check_run_options(self, options)
-        settings = self.settings(options.overrides)
+        settings = self.run_settings(options.controller, options.overrides)
         say = say_function(options.quiet)
         task = options.task or settings.default_task
         duration = options.duration_s if options.duration_s is not None else settings.duration_s
@@ -117,7 +118,9 @@ class ManipulationScenario:
 
             extra, log = run_process_set(self, settings, options, task, duration, say)
         else:
-            log = ManipulationLoop(settings, self.object_type, task, controller, seed=options.seed).run(duration, say)
+            loop = ManipulationLoop(settings, self.object_type, task, controller, seed=options.seed)
+            log = loop.run(duration, say)
+            log.caution = loop.planner.caution_log()
         summary = {"scenario": self.name, "controller": options.controller, "task": task, "seed": options.seed,
                    "mode": options.mode, "model_key": controller.error_model.info.get("training_key"),
                    **self.summarise(settings, log, obj), **extra}
@@ -126,6 +129,18 @@ class ManipulationScenario:
             folder = options.plots or os.path.join(settings.plots_dir, f"{options.controller}_{task}{suffix}")
             summary["plots"] = save_plots(obj, log, folder, f"{options.controller} on {task}")
         return RunResult(summary, log)
+
+    def run_settings(self, controller: str, overrides: list[str] | tuple[str, ...] = ()) -> B1Z1ScenarioSettings:
+        """The settings of a run of `controller`: the overrides the controller implies
+        (`ManipulatedObject.controller_overrides`), then `overrides`; a cautious controller's
+        adapter inflation ([mpc.cautious] inflation_level) as adaptation.inflation_level."""
+        implied = list(self.object_type.controller_overrides(controller))
+        settings = self.settings(implied + list(overrides))
+        caution = getattr(getattr(settings, "mpc", None), "cautious", None)
+        if implied and caution is not None and caution.inflation_level > 0:
+            settings = self.settings(implied + [f"adaptation.inflation_level={caution.inflation_level!r}"]
+                                     + list(overrides))
+        return settings
 
     def summarise(self, settings: B1Z1ScenarioSettings, log: LoopLog, obj: ManipulatedObject | None = None) -> dict:
         """The object's tracking and cost figures, the base height, the fall verdict and the loop

@@ -83,6 +83,8 @@ class AdaptationSettings:
     sigma_r: float = setting(1.0, positive=True)          # the "fixed" variance
     sigma_r_batch: int = setting(50, min=2)               # samples of the "estimated" one
     innovation_gate_std: float = setting(0.0, min=0.0)    # predicted std of y beyond which K is kept; 0: off
+    inflation_level: float = setting(0.0, min=0.0, max=0.999999)  # KalmanAdapter's adaptive process noise
+                                                          # (chi-square level in (0, 1)); 0: off
 
 
 @dataclass(frozen=True, kw_only=True)

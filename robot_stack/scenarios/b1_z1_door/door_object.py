@@ -21,6 +21,7 @@ Soft friction pyramids on the feet, a hard box on f_ee.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import casadi as ca
@@ -51,6 +52,10 @@ INPUT_NAMES = ["door_angle", "door_rate"]
 OUTPUT_NAMES = ["door_acc"]
 ARM_Q = slice(19, 25)    # joint1..6 in the Pinocchio q (free-flyer 7 + 12 leg joints)
 ARM_V = slice(18, 24)
+STOP_BACKOFF = "stop_backoff"   # the door-stop row's per-stage back-off parameter (rad)
+STOP_CONTACT_TOL_RAD = math.radians(0.05)   # a true angle this close below the stop counts as at it
+CAUTIOUS_CONTROLLERS = ("multitask_cautious", "nominal_cautious")
+CAUTION_LOOKAHEAD = 10          # stages: the plot's band is of the plan this far ahead
 
 
 def door_model(d: DoorSettings, handle_position_at_zero: np.ndarray) -> DoorHinge:
@@ -117,8 +122,32 @@ def build_ocp(settings: DoorScenarioSettings, body: RigidBody, door: DoorHinge, 
     ocp.add_constraint(door.handle_position(x[12]) - x[0:3], list(b.reach_min_m), list(b.reach_max_m),
                        soft=True, l1=l1, l2=l2, name="arm_reach", shared_slack=shared)
     ocp.bound_states(["alpha"], [b.alpha_min_rad], [b.alpha_max_rad], soft=True, l1=l1, l2=l2)
+    if settings.mpc.stop_enabled:
+        # the door stop: alpha + b_k <= alpha_stop, b_k the per-stage back-off (0 unless cautious)
+        backoff = ocp.parameter(STOP_BACKOFF, 1, 0.0)
+        ocp.add_constraint(x[12] + backoff, -np.inf, stop_angle(settings), soft=True, l1=l1, l2=l2, name="door_stop")
     apply_horizon(ocp, settings.ocp)
     return ocp
+
+
+def stop_angle(settings: DoorScenarioSettings) -> float:
+    """The door stop (rad): [mpc.door_stop] offset_deg above the reference's largest angle (the target)."""
+    target = float(np.max(reference_points(settings.reference.points)[:, 1]))
+    return target + math.radians(settings.mpc.door_stop.offset_deg)
+
+
+def stop_figures(alpha_true: np.ndarray, alpha_stop: float, contact_tol_rad: float = STOP_CONTACT_TOL_RAD) -> dict:
+    """Door-stop figures of a run's true door angle per MPC tick (rad): ticks above the stop
+    (`door_stop_violations`), the largest excess (deg), and impacts: arrivals at the stop
+    (within contact_tol_rad below it or beyond) from a tick away from it."""
+    a = np.asarray(alpha_true, float)
+    over = a > alpha_stop
+    at = a >= alpha_stop - contact_tol_rad
+    impacts = int(at[0]) + int(np.sum(at[1:] & ~at[:-1])) if a.size else 0
+    return {"door_stop_deg": math.degrees(alpha_stop), "door_stop_violations": int(np.sum(over)),
+            "door_stop_violation_max_deg": float(math.degrees(max(float(np.max(a - alpha_stop, initial=-np.inf)), 0.0)))
+            if a.size else 0.0,
+            "door_stop_impacts": impacts}
 
 
 def reference_points(rows, key: str = "reference.points") -> np.ndarray:
@@ -235,6 +264,40 @@ class DoorObject(ManipulatedObject):
         """The arm stretched to the handle ([plant].arm_home, joint -> rad)."""
         return {k: float(v) for k, v in self.settings.plant.arm_home.items()}
 
+    def plant_overrides(self) -> dict:
+        """The arm's home; with [mpc.door_stop] (or cautious) the scene's door stop on the hinge at
+        the stop angle (sim_bridge.scenes [door_stop])."""
+        out = super().plant_overrides()
+        if self.settings.mpc.stop_enabled:
+            scene = dict(out.get("scene_overrides", {}))
+            scene["door_stop"] = {"angle": stop_angle(self.settings)}
+            out = {**out, "scene_overrides": scene}
+        return out
+
+    # -- the cautious door stop
+    extra_controllers = CAUTIOUS_CONTROLLERS
+
+    @staticmethod
+    def controller_overrides(name: str) -> list[str]:
+        """--set overrides a controller name implies: the cautious ones switch [mpc.cautious] on."""
+        return ["mpc.cautious.enabled=true"] if name in CAUTIOUS_CONTROLLERS else []
+
+    def caution(self, ocp: Ocp):
+        """The door-stop row's StageBackoff with [mpc.cautious] on (None otherwise): beta * std of alpha,
+        P the model's prior, or constant_variance per feature if that is > 0 (an adapter's P replaces
+        it: ObjectPlanner.attach_adapter)."""
+        c = self.settings.mpc.cautious
+        if not c.enabled:
+            return None
+        from robot_stack.mpc.backoff import StageBackoff, constant_covariance
+
+        b = StageBackoff(ocp, ocp.x[12], STOP_BACKOFF, c.level, mode=c.mode, max_backoff=math.radians(c.max_backoff_deg))
+        if c.constant_variance > 0:
+            blocks = constant_covariance(ocp, c.constant_variance)
+            b.covariance = lambda: blocks
+        b.state_index = 12
+        return b
+
     # -- error measurement
     def acceleration_filter(self) -> ConstantAccelerationFilter:
         return ConstantAccelerationFilter.from_config(self.est_cfg.table("filter"))
@@ -323,10 +386,24 @@ class DoorObject(ManipulatedObject):
             # (None from a recording: the node set does not log the true grasp error)
             "grasp_error_max": float(np.max(grasp)) if np.isfinite(grasp).any() else None,
             "ee_force_max": float(np.linalg.norm(log.f_ee_applied_n, axis=1).max()),
+            **stop_figures(alpha_true, stop_angle(self.settings)),
         }
 
     def plot_tracking(self, ax, log) -> str:
+        """The true angle and the desired; with [mpc.door_stop] the stop; with a cautious run the
+        planned angle CAUTION_LOOKAHEAD stages ahead (drawn at its predicted time) with its
+        +- beta std band."""
         ax.plot(log.t_s, np.degrees(log.object_q_true[:, 0]), label="door angle")
         ax.plot(log.t_s, np.degrees(log.object_ref[:, 0]), "--", label="desired")
+        caution = getattr(log, "caution", None)
+        if caution:
+            k = min(CAUTION_LOOKAHEAD, caution["backoff"].shape[1] - 1)
+            t_ahead = np.asarray(caution["t"]) + k * caution["dt"]
+            mid, band = np.degrees(caution["planned"][:, k]), np.degrees(caution["backoff"][:, k])
+            ax.plot(t_ahead, mid, ":", label=f"planned {k * caution['dt']:.2f} s ahead")
+            ax.fill_between(t_ahead, mid - band, mid + band, alpha=0.25,
+                            label=f"+- beta std (beta = {caution['beta']:.2f})")
+        if self.settings.mpc.stop_enabled:
+            ax.axhline(math.degrees(stop_angle(self.settings)), color="k", lw=0.8, label="door stop")
         ax.set_ylabel("alpha [deg]")
         return "door_angle"

@@ -69,11 +69,67 @@ class DoorGroundTruthSettings:
     coulomb_smoothing_rad_s: float = setting(positive=True)  # rad/s, tanh smoothing of the friction sign
 
 
+def _probability(value: float) -> str | None:
+    return None if 0.0 < value < 1.0 else f"must be a probability in (0, 1), got {value}"
+
+
+def _level_or_off(value: float) -> str | None:
+    return None if 0.0 <= value < 1.0 else f"must be 0 (off) or a level in (0, 1), got {value}"
+
+
+@dataclass(frozen=True, kw_only=True)
+class DoorStopSettings:
+    """[mpc.door_stop]: an upper limit on the door angle, offset_deg above the reference's largest
+    angle (the target): a physical stop in the plant's scene (the hinge's joint range) and the
+    same limit as a soft MPC row `door_stop` (alpha + backoff_k <= alpha_stop on stages 0..N-1,
+    backoff_k a per-stage parameter, zero unless [mpc.cautious] is on). Off by default: the
+    scene, the OCP and every closed loop are then those without it."""
+
+    enabled: bool = False
+    offset_deg: float = setting(3.0, positive=True)       # deg above the target angle
+
+
+@dataclass(frozen=True, kw_only=True)
+class CautiousSettings:
+    """[mpc.cautious]: the door-stop row backed off by beta * std of the door angle per stage,
+    beta = Phi^-1(level), the std propagated along the RTI iterate from the error model's
+    coefficient covariance P (robot_stack.mpc.uncertainty_propagation.HorizonPropagation): the
+    Kalman adapter's posterior P for an adapting controller, else constant_variance per feature
+    (the nominal model's one constant feature: Var(e) = constant_variance at every stage).
+    Enabling it enables [mpc.door_stop]. The controllers multitask_cautious and
+    nominal_cautious switch it on (with the defaults below, chosen on the training tasks)."""
+
+    enabled: bool = False
+    level: float = setting(0.95, check=_probability)     # one-sided chance level of the stop row
+    constant_variance: float = setting(0.0, min=0.0)      # (rad/s^2)^2, Var(e) of a controller that does not adapt
+    inflation_level: float = setting(0.0, check=_level_or_off)  # the adapter's inflation_level for a cautious
+                                                          # controller (0: off, the paper's filter)
+    mode: str = setting("joint", choices=("joint", "independent"))   # the propagation's mode
+    max_backoff_deg: float = setting(3.0, min=0.0)        # deg, the back-off's cap (the open-loop std grows
+                                                          # ~ T^2 / 2 std(e) over the horizon; a broad prior
+                                                          # P would move the bound arbitrarily far)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DoorMpcSettings:
+    """[mpc]: options of the door's MPC beyond the paper's (none in the scenario file: the
+    defaults here keep its closed loop, and the config hash of its experiment records, as they
+    are; select them with --set mpc.cautious.enabled=true etc.)."""
+
+    door_stop: DoorStopSettings = setting(default_factory=DoorStopSettings)
+    cautious: CautiousSettings = setting(default_factory=CautiousSettings)
+
+    @property
+    def stop_enabled(self) -> bool:
+        return self.door_stop.enabled or self.cautious.enabled
+
+
 @dataclass(frozen=True, kw_only=True)
 class DoorScenarioSettings(B1Z1ScenarioSettings):
     """configs/scenarios/b1_z1_door.toml: the shared tables with the door's nominal model, the
     plant's start posture, the angle reference, its cost, bounds, collection reference and the
-    ground-truth controller's smoothing."""
+    ground-truth controller's smoothing; [mpc] (defaults in DoorMpcSettings, not in the file):
+    the door stop and the cautious back-off."""
 
     SCENARIO = "b1_z1_door"
 
@@ -84,6 +140,7 @@ class DoorScenarioSettings(B1Z1ScenarioSettings):
     bounds: DoorBoundsSettings
     collect: DoorCollectSettings
     ground_truth: DoorGroundTruthSettings
+    mpc: DoorMpcSettings = setting(default_factory=DoorMpcSettings)
 
     def __post_init__(self) -> None:
         super().__post_init__()
