@@ -23,7 +23,8 @@ Schema (TOML; every key is validated before any process starts):
                   `<prefix>/<run_id>/**` to the hosts of DIR (zenoh_transport.run_security),
     [health]      heartbeat_period_s, heartbeat_timeout_s, startup_timeout_s, stop_timeout_s,
                   on_failure = "stop" (stop the set) | "continue" (keep the others running on
-                  their fallbacks until the duration ends; the exit code still reports it)
+                  their fallbacks until the duration ends; the exit code still reports it):
+                  the default of every node's own on_failure
     [timing]      spin_s (busy-wait before each deadline), realtime_policy = "fifo" | "other",
                   realtime_priority, telemetry_period_s
     [budgets]     max_deadline_miss_fraction
@@ -45,7 +46,21 @@ Schema (TOML; every key is validated before any process starts):
                   outputs.PORT = "topic",
                   params = { ... } (the node's own table; file paths relative to configs/),
                   budget = { min_rate_hz, compute_p99_ms, latency_p99_ms = { TOPIC = ms },
-                             arrival_latency_p99_ms = { TOPIC = ms } }
+                             arrival_latency_p99_ms = { TOPIC = ms } },
+                  on_failure = "stop" | "continue" (optional; default [health] on_failure):
+                  what the set does when THIS node dies, hangs or reports an error, once its
+                  restarts (below) are used up,
+                  restart = { max = 0, backoff_s = 0.5 } (optional, real time only): the
+                  launcher starts a dead or hung node's process again, at most `max` times in
+                  the run (0: never), each `backoff_s` s (>= 0) after the failure was noticed;
+                  the new process joins the running set at the next tick of its own grid
+                  (same t0), and the set keeps running meanwhile whatever on_failure says. Nodes
+                  sharing a process restart together and must have the same restart table.
+
+Fault policy (real time): the launcher notices a failure within about heartbeat_timeout_s
+(a hang) or a few ms (a dead process: its liveliness token vanishes); the nodes that read the
+failed node's topics see them go stale after their max_age_s and take their own fallbacks
+(README "Fault policy").
 
 Latency of an input, two measures: `latency` is the age of a message (tick time minus the
 stamp of the data it derives from) at the first tick that uses it, so it includes the wait
@@ -97,7 +112,9 @@ TABLE_KEYS = {
     "budgets": ("max_deadline_miss_fraction",),
 }
 NODE_KEYS = ("class", "rate_hz", "offset_s", "tick_grid_s", "priority", "transport_priority", "cpus", "stamp_from",
-             "process", "inputs", "outputs", "params", "budget")
+             "process", "inputs", "outputs", "params", "budget", "on_failure", "restart")
+RESTART_KEYS = ("max", "backoff_s")
+FAILURE_POLICIES = ("stop", "continue")
 INPUT_KEYS = ("topic", "max_age_s", "record_arrival", "wait_s", "wait_age_s", "wait_poll_s")
 BUDGET_KEYS = ("min_rate_hz", "compute_p99_ms", "latency_p99_ms", "arrival_latency_p99_ms")
 KEY_RESERVED = "*$?#"   # Zenoh's wildcards and reserved characters: not in a topic or a prefix
@@ -144,6 +161,9 @@ class NodeSpec:
     priority: int | None = None
     transport_priority: int | None = None
     process: str = ""   # the OS process it runs in ("": its own, named after the node)
+    on_failure: str = "stop"        # "stop" | "continue": the set's answer to this node's failure
+    restart_max: int = 0            # restarts of its process by the launcher (0: never)
+    restart_backoff_s: float = 0.5  # s from a noticed failure to the restart
 
     @property
     def process_name(self) -> str:
@@ -282,6 +302,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             raise ConfigError(f"{cfg.source}: key 'transport.zenoh_config': file not found: {p}")
         zenoh_config = str(p)
 
+    default_on_failure = health.string("on_failure", "stop", choices=FAILURE_POLICIES)
     nodes_table = cfg.table("nodes")
     if not nodes_table.keys():
         raise ConfigError(f"{cfg.source}: key 'nodes' has no nodes")
@@ -365,6 +386,11 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         if process and not process.replace("_", "").isalnum():
             raise ConfigError(f"{cfg.source}: key 'nodes.{name}.process': a process name may hold letters, digits "
                               f"and '_' only")
+        on_failure = nt.string("on_failure", default_on_failure, choices=FAILURE_POLICIES)
+        restart = nt.table("restart", {})
+        check_keys(restart, RESTART_KEYS)
+        restart_max = restart.integer("max", 0, min=0)
+        restart_backoff_s = restart.number("backoff_s", 0.5, min=0.0)
         nodes.append(NodeSpec(
             name=name, class_path=class_path, rate_hz=rate_hz, offset_s=offset_s, tick_grid_s=tick_grid_s, priority=priority,
             transport_priority=transport_priority, cpus=cpus,
@@ -373,6 +399,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
             min_rate_hz=budget.number("min_rate_hz", 0.0, min=0.0),
             compute_p99_ms=None if compute_p99 is None else budget.positive("compute_p99_ms"),
             latency_p99_ms=latency_p99, arrival_latency_p99_ms=arrival_p99, process=process,
+            on_failure=on_failure, restart_max=restart_max, restart_backoff_s=restart_backoff_s,
         ))
 
     # Processes: a process named after a node holds that node; its nodes share its CPUs.
@@ -384,6 +411,9 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         if proc in names and all(m.name != proc for m in members):
             raise ConfigError(f"{cfg.source}: key 'nodes.{members[0].name}.process': {proc!r} is another node's "
                               f"own process; name the shared process differently")
+        if len({(m.restart_max, m.restart_backoff_s) for m in members}) > 1:
+            raise ConfigError(f"{cfg.source}: key 'nodes.{members[-1].name}.restart': nodes {[m.name for m in members]} "
+                              f"share process {proc!r} but not their restart table (a process restarts whole)")
         if len({m.cpus for m in members}) > 1:
             raise ConfigError(f"{cfg.source}: key 'nodes.{members[-1].name}.cpus': nodes {[m.name for m in members]} "
                               f"share process {proc!r} but not "
@@ -440,7 +470,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         heartbeat_timeout_s=hb_timeout,
         startup_timeout_s=health.positive("startup_timeout_s"),
         stop_timeout_s=health.positive("stop_timeout_s"),
-        on_failure=health.string("on_failure", "stop", choices=("stop", "continue")),
+        on_failure=default_on_failure,
         spin_s=timing.number("spin_s", min=0.0),
         realtime_policy=timing.string("realtime_policy", choices=("fifo", "other")),
         realtime_priority=_realtime_priority(cfg, timing),

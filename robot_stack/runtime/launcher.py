@@ -4,11 +4,16 @@ Health: a node is failed when its process exits, its liveliness token vanishes (
 is seen within milliseconds), its control loop's heartbeat is older than
 `health.heartbeat_timeout_s` (a frozen or spinning process; real time only — in
 distributed lockstep a tick unanswered for LOCKSTEP_TICK_TIMEOUT_S), or it reports an error.
-The first failure is logged to the recording with the time it was noticed, and the set
-is stopped: `ctl/stop`, then SIGTERM, then SIGKILL after `health.stop_timeout_s`.
-Dependent nodes see the failed node's topics go stale after their `max_age_s` and take
-their fallbacks meanwhile. SIGINT/SIGTERM on the launcher stop the set the same way;
-the recording is completed in every case.
+Every failure is logged to the recording (/launch/events) with the time it was noticed.
+Then, per the failed node's launch config (real time): while its `restart.max` is not used
+up, its process is started again `restart.backoff_s` after the failure (a hung one is
+killed first) and rejoins the running set at its next tick on the set's clock; otherwise its
+`on_failure` (default `[health] on_failure`) decides: "stop" stops the set (`ctl/stop`, then
+SIGTERM, then SIGKILL after `health.stop_timeout_s`), "continue" keeps the others running to
+the end of the duration (the exit code still reports the failure). Dependent nodes see the
+failed node's topics go stale after their `max_age_s` and take their fallbacks meanwhile.
+SIGINT/SIGTERM on the launcher stop the set the same way; the recording is completed in
+every case.
 """
 
 from __future__ import annotations
@@ -139,6 +144,11 @@ class ProcessSet:
         self.child_exit: dict[str, int | None] = {}
         self.recorder: Recorder | None = None
         self.t0 = 0.0
+        self.started = False
+        self.stopping = False
+        self.restarts: dict[str, int] = {}             # OS process -> restarts so far
+        self.pending_restart: dict[str, float] = {}    # OS process -> when (monotonic) to start it again
+        self.restarting: dict[str, float] = {}         # OS process started again -> when; not yet rejoined
 
     # -- plumbing ----------------------------------------------------------------
     def _on_signal(self, signum, frame) -> None:
@@ -158,11 +168,80 @@ class ProcessSet:
         if self.failure is None:
             self.failure = Failure(node, reason, now)
         pid = self.procs[node].pid if node in self.procs else 0
-        keep_going = self.spec.on_failure == "continue" and self.started
-        if not keep_going:
-            self.stop_requested = True
-        self._event("ERROR", f"node {node} (pid {pid}) failed: {reason}; noticed at monotonic {now:.6f}; "
-                             + ("the others continue on their fallbacks" if keep_going else "stopping the set"))
+        ns = self.spec.node(node)
+        proc = ns.process_name
+        live = self.started and self.mode == "realtime" and not self.stop_requested and not self.stopping
+        if live and (proc in self.pending_restart or self.restarts.get(proc, 0) < ns.restart_max):
+            if proc not in self.pending_restart:
+                self.restarts[proc] = self.restarts.get(proc, 0) + 1
+                self.pending_restart[proc] = now + ns.restart_backoff_s
+            then = (f"restarting its process in {ns.restart_backoff_s:g} s (restart {self.restarts[proc]} of "
+                    f"{ns.restart_max}); the others continue on their fallbacks")
+        else:
+            keep_going = ns.on_failure == "continue" and self.started
+            if not keep_going:
+                self.stop_requested = True
+            then = "the others continue on their fallbacks" if keep_going else "stopping the set"
+        self._event("ERROR", f"node {node} (pid {pid}) failed: {reason}; noticed at monotonic {now:.6f}; " + then)
+
+    def _spawn(self, members: list[str], run_json: str) -> subprocess.Popen:
+        """Start the node process of `members` (one OS process) with the run file `run_json`."""
+        proc = subprocess.Popen([sys.executable, "-m", "robot_stack.runtime.node_process", run_json, *members],
+                                stdin=subprocess.DEVNULL, env=self.child_env)
+        for n in members:
+            self.procs[n] = proc   # the nodes of one process share its Popen
+        return proc
+
+    def _service_restarts(self) -> None:
+        """Start again the processes whose restart is due (their old process gone), and let the
+        ones started again rejoin the set once all their nodes are ready (liveliness token):
+        `ctl/start` with the set's t0 and resume, so they tick on from the current tick."""
+        now = time.monotonic()
+        groups = self.spec.processes()
+        for proc, due in list(self.pending_restart.items()):
+            members = groups[proc]
+            old = self.procs[members[0]]
+            if now < due:
+                continue
+            if old.poll() is None:   # still running (it reported an error, or a kill is in flight)
+                old.kill()
+                continue
+            del self.pending_restart[proc]
+            for n in members:
+                self.child_exit.pop(n, None)
+                self.last_hb.pop(n, None)
+                try:
+                    os.unlink(stack_dump_path(self.run_json, n))
+                except OSError:
+                    pass
+            run = json.loads(Path(self.run_json).read_text())
+            others = [ep for name, ep in run["endpoints"].items() if name not in ("_connect", proc)]
+            run["endpoints"]["_connect"][proc] = others   # every running process listens: connect to all
+            path = Path(self.run_json).with_name(f"run_{proc}_{self.restarts[proc]}.json")
+            path.write_text(json.dumps(run))
+            new = self._spawn(members, str(path))
+            self.restarting[proc] = now
+            self._event("INFO", f"process {proc} ({', '.join(members)}) started again: pid {new.pid} "
+                                f"(restart {self.restarts[proc]} of {self.spec.node(members[0]).restart_max})")
+        for proc, since in list(self.restarting.items()):
+            members = groups[proc]
+            if all(n in self.alive for n in members):
+                del self.restarting[proc]
+                self.ctl_pub["start"].put(json.dumps({"t0": self.t0, "resume": True}))
+                for n in members:
+                    self.failed.discard(n)
+                    self.last_hb[n] = now
+                self._event("INFO", f"process {proc} ({', '.join(members)}) rejoined the set at "
+                                    f"t = {now - self.t0:.3f} s")
+            elif now - since > self.spec.startup_timeout_s or self.procs[members[0]].poll() is not None:
+                del self.restarting[proc]
+                ns = self.spec.node(members[0])
+                if ns.on_failure != "continue":
+                    self.stop_requested = True
+                self._event("ERROR", f"process {proc} ({', '.join(members)}) did not come back "
+                                     f"(exit code {self.procs[members[0]].poll()}); "
+                                     + ("the others continue on their fallbacks" if ns.on_failure == "continue"
+                                        else "stopping the set"))
 
     def _drain(self) -> None:
         """Handle everything the processes sent: heartbeats, liveliness, events, telemetry; poll exits."""
@@ -272,7 +351,6 @@ class ProcessSet:
                                         "endpoints": eps, "launcher_pid": os.getpid(),
                                         "display_rate_hz": display_hz}))
         self.stopping = False
-        self.started = False
         old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         # The watchdog runs below every node's priority but above the rest of the machine.
         fifo = self.mode == "realtime" and spec.realtime_policy == "fifo" and \
@@ -295,11 +373,9 @@ class ProcessSet:
             root = str(Path(__file__).resolve().parents[2])
             env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
             env.update(single_threaded_math_env(env))
+            self.child_env = env
             for members in groups.values():
-                proc = subprocess.Popen([sys.executable, "-m", "robot_stack.runtime.node_process",
-                                         str(run_json), *members], stdin=subprocess.DEVNULL, env=env)
-                for n in members:
-                    self.procs[n] = proc   # the nodes of one process share its Popen
+                self._spawn(members, str(run_json))
             self.announce(f"[launch] {spec.name}: {len(groups)} processes, mode {self.mode}, run {self.run_id}, "
                           f"pids " + " ".join(f"{n}={p.pid}" for n, p in self.procs.items()))
             if self.recorder:
@@ -368,6 +444,8 @@ class ProcessSet:
         while time.monotonic() < end and not self.stop_requested and self.signal is None:
             time.sleep(MONITOR_PERIOD_S)
             self._drain()
+            if self.pending_restart or self.restarting:
+                self._service_restarts()
             if self.recorder and time.monotonic() >= next_flush:
                 self.recorder.flush()
                 next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S

@@ -209,6 +209,7 @@ class NodeHost:
         spec, ns, stop, ctl = self.spec, self.ns, self.stop, self.ctl
         try:
             t0 = None
+            resume = False
             while t0 is None and not stop.requested:
                 try:
                     kind, payload = ctl.get(timeout=spec.heartbeat_period_s)
@@ -216,7 +217,8 @@ class NodeHost:
                     self.hb_pub.put(b"")
                     continue
                 if kind == "start":
-                    t0 = float(json.loads(payload)["t0"])
+                    start = json.loads(payload)
+                    t0, resume = float(start["t0"]), bool(start.get("resume", False))
                 elif kind == "stop":
                     stop.requested = True
             if stop.requested:
@@ -234,7 +236,7 @@ class NodeHost:
                 gc.freeze()
             if mode == "realtime":
                 self.code = realtime_loop(spec, ns, self.runner, self.subs, self.pubs, self.hb_pub, self.ship, ctl,
-                                          stop, t0, self.arrived)
+                                          stop, t0, self.arrived, resume)
             else:
                 self.code = lockstep_loop(spec, ns, self.runner, self.subs, self.pubs, self.hb_pub, self.done_pub,
                                           self.ship, ctl, stop)
@@ -357,8 +359,9 @@ def ns_priority(spec: LaunchSpec, name: str) -> int:
 
 def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list, pubs: dict, hb_pub,
                   ship: Callable, ctl: queue.SimpleQueue, stop: _Stop, t0: float,
-                  arrived: threading.Condition) -> int:
-    """Tick at the node's rate on the wall clock from t0 (time.monotonic) until stopped."""
+                  arrived: threading.Condition, resume: bool = False) -> int:
+    """Tick at the node's rate on the wall clock from t0 (time.monotonic) until stopped; with
+    `resume` (a process the launcher started again in a running set) from its first tick after now."""
     period = ns.period_ns * 1e-9
     offset = ns.offset_ns * 1e-9
 
@@ -374,6 +377,12 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
     prev_cpu_end = math.nan   # the thread's CPU clock at the previous tick's end
     next_hb = 0.0
     next_ship = t0 + tel_period
+    if resume:
+        now = time.monotonic()
+        k = max(0, int((now - t0 - offset) / period) - 1)
+        while t0 + tick_time(k) < now:
+            k += 1
+        next_ship = now + tel_period
     while time.monotonic() < t0 + offset - hb_period and not stop.requested:  # beat until the start
         hb_pub.put(b"")
         time.sleep(hb_period / 2)

@@ -172,7 +172,7 @@ LAUNCH_TABLE_KEYS = {
     ("budgets",): {"max_deadline_miss_fraction"},
 }
 NODE_KEYS = {"class", "rate_hz", "offset_s", "tick_grid_s", "priority", "transport_priority", "cpus", "stamp_from",
-             "process", "inputs", "outputs", "params", "budget"}
+             "process", "inputs", "outputs", "params", "budget", "on_failure", "restart"}
 INPUT_KEYS = {"topic", "max_age_s", "record_arrival", "wait_s", "wait_age_s", "wait_poll_s"}
 BUDGET_KEYS = {"min_rate_hz", "compute_p99_ms", "latency_p99_ms", "arrival_latency_p99_ms"}
 POSITIVE_KEYS = {"rate_hz", "duration_s", "heartbeat_period_s", "heartbeat_timeout_s", "startup_timeout_s",
