@@ -17,6 +17,13 @@ Types (`type = ...`):
   after `start_time` [s], durations uniform in `duration` [s], magnitudes uniform in
   `force` [N] with a random sign (`direction` "both"), or only opening/closing;
   `shape` "rectangular" or "half_sine". Applied as the hinge torque f * lever [N m].
+- `door_box_switch`: the box behind the door is replaced at `time` [s] by one of `box_mass`
+  [kg] (a task that switches mid-run): the box body's mass (its inertia about the hinge) and
+  the hinge's Coulomb friction change by box_friction_coefficient g box_lever (m_new - m_old)
+  [N m] (`box_friction_coefficient` the scene's, 0.4 by default; the lever is the box body's
+  offset along the panel, the scene's box_lever). Its value: that friction change [N m] (0 before `time`).
+  MuJoCo's constants computed at compile time from the masses (dof_invweight0, which scales
+  constraint softness, and body_subtreemass) stay those of the first box.
 """
 
 from __future__ import annotations
@@ -30,13 +37,15 @@ import numpy as np
 from robot_stack.config import Config, ConfigError, check_keys
 
 _BODY = mujoco.mjtObj.mjOBJ_BODY
-DISTURBANCE_TYPES = ("load_force_constant", "load_force_sine", "load_force_sine_exp", "door_human_pulses")
+DISTURBANCE_TYPES = ("load_force_constant", "load_force_sine", "load_force_sine_exp", "door_human_pulses",
+                     "door_box_switch")
 # The keys of each type's table (besides `type`); any other is a ConfigError naming it.
 DISTURBANCE_KEYS = {
     "load_force_constant": ("value", "height_offset"),
     "load_force_sine": ("amplitude", "frequency", "height_offset"),
     "load_force_sine_exp": ("amplitude", "exp_gain", "frequency", "exponent", "height_offset"),
     "door_human_pulses": ("rate", "duration", "force", "lever", "direction", "shape", "start_time"),
+    "door_box_switch": ("time", "box_mass", "box_friction_coefficient"),
 }
 
 
@@ -192,6 +201,39 @@ class DoorHumanPulses:
         return tau
 
 
+class DoorBoxSwitch:
+    """The door's box replaced at a time (see module docstring)."""
+
+    kind = "door_torque"
+
+    def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "door_hinge")
+        box = mujoco.mj_name2id(model, _BODY, "door_box")
+        if j < 0 or box < 0:
+            raise ConfigError(f"{cfg.source}: table '{cfg.path}' (door_box_switch) needs a scene with a door and its box")
+        self.time = cfg.number("time", min=0.0)
+        self.box_mass = cfg.number("box_mass", min=0.0)
+        mu = cfg.number("box_friction_coefficient", 0.4, min=0.0)
+        self.dof_adr, self.body_id = int(model.jnt_dofadr[j]), box
+        lever = abs(float(model.body_pos[box][1]))   # the box body: box_lever along the panel (door frame y)
+        g = -float(model.opt.gravity[2])
+        self.old_mass = float(model.body_mass[box])
+        self.old_friction = float(model.dof_frictionloss[self.dof_adr])
+        self.friction_change = mu * g * lever * (self.box_mass - self.old_mass)   # N m
+        if self.old_friction + self.friction_change < 0.0:
+            raise ConfigError(f"{cfg.source}: table '{cfg.path}': box_mass {self.box_mass} leaves a negative friction")
+        self.switched = False
+
+    def apply(self, t: float, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        if t + 1e-12 < self.time:
+            return 0.0
+        if not self.switched:
+            model.body_mass[self.body_id] = self.box_mass
+            model.dof_frictionloss[self.dof_adr] = self.old_friction + self.friction_change
+            self.switched = True
+        return self.friction_change
+
+
 def make_disturbance(cfg: Config, model: mujoco.MjModel, rng: np.random.Generator):
     """The disturbance object of one `[[disturbances]]` table."""
     kind = cfg.string("type", choices=DISTURBANCE_TYPES)
@@ -202,4 +244,6 @@ def make_disturbance(cfg: Config, model: mujoco.MjModel, rng: np.random.Generato
         return LoadForceSine(cfg, model)
     if kind == "load_force_sine_exp":
         return LoadForceSineExp(cfg, model)
+    if kind == "door_box_switch":
+        return DoorBoxSwitch(cfg, model)
     return DoorHumanPulses.from_config(cfg, model, rng)

@@ -155,3 +155,21 @@ def test_nominal_cautious_lockstep_run():
     assert np.all(c["backoff"][:, 3] > 0)
     # a constant variance: the same back-off whatever the adapter would say (there is none)
     assert loop.adapter is None and loop.planner.caution.covariance()[0][0, 0] == pytest.approx(0.5)
+
+
+def test_the_switching_task_replaces_the_box_at_3_s():
+    """door_box_switch: the 1.6 kg box's mass and friction until 3 s, the 5.35 kg one's after."""
+    from sim_bridge.plant import Plant
+
+    switching, light, heavy = Plant("door_box_switch"), Plant("door_friction_1p6kg"), Plant("door_friction_5p35kg")
+    d = switching.disturbances[0]
+    box, dof = d.body_id, d.dof_adr
+    for t in (0.0, 1.0, 2.999):
+        out = switching.step(t, {})
+    assert switching.model.body_mass[box] == light.model.body_mass[box] == pytest.approx(1.6)
+    assert switching.model.dof_frictionloss[dof] == pytest.approx(light.model.dof_frictionloss[dof])
+    assert out["ground_truth"]["disturbance"][0] == 0.0
+    out = switching.step(3.001, {})
+    assert switching.model.body_mass[box] == pytest.approx(heavy.model.body_mass[box]) == pytest.approx(5.35)
+    assert switching.model.dof_frictionloss[dof] == pytest.approx(heavy.model.dof_frictionloss[dof], rel=1e-12)
+    assert out["ground_truth"]["disturbance"][0] == pytest.approx(0.4 * 9.81 * 0.6 * (5.35 - 1.6))
