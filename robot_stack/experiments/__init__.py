@@ -21,6 +21,8 @@ EXPERIMENTS: dict[str, str] = {
     "load-training-seeds": "robot_stack.experiments.load_training_seeds",
     "door-friction-human": "robot_stack.experiments.door_friction_human",
     "door-spring": "robot_stack.experiments.door_spring",
+    "door-stop-selection": "robot_stack.experiments.door_stop_selection",
+    "door-stop": "robot_stack.experiments.door_stop",
     "ballbot-table4": "robot_stack.experiments.ballbot_table4",
     "ballbot-sigma-q": "robot_stack.experiments.ballbot_sigma_q",
 }
