@@ -100,8 +100,12 @@ class CautiousSettings:
     nominal_cautious switch it on (with the defaults below, chosen on the training tasks)."""
 
     enabled: bool = False
-    level: float = setting(0.95, check=_probability)     # one-sided chance level of the stop row
-    constant_variance: float = setting(0.0, min=0.0)      # (rad/s^2)^2, Var(e) of a controller that does not adapt
+    # chosen on the training tasks (robot-stack experiment door-stop-selection --seeds 2, 1.6 kg, 5.35 kg,
+    # human): no stop violation at any level of 0.8/0.9/0.95/0.99, summed median RMSE 1.737/1.727/1.722/
+    # 1.710 deg; the constant variance is the chosen level's median adapter variance phi' P phi after 1 s
+    level: float = setting(0.99, check=_probability)     # one-sided chance level of the stop row (beta 2.326)
+    constant_variance: float = setting(0.01952, min=0.0)  # (rad/s^2)^2, Var(e) of a controller that does not
+                                                          # adapt (0: its model's prior variances)
     inflation_level: float = setting(0.0, check=_level_or_off)  # the adapter's inflation_level for a cautious
                                                           # controller (0: off, the paper's filter)
     mode: str = setting("joint", choices=("joint", "independent"))   # the propagation's mode
