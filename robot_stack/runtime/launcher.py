@@ -11,7 +11,9 @@ killed first) and rejoins the running set at its next tick on the set's clock; o
 `on_failure` (default `[health] on_failure`) decides: "stop" stops the set (`ctl/stop`, then
 SIGTERM, then SIGKILL after `health.stop_timeout_s`), "continue" keeps the others running to
 the end of the duration (the exit code still reports the failure). Dependent nodes see the
-failed node's topics go stale after their `max_age_s` and take their fallbacks meanwhile.
+failed node's topics go stale and take their fallbacks meanwhile: at their next tick once the
+launcher has noticed the failure (`ctl/failed` names the node's topics, and their runners drop
+its last messages), before that once those are older than their `max_age_s`.
 SIGINT/SIGTERM on the launcher stop the set the same way; the recording is completed in
 every case.
 """
@@ -183,6 +185,10 @@ class ProcessSet:
                 self.stop_requested = True
             then = "the others continue on their fallbacks" if keep_going else "stopping the set"
         self._event("ERROR", f"node {node} (pid {pid}) failed: {reason}; noticed at monotonic {now:.6f}; " + then)
+        if live and not self.stop_requested:
+            # the nodes reading its topics drop its last messages: their fallbacks start at their
+            # next tick, not once those messages are older than max_age_s
+            self.ctl_pub["failed"].put(json.dumps({"node": node, "topics": sorted(set(ns.outputs.values()))}))
 
     def _spawn(self, members: list[str], run_json: str) -> subprocess.Popen:
         """Start the node process of `members` (one OS process) with the run file `run_json`."""
@@ -368,7 +374,7 @@ class ProcessSet:
                 self.keys.ctl("done/*"), lambda s: self.done_q.put((Keys.last(str(s.key_expr)), s.payload.to_bytes())))
             block = zenoh.CongestionControl.BLOCK
             self.ctl_pub = {k: session.declare_publisher(self.keys.ctl(k), congestion_control=block)
-                            for k in ["start", "stop"] + [f"tick/{n}" for n in names]}
+                            for k in ["start", "stop", "failed"] + [f"tick/{n}" for n in names]}
             env = dict(os.environ)
             root = str(Path(__file__).resolve().parents[2])
             env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")

@@ -7,6 +7,8 @@ latest values with `RingChannel(1)` + `try_recv` at the top of each tick; an inp
 `record_arrival` is taken by a callback instead, which stamps its arrival time) or, in
 distributed lockstep, one tick per `ctl/tick/<node>` command. The control loop itself
 publishes the heartbeat, so a hung loop goes silent even if Zenoh's threads live on.
+`ctl/failed` (a node the launcher declared failed) makes the real-time loop drop the last
+messages of that node's topics, so the node takes its fallback at its next tick.
 SIGTERM/SIGINT or `ctl/stop` end the loop; the final telemetry batch and counters are
 sent and the session closed before exit. The process dies with its launcher
 (PR_SET_PDEATHSIG).
@@ -192,7 +194,7 @@ class NodeHost:
         self.tel_pub = telemetry_publisher(session, keys.telemetry(name))
         ctl = self.ctl = queue.SimpleQueue()
         self.ctl_subs = [session.declare_subscriber(keys.ctl(k), lambda s, k=k: ctl.put((k, s.payload.to_bytes())))
-                         for k in ("start", "stop", f"tick/{name}")]
+                         for k in ("start", "stop", "failed", f"tick/{name}")]
         self.done_pub = session.declare_publisher(keys.ctl(f"done/{name}"),
                                                   congestion_control=zenoh.CongestionControl.BLOCK)
         self.token = session.liveliness().declare_token(keys.alive(name))
@@ -409,10 +411,15 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         if waits:
             wait_for_fresh_inputs(waits, subs, runner, scheduled, arrived)
         start, cpu_start = time.monotonic(), time.thread_time()
-        if not ctl.empty():
-            kind, _ = ctl.get_nowait()
+        stopping = False
+        while not ctl.empty():
+            kind, payload = ctl.get_nowait()
             if kind == "stop":
-                break
+                stopping = True
+            elif kind == "failed":   # the launcher declared a node failed: its last messages go
+                runner.forget(json.loads(payload)["topics"])
+        if stopping:
+            break
         t = tick_time(k)
         try:
             published = runner.tick(t, wake - t0, wake)

@@ -134,6 +134,13 @@ class NodeRunner:
         self._latest_arrival[port] = arrival_wall_s
         return True
 
+    def forget(self, topics) -> None:
+        """Drop the newest message of every input on one of `topics` (their publisher failed):
+        the next tick sees no such input (the node's fallback) until a new message arrives."""
+        for port, inp in self.spec.inputs.items():
+            if inp.topic in topics:
+                self._latest[port] = None
+
     def wall_age(self, port: str, wall_now: float) -> float:
         """wall_now minus the wall stamp of the source data of the newest message on `port` [s]; inf if none."""
         msg = self._latest[port]

@@ -159,3 +159,36 @@ def test_with_on_failure_stop_the_set_stops_once_the_restarts_are_used_up(tmp_pa
     assert code == 1
     t0 = next(i for i, line in enumerate(lines) if "READY" in line)
     assert len([line for line in lines[t0:] if "rejoined the set" in line]) == 2
+
+
+def test_a_runner_forgets_the_messages_of_a_failed_nodes_topics_until_a_new_one_arrives():
+    """ctl/failed: the launcher names a failed node's topics; a real-time loop hands them to its
+    runner, whose next tick has no such input (the node's fallback) instead of the last message
+    until it is max_age_s old."""
+    import numpy as np
+
+    from robot_stack.runtime.fault_nodes import COUNT
+    from robot_stack.runtime.messages import encode
+    from robot_stack.runtime.node_runner import NodeRunner
+
+    spec = _spec()
+    seen = []
+
+    class Sink:
+        INPUTS = {"count": COUNT}
+        OUTPUTS: dict = {}
+
+        def step(self, t, inputs):
+            seen.append(sorted(inputs))
+            return {}
+
+    runner = NodeRunner(spec.node("sink"), Sink(), 16)
+    runner.offer("count", encode(COUNT, 0, 0.0, 0.0, {"n": np.array([1.0])}))
+    runner.tick(0.01, 0.01, 0.01)
+    runner.forget(["other/topic"])
+    runner.tick(0.02, 0.02, 0.02)
+    runner.forget(["count"])
+    runner.tick(0.03, 0.03, 0.03)                      # still within max_age_s = 0.05 of its stamp
+    runner.offer("count", encode(COUNT, 0, 0.03, 0.03, {"n": np.array([1.0])}))   # a restarted publisher
+    runner.tick(0.04, 0.04, 0.04)
+    assert seen == [["count"], ["count"], [], ["count"]]
