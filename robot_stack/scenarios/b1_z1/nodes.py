@@ -33,10 +33,12 @@ scenario's `--set KEY=VALUE` strings).
 - `ManipulationWbcNode`: the plan interpolated at the tick time as a WholeBodyPlan, the proxsuite
   QP's torques. Before the node is ready, `warm_up_ticks` (param, default 20) QP solves at the
   start posture, then forgotten. Fallbacks: no fresh plan -> the WBC's posture hold (counted
-  by the WBC: scalar `fallback_ticks`); no fresh estimate -> the same posture hold on the last
+  by the WBC: scalar `fallback_ticks`); no fresh estimate -> the WBC goes on on the last
   estimate (q, v) for at most `estimate_hold_s` (param, default 0.05 s) of tick time after the
-  last fresh one (scalar `estimate_hold_active` 1 meanwhile), then nothing published, and the
-  plant's joint drivers hold their position once the command is stale (B1Z1PlantNode).
+  last fresh one (scalar `estimate_hold_active` 1 meanwhile): the QP on the fresh plan at the
+  tick time (it keeps carrying the weight: a posture hold at a frozen state would give the
+  legs no torque), its posture hold without one; then nothing is published, and the plant's
+  joint drivers hold their position once the command is stale (B1Z1PlantNode).
 """
 
 from __future__ import annotations
@@ -261,16 +263,17 @@ class ManipulationWbcNode:
     def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
         est = inputs.get("estimate")
         if est is None:
-            # the posture hold on the last estimate, for at most estimate_hold_s
+            # on the last estimate, for at most estimate_hold_s
             last = self._last_estimate
             self.estimate_hold_active = last is not None and t - last[0] <= self.estimate_hold_s + 1e-9
             if not self.estimate_hold_active:
                 return {}
-            return {"tau": {"tau": self.wbc.step(t, last[1], last[2], None)}}
-        self.estimate_hold_active = False
+            q, v = last[1], last[2]
+        else:
+            self.estimate_hold_active = False
+            q, v = np.asarray(est.data["q"]), np.asarray(est.data["v"])
+            self._last_estimate = (t, q, v)
         plan = inputs.get("plan")
-        q, v = np.asarray(est.data["q"]), np.asarray(est.data["v"])
-        self._last_estimate = (t, q, v)
         wplan = None
         if plan is not None:
             p = plan.data

@@ -18,7 +18,7 @@ from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
 from robot_stack.scenarios.b1_z1.standing import standing_configuration
 from robot_stack.scenarios.b1_z1_door.door_object import DoorObject
 from robot_stack.scenarios.b1_z1_load import load_object as lo
-from robot_stack.schemas.b1_z1 import B1Z1_ESTIMATE, B1Z1_SENSORS, B1Z1_TAU
+from robot_stack.schemas.b1_z1 import B1Z1_ESTIMATE, B1Z1_SENSORS, B1Z1_TAU, OBJECT_PLAN
 from sim_bridge.b1_z1_plant_node import B1Z1PlantNode
 
 LOAD, DOOR = scenario("b1_z1_load"), scenario("b1_z1_door")
@@ -272,3 +272,15 @@ def test_wbc_node_holds_its_posture_on_the_last_estimate_for_estimate_hold_s_the
     default = ManipulationWbcNode(_params("wbc"), rng, 400.0)
     assert default.estimate_hold_s == 0.05
     assert default.step(0.0, {}) == {}                 # no estimate ever: nothing to hold on
+    # with a fresh plan the QP goes on at the last estimate (it carries the weight; a posture
+    # hold at a frozen state would not): the torque of a tick given that estimate again
+    mpc = ManipulationMpcNode(_params("mpc"), rng, 70.0)
+    plan = {"plan": _msg(OBJECT_PLAN, mpc.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, est, 0.0)})["plan"], 0.0)}
+    twin = ManipulationWbcNode(_params("wbc"), rng, 400.0)
+    for node in (default, twin):
+        node.step(0.0, {"estimate": _msg(B1Z1_ESTIMATE, est, 0.0), **plan})
+    held = default.step(0.0025, plan)["tau"]["tau"]
+    assert default.scalars()["estimate_hold_active"] == 1.0 and default.scalars()["qp"] == 1.0
+    again = twin.step(0.0025, {"estimate": _msg(B1Z1_ESTIMATE, est, 0.0), **plan})["tau"]["tau"]
+    np.testing.assert_array_equal(held, again)
+    assert default.scalars()["fallback_ticks"] == twin.scalars()["fallback_ticks"] == 0.0
