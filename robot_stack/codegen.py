@@ -14,11 +14,19 @@ robot models' dynamics):
 - `COMPILATIONS` and `CACHE_HITS` count compiler runs and cache hits in this
   process (tests use them to prove that changing parameter values never recompiles).
 - No compiler: `CompilerNotFoundError`, naming it and the `codegen = false` switch.
+- Keyed libraries, for functions whose symbolic graph costs more to build than to load
+  (the whole-body QP's data: ~0.6 s of Python): `keyed_library(key, options)` finds the
+  library and the metadata that `remember_library(key, compiled, meta, options)` filed
+  under a key the caller derives from everything the graph is built from (its source
+  files by `source_digest`, the model, the config; `library_key` adds the CasADi version,
+  the compiler and the flags). A hit loads the compiled code without building the graph;
+  a changed source file, model or config is another key, so never a stale library.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import signal
@@ -94,11 +102,22 @@ def compiler_identity(compiler: str) -> str:
     if path is None:
         raise CompilerNotFoundError(f"C compiler {compiler!r} not found on PATH; {hint}")
     try:
+        stamp = (path, os.stat(path).st_mtime_ns)
+    except OSError as exc:
+        raise CompilerNotFoundError(f"C compiler {compiler!r} at {path} does not run ({exc}); {hint}") from exc
+    known = _IDENTITIES.get(stamp)    # one `--version` run per compiler binary and process
+    if known is not None:
+        return known
+    try:
         out = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=30)
     except (OSError, subprocess.SubprocessError) as exc:
         raise CompilerNotFoundError(f"C compiler {compiler!r} at {path} does not run ({exc}); {hint}") from exc
     text = out.stdout or out.stderr
-    return f"{path}\n{text.splitlines()[0] if text else ''}"
+    _IDENTITIES[stamp] = f"{path}\n{text.splitlines()[0] if text else ''}"
+    return _IDENTITIES[stamp]
+
+
+_IDENTITIES: dict[tuple[str, int], str] = {}
 
 
 def function_hash(functions: Sequence[ca.Function], identity: str, flags: Sequence[str]) -> str:
@@ -159,6 +178,64 @@ def load_function(f: ca.Function, options: CodegenOptions) -> ca.Function:
     if not options.codegen:
         return f
     return compile_functions([f], options).functions[f.name()]
+
+
+def source_digest(paths: Sequence[os.PathLike | str]) -> str:
+    """sha256 over the named files' paths (as given) and contents, in the given order."""
+    h = hashlib.sha256()
+    for path in paths:
+        h.update(str(path).encode())
+        h.update(b"\0")
+        h.update(Path(path).read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def library_key(parts: Sequence[str], options: CodegenOptions) -> str:
+    """sha256 of `parts` (the caller's description of what its graph is built from) with the
+    CasADi version, the compiler identity and the flags: the key of a keyed library."""
+    h = hashlib.sha256()
+    for part in (ca.__version__, compiler_identity(options.compiler), "\0".join(options.flags), *parts):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _key_file(key: str, options: CodegenOptions) -> Path:
+    return cache_root(options) / "keys" / f"{key[:40]}.json"
+
+
+def keyed_library(key: str, options: CodegenOptions) -> tuple[dict[str, ca.Function], dict] | None:
+    """(functions by name, metadata) filed under `key` by `remember_library`, or None: no entry,
+    another key's entry under the same prefix, a library gone from the cache, or codegen off."""
+    global CACHE_HITS
+    if not options.codegen:
+        return None
+    try:
+        entry = json.loads(_key_file(key, options).read_text())
+    except (OSError, ValueError):
+        return None
+    library = Path(entry.get("library", ""))
+    if entry.get("key") != key or not library.is_file():
+        return None
+    with _LOCK:
+        CACHE_HITS += 1
+    return {n: ca.external(n, str(library)) for n in entry["names"]}, entry.get("meta", {})
+
+
+def remember_library(key: str, compiled: CompiledFunctions, meta: dict, options: CodegenOptions) -> None:
+    """File `compiled`'s library and `meta` (JSON-serialisable) under `key`; an unwritable cache
+    only costs the next process the graph build."""
+    path = _key_file(key, options)
+    entry = {"key": key, "library": str(compiled.library), "names": sorted(compiled.functions), "meta": meta}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, partial = tempfile.mkstemp(suffix=".json.part", dir=path.parent)
+        with os.fdopen(fd, "w") as f:
+            json.dump(entry, f)
+        os.replace(partial, path)      # readers never see a half-written entry
+    except OSError:
+        pass
 
 
 def _compile(source: Path, target: Path, compiler: str, flags: Sequence[str], timeout_s: float) -> None:

@@ -93,6 +93,17 @@ def model_fingerprint(model: pin.Model) -> str:
     return hashlib.sha256(model.saveToString().encode()).hexdigest()
 
 
+def term_shapes(nv: int, njoints: int, n_points: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """(name, buffer shape) of every term, in `ModelTerms.outputs` order, for a model of nv
+    velocities and njoints joints (the universe included) and n_points point frames."""
+    n_p = 3 * n_points
+    return (("M", (nv, nv)), ("h", (nv,)), ("J_points", (n_p, nv)), ("Jdot_v_points", (n_p,)),
+            ("pos_points", (n_p,)), ("vel_points", (n_p,)), ("J_base", (6, nv)), ("Jdot_v_base", (6,)),
+            ("base_vel_world", (6,)), ("base_pos_world", (3,)), ("R_base", (3, 3)), ("J_world", (6, nv)),
+            ("joint_velocity_world", (njoints, 6)), ("joint_drift_world", (njoints, 6)),
+            ("joint_point_acc_offset", (njoints, 3)), ("joint_point_acc_gain", (njoints, 3, 3)))
+
+
 def model_terms(model: pin.Model, base_frame: str, point_frames: list[str]) -> ModelTerms:
     """The terms of `model` for the base frame and point frames (in that order), from one
     forward pass of its CasADi transcription. Cached per model content and frames."""
@@ -128,17 +139,12 @@ def model_terms(model: pin.Model, base_frame: str, point_frames: list[str]) -> M
         gains.append(skew(alpha) + ca.mtimes(w, w.T) - ca.dot(w, w) * ca.SX.eye(3))
     M = robot.crba(q)
     h = robot.nle(q, v) + ca.SX(np.asarray(model.damping, dtype=float).reshape(-1, 1)) * v
-    n_p = 3 * len(point_frames)
     d = ca.densify
-    outputs = (("M", d(M), (nv, nv)), ("h", d(h), (nv,)),
-               ("J_points", d(J.T), (n_p, nv)), ("Jdot_v_points", d(Jdv), (n_p,)),
-               ("pos_points", d(pos), (n_p,)), ("vel_points", d(vel), (n_p,)),
-               ("J_base", d(base.jacobian.T), (6, nv)), ("Jdot_v_base", d(base.classical_drift), (6,)),
-               ("base_vel_world", d(base.velocity), (6,)), ("base_pos_world", d(base.translation), (3,)),
-               ("R_base", d(base.rotation.T), (3, 3)), ("J_world", d(J_world.T), (6, nv)),
-               ("joint_velocity_world", d(joint_vel), (nj, 6)), ("joint_drift_world", d(joint_drift), (nj, 6)),
-               ("joint_point_acc_offset", d(ca.horzcat(*offsets)), (nj, 3)),
-               ("joint_point_acc_gain", d(ca.horzcat(*[G.T for G in gains])), (nj, 3, 3)))   # row-major
+    expressions = (d(M), d(h), d(J.T), d(Jdv), d(pos), d(vel), d(base.jacobian.T), d(base.classical_drift),
+                   d(base.velocity), d(base.translation), d(base.rotation.T), d(J_world.T), d(joint_vel),
+                   d(joint_drift), d(ca.horzcat(*offsets)), d(ca.horzcat(*[G.T for G in gains])))   # row-major
+    outputs = tuple((name, expr, shape) for (name, shape), expr
+                    in zip(term_shapes(nv, nj, len(point_frames)), expressions, strict=True))
     terms = ModelTerms(q, v, M, h, J, Jdv, pos, vel, base.jacobian, base.classical_drift, base.velocity,
                        base.translation, base.rotation, J_world, tuple(offsets), tuple(gains), tuple(point_frames),
                        outputs)
@@ -159,21 +165,30 @@ class WbcConfiguration:
         self.base_frame = base_frame
         self.point_frames = list(point_frames)
         self.codegen_options = codegen_options if codegen_options is not None else codegen.CodegenOptions()
-        self.terms = model_terms(model, base_frame, self.point_frames)
+        self._terms: ModelTerms | None = None
         self.q = np.zeros(self.nq)
         self.v = np.zeros(self.nv)
-        self.buffers = {name: np.zeros(shape) for name, _, shape in self.terms.outputs}
+        shapes = term_shapes(self.nv, model.njoints, len(self.point_frames))
+        self.buffers = {name: np.zeros(shape) for name, shape in shapes}
         b = self.buffers
         (self.M, self.h, self.J_points, self.Jdot_v_points, self.pos_points, self.vel_points, self.J_base,
          self.Jdot_v_base, self.base_vel_world, self.base_pos_world, self.R_base, self.J_world,
          self.joint_velocity_world, self.joint_drift_world, self.joint_point_acc_offset,
-         self.joint_point_acc_gain) = [b[name] for name, _, _ in self.terms.outputs]
+         self.joint_point_acc_gain) = [b[name] for name, _ in shapes]
         P = self.point_frames
         self.J_point = {name: self.J_points[3 * i:3 * i + 3] for i, name in enumerate(P)}
         self.Jdot_v_point = {name: self.Jdot_v_points[3 * i:3 * i + 3] for i, name in enumerate(P)}
         self.pos_point_world = {name: self.pos_points[3 * i:3 * i + 3] for i, name in enumerate(P)}
         self.vel_point_world = {name: self.vel_points[3 * i:3 * i + 3] for i, name in enumerate(P)}
         self._function: BoundFunction | None = None
+
+    @property
+    def terms(self) -> ModelTerms:
+        """The terms as SX expressions, built on first use (~0.3 s; a controller whose compiled
+        QP function is found by its key never builds them)."""
+        if self._terms is None:
+            self._terms = model_terms(self.model, self.base_frame, self.point_frames)
+        return self._terms
 
     def _check_frame(self, name: str) -> None:
         if not self.model.existFrame(name):

@@ -31,16 +31,18 @@ distance, timings), `fallback_counts`, `fallback_ticks`, `qp_solves`, `cold_rest
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from robot_stack.codegen import CodegenOptions
 from robot_stack.config import Config, ConfigError, repo_configs_dir
-from robot_stack.wbc.configuration import WbcConfiguration
+from robot_stack.wbc.configuration import WbcConfiguration, model_fingerprint
 from robot_stack import codegen
 from robot_stack.wbc.bound_function import BoundFunction
 from robot_stack.wbc.constraints import (N_BASE, FloatingBaseDynamics, FrictionPyramids, StanceContacts,
@@ -184,7 +186,7 @@ class WholeBodyController:
             inequalities.append(self.self_collision)
         # the QP's data as one generated function
         self.qp_data = QpData(self.cfg_pin, L, self.tasks, [self.dynamics, self.contacts], inequalities,
-                              self.torque_limits, qp, codegen_options)
+                              self.torque_limits, qp, codegen_options, self._qp_data_key(codegen_options))
         # what a solution gives: tau = clip(C_tau x + h_j) (C_tau: the torque-limit rows), a, forces
         n_j = len(self.joint_names)
         self.tau, self.tau_qp, self.a = np.zeros(n_j), np.zeros(n_j), np.zeros(m.nv)
@@ -214,6 +216,22 @@ class WholeBodyController:
         self._arm_q = np.array([q_idx[n] for n in arm])
         self._gripper_q = q_idx[gripper]
         self.reset()
+
+    def _qp_data_key(self, options: CodegenOptions) -> str | None:
+        """The key of the QP-data function's compiled library (codegen.keyed_library): the source
+        files its graph is written in, the model, the whole config and the self-collision pairs.
+        None with codegen off."""
+        if not options.codegen:
+            return None
+        package = Path(__file__).parent
+        sources = [*sorted(package.glob("*.py")), *sorted((package.parent / "models").glob("casadi_*.py")),
+                   Path(codegen.__file__)]
+        pairs = [] if self.self_collision is None else \
+            [(p.joint_arm, p.joint_body) for p in self.self_collision.pairs]
+        parts = [codegen.source_digest(sources), model_fingerprint(self.model),
+                 json.dumps(self.config.to_dict(), sort_keys=True, default=str),
+                 json.dumps({"frames": self.cfg_pin.point_frames, "base": self.cfg_pin.base_frame, "pairs": pairs})]
+        return codegen.library_key(parts, options)
 
     @classmethod
     def from_config_file(cls, path=None, overrides: list[str] | tuple[str, ...] = ()) -> "WholeBodyController":

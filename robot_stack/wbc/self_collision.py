@@ -50,6 +50,11 @@ def srdf_disabled_pairs(srdf_path: str | Path) -> set[frozenset[str]]:
     return {frozenset((e.get("link1"), e.get("link2"))) for e in root.iter("disable_collisions")}
 
 
+# slot names of the rows' inputs and extra output in the QP's generated function
+INPUT_NAME = "self_collision"
+OUTPUT_NAME = "row_distance_rate"
+
+
 @dataclass
 class CollisionPair:
     """One candidate pair: geometry indices, their links and parent joints."""
@@ -203,12 +208,20 @@ class SelfCollisionRows:
         inputs[:m, 10] = 1.0
         inputs[:m, self.N_ROW_INPUTS:] = self._pair_select[pairs]
 
+    def function_inputs(self) -> dict[str, np.ndarray]:
+        """The arrays `terms` declares as inputs of the QP's generated function, by slot name."""
+        return {INPUT_NAME: self.inputs}
+
+    def function_outputs(self) -> dict[str, np.ndarray]:
+        """The arrays `terms` declares as extra outputs, by slot name."""
+        return {OUTPUT_NAME: self.row_distance_rate}
+
     def terms(self, sym: QpSymbols) -> InequalityTerms:
         """The rows on the inputs `update` writes: C row [n^T (J_p2 - J_p1), 0], lower bound
         (bound - d_dot) / T - n^T (J̇_p2 v - J̇_p1 v) (active rows; -inf otherwise), no upper
         bound; d_dot of each row into `row_distance_rate`."""
         L, mt, s = self.layout, sym.model, sym.settings
-        X = sym.add_input("self_collision", self.inputs)            # column r: row r's inputs
+        X = sym.add_input(INPUT_NAME, self.inputs)                  # column r: row r's inputs
         xi = s.add("self_collision.max_approach_speed", self.max_approach_speed)
         d_s, d_i = s.add("self_collision.d_safe", self.d_safe), s.add("self_collision.d_influence", self.d_influence)
         T = s.add("self_collision.horizon", self.horizon)
@@ -242,7 +255,7 @@ class SelfCollisionRows:
             C[r, L.a] = c
             l[r] = ca.if_else(active > 0.5, (bound - d_dot) / T - (acc_body - acc_arm), -QP_INFINITY)
             rate[r] = d_dot
-        sym.add_output("row_distance_rate", rate, self.row_distance_rate)
+        sym.add_output(OUTPUT_NAME, rate, self.row_distance_rate)
         return InequalityTerms(C, l, ca.SX(np.full((self.n_rows, 1), QP_INFINITY)))
 
     def minimum_distance(self) -> float:

@@ -155,3 +155,41 @@ def test_plan_pack_writes_the_parameter_layout():
     assert p[S["contact_forces_world"]][10] == 7.0 and plan.contact_forces_world[3, 1] != 7.0
     plan.base_vel_world = None                    # a required field gone: a problem, not a crash
     assert plan.pack(p) == "base_vel_world must have shape (6,)"
+
+
+def test_qp_data_loaded_by_its_key_equals_the_built_function():
+    """A controller whose QP-data library is found by its key (no symbolic graph built) fills
+    H, g, A, b, C, l, u, tau_offset, the model terms and the self-collision outputs exactly as
+    the function built from the tasks' terms does, at random states and plans; another config
+    number is another key, the same config the same key."""
+    first = WholeBodyController.from_config_file()       # files the library under its key if new
+    ctrl = WholeBodyController.from_config_file()
+    assert ctrl.cfg_pin._terms is None                   # loaded by key: the graph was never built
+    key = ctrl._qp_data_key(ctrl.cfg_pin.codegen_options)
+    assert key == first._qp_data_key(first.cfg_pin.codegen_options)
+    other = WholeBodyController.from_config_file(overrides=["tasks.base.kp_position=123.0"])
+    assert other._qp_data_key(other.cfg_pin.codegen_options) != key
+    built = type(ctrl.qp_data)(ctrl.cfg_pin, ctrl.layout, ctrl.tasks, [ctrl.dynamics, ctrl.contacts],
+                               [c for c in ctrl.constraints if c not in (ctrl.dynamics, ctrl.contacts)],
+                               ctrl.torque_limits, ctrl.qp, ctrl.cfg_pin.codegen_options, key=None)
+    assert ctrl.cfg_pin._terms is not None
+    np.testing.assert_array_equal(built.settings, ctrl.qp_data.settings)
+    rng = np.random.default_rng(4)
+    q0 = pin.neutral(ctrl.model)
+    q0[2] = 0.5
+    buffers = {"H": ctrl.qp.H, "g": ctrl.qp.g, "A": ctrl.qp.A, "b": ctrl.qp.b, "C": ctrl.qp.C, "l": ctrl.qp.l,
+               "u": ctrl.qp.u, "tau_offset": ctrl.qp_data.tau_offset, **ctrl.cfg_pin.buffers}
+    if ctrl.self_collision is not None:
+        buffers["row_distance_rate"] = ctrl.self_collision.row_distance_rate
+        ctrl.self_collision.inputs[:] = rng.normal(size=ctrl.self_collision.inputs.shape)
+    for _ in range(5):
+        q = pin.randomConfiguration(ctrl.model, -np.ones(ctrl.model.nq), np.ones(ctrl.model.nq))
+        ctrl.cfg_pin.q[:], ctrl.cfg_pin.v[:] = q, rng.normal(size=ctrl.model.nv)
+        ctrl.qp_data.plan[:] = rng.normal(size=N_PARAMETERS)
+        built.plan[:] = ctrl.qp_data.plan
+        ctrl.qp_data.update()
+        by_key = {name: np.array(a) for name, a in buffers.items()}
+        built.update()
+        for name, a in buffers.items():
+            np.testing.assert_array_equal(a, by_key[name], err_msg=name)
+        np.testing.assert_array_equal(built.tau_offset, by_key["tau_offset"])
