@@ -22,6 +22,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "ballbot": ("robot_stack.bench.ballbot", "the ballbot MPC's RTI step (8-DoF full dynamics, N = 30) in its lockstep closed loop"),
     "wbc": ("robot_stack.bench.wbc", "whole-body QP per-tick cost (Pinocchio, build, solve) in a MuJoCo closed loop, with/without self-collision rows"),
     "realtime": ("robot_stack.bench.realtime", "launch configs run alternately N times in real time: in how many runs every budget was met"),
+    "faults": ("robot_stack.bench.faults", "the door process set in real time with one node killed or stopped per run: detection, fallback, base height drop, fall"),
     "soak": ("robot_stack.bench.soak", "the door process set in real time for a long run (door opening and closing): RSS growth and per-minute compute drift per process"),
 }
 
