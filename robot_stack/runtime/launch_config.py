@@ -58,9 +58,10 @@ Schema (TOML; every key is validated before any process starts):
                   sharing a process restart together and must have the same restart table.
 
 Fault policy (real time): the launcher notices a failure within about heartbeat_timeout_s
-(a hang) or a few ms (a dead process: its liveliness token vanishes); the nodes that read the
-failed node's topics see them go stale after their max_age_s and take their own fallbacks
-(README "Fault policy").
+(a hang) or a few ms (a dead process: its liveliness token vanishes) and names the node's
+topics on ctl/failed; the nodes that read them drop its last messages and take their own
+fallbacks at their next tick (before the notice: once those messages are older than their
+max_age_s). README "Fault policy" gives what each loss does in the B1 + Z1 sets.
 
 Latency of an input, two measures: `latency` is the age of a message (tick time minus the
 stamp of the data it derives from) at the first tick that uses it, so it includes the wait
