@@ -19,11 +19,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import proxsuite
 
 from robot_stack.config import Config
 from robot_stack.demo_process_set.cartpole_dynamics import linearise_upright, load_cartpole_params, lqr_continuous
 from robot_stack.demo_process_set.messages import PLAN, STATE_ESTIMATE
+from robot_stack.proxsuite_variant import proxsuite
 from robot_stack.runtime.messages import Message
 from robot_stack.schemas.cartpole import FORCE_COMMAND
 

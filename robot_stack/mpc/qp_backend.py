@@ -147,7 +147,7 @@ class ProxsuiteQP:
 
     def __init__(self, layout: Layout, h_sparsity: ca.Sparsity, a_sparsity: ca.Sparsity,
                  solver_options: dict | None, bounded: np.ndarray) -> None:
-        import proxsuite
+        from robot_stack.proxsuite_variant import proxsuite
         import scipy.sparse as sp
 
         self.solver = "proxqp"

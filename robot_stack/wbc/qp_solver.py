@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import proxsuite
 
 from robot_stack import codegen
+from robot_stack.proxsuite_variant import proxsuite
 from robot_stack.wbc.bound_function import BoundFunction
 
 _pq = proxsuite.proxqp
