@@ -7,8 +7,8 @@ QP solved in two processes, or by two fresh QP objects, can differ in the last b
 closed loop that amplifies differences (a run near a fall) then ends elsewhere in another
 process. The plain build gives every solve bit for bit from its inputs.
 
-`ROBOT_STACK_PROXSUITE` = "plain" (reproducible runs) | "auto" (default: proxsuite's own
-choice). Import proxsuite through this module (`from robot_stack.proxsuite_variant import
+`ROBOT_STACK_PROXSUITE` = "plain" (default: reproducible runs) | "auto" (proxsuite's own
+choice, e.g. for a real-time set where the ~10-25 % faster solve matters more). Import proxsuite through this module (`from robot_stack.proxsuite_variant import
 proxsuite`): once any code has imported proxsuite, its build is fixed for the process, and
 `build()` says which one it is.
 """
@@ -20,7 +20,7 @@ import sys
 import types
 
 VARIANTS = ("plain", "auto")
-DEFAULT = "auto"
+DEFAULT = "plain"
 
 
 def _import_proxsuite():
