@@ -379,6 +379,11 @@ class ProcessSet:
             root = str(Path(__file__).resolve().parents[2])
             env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
             env.update(single_threaded_math_env(env))
+            if self.mode == "realtime":
+                # a real-time run is not reproducible bit for bit anyway (its ticks follow the
+                # clock): its nodes take proxsuite's vectorised build (a ~10-25 % faster WBC
+                # solve) unless the user chose one (robot_stack/proxsuite_variant.py)
+                env.setdefault("ROBOT_STACK_PROXSUITE", "auto")
             self.child_env = env
             for members in groups.values():
                 self._spawn(members, str(run_json))
