@@ -219,6 +219,7 @@ def figures(records: Sequence[dict], options: ExperimentOptions) -> list[Path]:
         stop = r["door_stop_deg"]
     ax.plot(t_des, np.degrees(des), "k--", lw=0.8, label="desired")
     ax.axhline(stop, color="k", lw=0.8)
+    ax.set_ylim(-3.0, stop + 4.0)   # a run that fell leaves the band far outside
     ax.set_ylabel("door angle [deg]")
     ax.set_title(f"Box switched 1.6 -> 5.35 kg at 3 s (seed {seed}); band: +- beta std of the plan 0.5 s ahead")
     ax.legend(fontsize=7)
