@@ -18,6 +18,7 @@ from types import ModuleType
 EXPERIMENTS: dict[str, str] = {
     "load-table2": "robot_stack.experiments.load_table2",
     "load-table3": "robot_stack.experiments.load_table3",
+    "load-table3-ablation": "robot_stack.experiments.load_table3_ablation",
     "load-training-seeds": "robot_stack.experiments.load_training_seeds",
     "door-friction-human": "robot_stack.experiments.door_friction_human",
     "door-spring": "robot_stack.experiments.door_spring",

@@ -13,7 +13,7 @@ from robot_stack.experiments import EXPERIMENTS, experiment
 from robot_stack.experiments import records as rec
 from robot_stack.experiments.protocol import ExperimentOptions, RunKey
 
-NAMES = ["load-table2", "load-table3", "load-training-seeds", "door-friction-human", "door-spring", "door-stop-selection",
+NAMES = ["load-table2", "load-table3", "load-table3-ablation", "load-training-seeds", "door-friction-human", "door-spring", "door-stop-selection",
          "door-stop", "ballbot-table4", "ballbot-sigma-q"]
 
 
@@ -35,7 +35,7 @@ def test_every_module_has_the_interface():
 
 
 @pytest.mark.parametrize("args, message", [
-    (["nonsense"], ("unknown experiment 'nonsense'; known experiments: list, load-table2, load-table3, load-training-seeds, "
+    (["nonsense"], ("unknown experiment 'nonsense'; known experiments: list, load-table2, load-table3, load-table3-ablation, load-training-seeds, "
                     "door-friction-human, door-spring, door-stop-selection, door-stop, ballbot-table4, ballbot-sigma-q")),
     (["load-table2", "--seeds", "0"], "--seeds must be >= 1"),
     (["load-table2", "--duration", "-1"], "--duration must be > 0"),

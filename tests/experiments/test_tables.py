@@ -106,3 +106,48 @@ def test_load_training_seeds_trains_each_model_once_before_the_parallel_runs():
     assert [(k.controller, k.extra.get("training_seed")) for k in first] == \
         [("ground_truth", None)] + [("multitask", k) for k in range(5)]
     assert all(k.seed == 1 for k in rest)
+
+
+def test_load_table3_ablation_selects_on_the_test_task_and_on_the_training_tasks():
+    """The paper's pick (lowest median regret on the test task) and the pick made on the training
+    tasks differ when the variants rank differently there; each pick's test regret is reported."""
+    ablation = experiment("load-table3-ablation")
+    cost = {  # controller -> (test task cost, training task cost) above the ground truth's 1.0
+        "multitask6_t3": (0.5, 2.0), "multitask9_t5": (1.5, 0.1), "nn9_t5_w20": (0.2, 3.0), "nn20_t15_w100": (4.0, 0.3)}
+    records = []
+    for s in range(3):
+        for task, role, k in (("sin_exp_a6.00_b-8.00", "test", 0), ("sin_exp_a1.64_b-5.19", "training", 1)):
+            records.append({"controller": "ground_truth", "task": task, "role": role, "seed": s, "duration_s": 6.0,
+                            "fell": False, "closed_loop_cost": 1.0})
+            for c, v in cost.items():
+                records.append({"controller": c, "task": task, "role": role, "seed": s, "duration_s": 6.0,
+                                "fell": False, "closed_loop_cost": 1.0 + v[k] + 0.01 * s})
+    rows = _rows(ablation.table(records))
+    assert rows["multitask6_t3"] == ["0.5100", "2.0100"]
+    assert rows["multi-task"] == ["multitask6_t3", "0.5100", "multitask9_t5", "1.5100"]
+    assert rows["neural network"] == ["nn9_t5_w20", "0.2100", "nn20_t15_w100", "4.0100"]
+
+
+def test_load_table3_ablation_grid_and_names():
+    from robot_stack.experiments.protocol import ExperimentOptions
+    from robot_stack.scenarios import scenario
+    from robot_stack.scenarios.b1_z1_load import sin_exp
+
+    ablation = experiment("load-table3-ablation")
+    assert len(ablation.MULTITASK) == 6 and len(ablation.NETWORKS) == 18
+    keys = ablation.runs(ExperimentOptions(seeds=2))
+    assert len(keys) == 3 * 2 * (1 + 24)                      # (test + 2 training tasks) x seeds x controllers
+    assert {k.extra["role"] for k in keys} == {"test", "training"}
+    settings = scenario("b1_z1_load").settings()
+    spec = sin_exp.learned_spec("nn20_t15_w100", settings)
+    assert (spec.method, spec.size, spec.n_tasks, spec.hidden) == ("nn", 20, 15, (100, 100))
+    spec = sin_exp.learned_spec("multitask9_t3", settings)
+    assert (spec.method, spec.size, spec.bias, spec.n_tasks, spec.hidden) == ("multitask", 4, True, 3, None)
+    default = sin_exp.learned_spec("nn9", settings)           # the table's names keep the config's sizes
+    assert default.n_tasks == settings.sin_exp.nn_tasks and default.hidden == tuple(settings.sin_exp.nn_hidden)
+    for bad in ("multitask9_w20", "nn9_t0", "multitask7", "nn9_t5_w20_x"):
+        try:
+            sin_exp.learned_spec(bad, settings)
+        except ValueError:
+            continue
+        raise AssertionError(f"{bad!r} was accepted")

@@ -19,6 +19,8 @@ scenario's [adaptation] Kalman tuning (the same for every learned controller).
 from __future__ import annotations
 
 import os
+import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -35,6 +37,40 @@ from robot_stack.scenarios.b1_z1_load.load_settings import LoadScenarioSettings,
 CONTROLLERS = ("nominal", "ground_truth", "multitask6", "multitask9", "nn9", "nn20")
 LEARNED = {"multitask6": ("multitask", 3, False), "multitask9": ("multitask", 4, True),
            "nn9": ("nn", 9, None), "nn20": ("nn", 20, None)}
+# Table III's ablation: a learned name with its training-task count and (networks) hidden width,
+# e.g. multitask9_t3 (the first 3 training tasks), nn20_t15_w100 (15 tasks, two layers of 100)
+_ABLATION_NAME = re.compile(r"^(multitask6|multitask9|nn9|nn20)(?:_t(\d+))?(?:_w(\d+))?$")
+
+
+@dataclass(frozen=True)
+class LearnedSpec:
+    """What a learned controller name asks for: method, size (frequencies or features), bias,
+    training tasks (the first n_tasks of training_ab) and, for a network, its hidden layers."""
+
+    method: str
+    size: int
+    bias: bool | None
+    n_tasks: int
+    hidden: tuple[int, ...] | None
+
+
+def learned_spec(name: str, settings: LoadScenarioSettings) -> LearnedSpec:
+    """The LearnedSpec of `name`: LEARNED's names use the config's multitask_tasks / nn_tasks and
+    nn_hidden; `<name>_t<T>` trains on the first T tasks, `nn.._w<W>` two hidden layers of W.
+    ValueError for another name."""
+    m = _ABLATION_NAME.match(name)
+    if m is None or (m.group(3) is not None and not m.group(1).startswith("nn")):
+        raise ValueError(f"{name!r} is not a learned sin_exp controller ({', '.join(LEARNED)}, or one of them "
+                         f"with _t<tasks> and, for nn, _w<hidden width>)")
+    method, size, bias = LEARNED[m.group(1)]
+    s = sin_exp_settings(settings)
+    n_tasks = int(m.group(2)) if m.group(2) else (s.multitask_tasks if method == "multitask" else s.nn_tasks)
+    hidden = None
+    if method == "nn":
+        hidden = (int(m.group(3)),) * 2 if m.group(3) else tuple(int(h) for h in s.nn_hidden)
+    if n_tasks < 1 or (hidden is not None and min(hidden) < 1):
+        raise ValueError(f"{name!r}: training tasks and hidden widths must be >= 1")
+    return LearnedSpec(method, size, bias, n_tasks, hidden)
 
 
 def task_name(ab: tuple[float, float]) -> str:
@@ -115,12 +151,10 @@ def trained_model(name: str, settings: LoadScenarioSettings, root: Path, say: Ca
     (noise seed 0), train it with the training seed ([training] seed) and cache it. A cached
     model whose task data were deleted is used as it is."""
     seed = settings.training.seed
-    if name not in LEARNED:
-        raise ValueError(f"{name!r} is not a learned sin_exp controller ({', '.join(LEARNED)})")
+    spec = learned_spec(name, settings)
     s = sin_exp_settings(settings)
     path = root / s.models_dir / f"{name}_seed{seed}.json"   # one cached model per training seed
-    method, size, bias = LEARNED[name]
-    n_tasks = s.multitask_tasks if method == "multitask" else s.nn_tasks
+    method, size, bias, n_tasks = spec.method, spec.size, spec.bias, spec.n_tasks
     training = pairs(settings, "training_ab")
     if n_tasks > len(training):
         raise ValueError(f"sin_exp: {n_tasks} training tasks asked, {len(training)} listed in training_ab")
@@ -128,20 +162,21 @@ def trained_model(name: str, settings: LoadScenarioSettings, root: Path, say: Ca
     if path.exists() and not all((tasks_dir / f"{task_name(ab)}.npz").exists() for ab in training[:n_tasks]):
         return ErrorModel.load(path)  # nothing to check it against
     tasks = collect(settings, training[:n_tasks], root, say)
-
     mt_options = dict(settings.training.multitask)   # the scenario's [training.multitask] (the protocol's split)
 
     def train() -> ErrorModel:
         say(f"sin_exp: training {name} on {[t.name for t in tasks]}")
         if method == "multitask":
             return fit_multitask(tasks, size, seed=seed, progress=say, **{"bias": bias, **mt_options})
-        return fit_nn(tasks, hidden=tuple(int(h) for h in s.nn_hidden), n_features=size, seed=seed, progress=say,
-                      n_iter=s.nn_iter)
+        return fit_nn(tasks, hidden=spec.hidden, n_features=size, seed=seed, progress=say, n_iter=s.nn_iter)
 
-    key = {"method": name, "seed": seed, "size": size, "bias": bias,
+    base = name.split("_")[0]
+    key = {"method": base, "seed": seed, "size": size, "bias": bias,
            **({"multitask": mt_options} if method == "multitask" and mt_options else {})}
     if method != "multitask":
-        key.update(nn_hidden=[int(h) for h in s.nn_hidden], nn_iter=s.nn_iter)
+        key.update(nn_hidden=list(spec.hidden), nn_iter=s.nn_iter)
+    if base != name:                  # an ablation name: its task count is part of the key too
+        key["n_tasks"] = n_tasks
     var = pooled_noise_var(tasks)
 
     def train_and_note_noise() -> ErrorModel:
@@ -160,7 +195,7 @@ def make_controller(name: str, settings: LoadScenarioSettings, ab: tuple[float, 
                     say: Callable[[str], None]) -> Controller:
     """The controller `name` on the task (a, b) (a learned model trained on first use)."""
     if name not in CONTROLLERS:
-        raise ValueError(f"unknown sin_exp controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+        learned_spec(name, settings)   # an ablation name, or ValueError
     if name == "nominal":
         return Controller(name, *nominal_model(INPUT_NAMES_2D, OUTPUT_NAMES), adapt=False)
     if name == "ground_truth":
