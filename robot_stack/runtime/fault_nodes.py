@@ -2,7 +2,8 @@
 
 `TickSource` publishes its tick count; `RaiseAfter` reads it and raises after `ticks` ticks;
 `HangAfter` reads it and, after `ticks` ticks, spins in its step forever (a hung control loop:
-its heartbeat stops while its Zenoh threads and liveliness token live on).
+its heartbeat stops while its Zenoh threads and liveliness token live on); `CountSink` reads
+it and counts what it used (fault-injection runs, [faults.TOPIC] of the launch config).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import numpy as np
 from robot_stack.config import Config
 from robot_stack.runtime.messages import Message, Schema
 
-COUNT = Schema("fault/count", 1, {"n": (1,)})
+COUNT = Schema("fault/count", 1, {"n": (1,)}, finite=("n",))
 
 
 class TickSource:
@@ -61,3 +62,25 @@ def spin_forever() -> None:
     """A busy loop that never returns (the stack a hung node's dump should show)."""
     while True:
         pass
+
+
+class CountSink:
+    """Reads the count and keeps what it saw: scalars `last` (the newest count) and `used` (ticks
+    with a count it had not seen), for fault-injection runs."""
+
+    INPUTS = {"count": COUNT}
+    OUTPUTS: dict = {}
+
+    def __init__(self, params: Config, rng: np.random.Generator, rate_hz: float) -> None:
+        self.last = 0.0
+        self.used = 0
+
+    def step(self, t: float, inputs: dict[str, Message]) -> dict[str, dict[str, np.ndarray]]:
+        msg = inputs.get("count")
+        if msg is not None and float(msg["n"][0]) != self.last:
+            self.last = float(msg["n"][0])
+            self.used += 1
+        return {}
+
+    def scalars(self) -> dict[str, float]:
+        return {"last": self.last, "used": float(self.used)}

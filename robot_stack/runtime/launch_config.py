@@ -57,6 +57,28 @@ Schema (TOML; every key is validated before any process starts):
                   (same t0), and the set keeps running meanwhile whatever on_failure says. Nodes
                   sharing a process restart together and must have the same restart table.
 
+    [faults.TOPIC] (optional, real time only; TOPIC quoted, e.g. [faults."b1_z1/tau"]): faults
+                  injected into the messages of TOPIC on the publishing side (the node that
+                  owns the topic; robot_stack/runtime/fault_injection.py), inside the window
+                  start_s <= t < stop_s of the set's clock:
+                  loss = 0.0 (probability that a message is not sent),
+                  delay_ms = 0.0 and delay_fraction = 0.0 (that fraction of the messages is
+                  sent delay_ms late, from a timer thread of the publisher),
+                  duplicate = 0.0 (probability that a message is sent twice),
+                  reorder = 0.0 (probability that a message is held back and sent after the
+                  next one),
+                  corrupt = "none" | "nan" | "inf" | "malformed" | "wrong_version" and
+                  corrupt_rate_hz = 1000.0: a junk flood at that rate, besides the valid
+                  messages: a copy of the newest message with every value NaN (or inf), a
+                  truncated copy, or a copy with the next schema version,
+                  start_s = 0.0, stop_s = inf (> start_s), seed = 0 (integer >= 0; with the
+                  launch seed, the random stream of the topic's faults).
+                  TOPIC must be published by a node of the set; a table whose faults are all
+                  zero (corrupt = "none") injects nothing and adds nothing to the publish path.
+                  The publisher counts what it did (telemetry counters fault/TOPIC/{sent,
+                  dropped, delayed, duplicated, reordered, corrupted}); the receivers count what
+                  they refused (in/TOPIC/rejected_{malformed, version, schema, nonfinite, old}).
+
 Fault policy (real time): the launcher notices a failure within about heartbeat_timeout_s
 (a hang) or a few ms (a dead process: its liveliness token vanishes) and names the node's
 topics on ctl/failed; the nodes that read them drop its last messages and take their own
@@ -91,6 +113,7 @@ instant in lockstep (so a plant at t publishes before its estimator at t reads).
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -105,7 +128,7 @@ SECURITY_MODES = ("none", "tls")
 
 # The keys each table may hold (any other is a ConfigError naming it, with its close matches).
 TABLE_KEYS = {
-    "": ("launch", "transport", "health", "timing", "budgets", "nodes"),
+    "": ("launch", "transport", "health", "timing", "budgets", "nodes", "faults"),
     "launch": ("name", "seed", "duration_s", "mode"),
     "transport": ("prefix", "zenoh_config", "data_plane", "lowlatency", "security", "certificates", "certificate"),
     "health": ("heartbeat_period_s", "heartbeat_timeout_s", "startup_timeout_s", "stop_timeout_s", "on_failure"),
@@ -118,6 +141,9 @@ RESTART_KEYS = ("max", "backoff_s")
 FAILURE_POLICIES = ("stop", "continue")
 INPUT_KEYS = ("topic", "max_age_s", "record_arrival", "wait_s", "wait_age_s", "wait_poll_s")
 BUDGET_KEYS = ("min_rate_hz", "compute_p99_ms", "latency_p99_ms", "arrival_latency_p99_ms")
+FAULT_KEYS = ("loss", "delay_ms", "delay_fraction", "duplicate", "reorder", "corrupt", "corrupt_rate_hz", "start_s",
+              "stop_s", "seed")
+CORRUPTIONS = ("none", "nan", "inf", "malformed", "wrong_version")
 KEY_RESERVED = "*$?#"   # Zenoh's wildcards and reserved characters: not in a topic or a prefix
 
 
@@ -140,6 +166,28 @@ class InputSpec:
     wait_s: float = 0.0
     wait_age_s: float = 0.0
     wait_poll_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """[faults.TOPIC]: what the publisher of `topic` does to its messages (see the module docstring)."""
+
+    topic: str
+    loss: float = 0.0
+    delay_ms: float = 0.0
+    delay_fraction: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+    corrupt: str = "none"
+    corrupt_rate_hz: float = 1000.0
+    start_s: float = 0.0
+    stop_s: float = math.inf
+    seed: int = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether it injects anything (else no wrapper is built)."""
+        return bool(self.loss or self.delay_fraction or self.duplicate or self.reorder or self.corrupt != "none")
 
 
 @dataclass(frozen=True)
@@ -221,6 +269,7 @@ class LaunchSpec:
     security: str = "none"             # "none" | "tls" ([transport] security)
     certificates: str | None = None    # the certificate directory (absolute), with "tls"
     certificate: str = "localhost"     # the host certificate of that directory this set presents
+    faults: dict[str, FaultSpec] = field(default_factory=dict)   # [faults.TOPIC], by topic
 
     def node(self, name: str) -> NodeSpec:
         for n in self.nodes:
@@ -244,6 +293,7 @@ class LaunchSpec:
         d = dict(data)
         d.setdefault("data_plane", "plain")  # specs stored before the key existed ran Zenoh's defaults
         d.setdefault("lowlatency", False)
+        d["faults"] = {t: FaultSpec(**f) for t, f in d.get("faults", {}).items()}
         nodes = []
         for n in d.pop("nodes"):
             n = dict(n)
@@ -457,6 +507,7 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         raise ConfigError(f"{cfg.source}: key 'transport.lowlatency': set it in the Zenoh config file "
                           f"({zenoh_config}: transport/unicast/lowlatency), which replaces the embedded config")
     security, certificates, certificate = _security(cfg, transport, base_dir)
+    faults = _faults(cfg, set(publishers))
     return LaunchSpec(
         name=launch.string("name"),
         source=cfg.source,
@@ -481,7 +532,32 @@ def parse_launch_config(cfg: Config, base_dir: Path | None = None) -> LaunchSpec
         security=security,
         certificates=certificates,
         certificate=certificate,
+        faults=faults,
     )
+
+
+def _faults(cfg: Config, published: set[str]) -> dict[str, FaultSpec]:
+    """[faults.TOPIC] tables (see the module docstring): every key checked, TOPIC published."""
+    table = cfg.table("faults", {})
+    out: dict[str, FaultSpec] = {}
+    for topic in table.keys():
+        ft = table.table(topic)
+        check_keys(ft, FAULT_KEYS)
+        if topic not in published:
+            raise ConfigError(f"{cfg.source}: key 'faults.{topic}': no node publishes topic {topic!r} "
+                              f"(published: {sorted(published)})")
+        probs = {k: ft.number(k, 0.0, min=0.0, max=1.0) for k in ("loss", "delay_fraction", "duplicate", "reorder")}
+        delay_ms = ft.number("delay_ms", 0.0, min=0.0)
+        if probs["delay_fraction"] > 0 and delay_ms <= 0:
+            raise ConfigError(f"{cfg.source}: key 'faults.{topic}.delay_ms' must be > 0 with delay_fraction > 0")
+        start_s = ft.number("start_s", 0.0, min=0.0)
+        stop_s = ft.number("stop_s") if "stop_s" in ft else math.inf
+        if not stop_s > start_s:
+            raise ConfigError(f"{cfg.source}: key 'faults.{topic}.stop_s' must be > start_s ({start_s}), got {stop_s}")
+        out[topic] = FaultSpec(topic=topic, delay_ms=delay_ms, corrupt=ft.string("corrupt", "none", choices=CORRUPTIONS),
+                               corrupt_rate_hz=ft.positive("corrupt_rate_hz", 1000.0), start_s=start_s, stop_s=stop_s,
+                               seed=ft.integer("seed", 0, min=0), **probs)
+    return out
 
 
 def _security(cfg: Config, transport: Config, base_dir: Path | None) -> tuple[str, str | None, str]:

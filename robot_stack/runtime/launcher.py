@@ -49,7 +49,7 @@ from robot_stack.runtime.zenoh_transport import Keys, endpoint, free_tcp_ports, 
 START_DELAY_S = 0.2        # the common t0 lies this far after the start command
 MONITOR_PERIOD_S = 0.005   # the launcher's watch loop (a dead node is noticed within one period plus Zenoh's)
 STACK_DUMP_WAIT_S = 0.05   # a hung node has this long after SIGUSR1 to write its stacks before SIGKILL
-RECORD_FLUSH_PERIOD_S = 5.0   # telemetry reaches the .rrd every 5 s: each flush costs ~1-2 ms a column
+RECORD_FLUSH_PERIOD_S = 5.0   # lockstep runs: telemetry reaches the .rrd every 5 s (each flush costs ~1-2 ms a column)
 LOCKSTEP_TICK_TIMEOUT_S = 10.0
 LOCKSTEP_RESEND_S = 0.5    # a tick command without a reply is repeated this often (a lost first command)
 EXIT_FAILED, EXIT_SIGINT, EXIT_SIGTERM = 1, 130, 143
@@ -116,6 +116,9 @@ def watchdog_priority(spec: LaunchSpec) -> int:
 def launch(spec: LaunchSpec, mode: str, duration_s: float, record_path: str | None = None,
            *, announce: Callable[[str], None] = print) -> RunResult:
     """Run the set in `mode` for `duration_s` seconds; returns the exit code and what happened."""
+    if mode != "realtime" and any(f.active for f in spec.faults.values()):
+        raise ConfigError(f"{spec.source}: key 'faults': fault injection runs in real time only (mode {mode!r}: "
+                          f"the lockstep tick protocol needs every message)")
     if mode == "lockstep":
         res = run_lockstep(spec, duration_s, record_path)
         return RunResult(res.exit_code, counters=res.counters)
@@ -447,7 +450,9 @@ class ProcessSet:
 
     def _watch_realtime(self, duration_s: float) -> None:
         end = self.t0 + duration_s
-        next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
+        # real time: [recording] flush_period_s (a killed launcher's file ends at its last flush)
+        flush_period = self.recorder.settings.flush_period_s if self.recorder else RECORD_FLUSH_PERIOD_S
+        next_flush = time.monotonic() + flush_period
         while time.monotonic() < self.t0:
             time.sleep(MONITOR_PERIOD_S)
             self._drain()
@@ -458,8 +463,8 @@ class ProcessSet:
             if self.pending_restart or self.restarting:
                 self._service_restarts()
             if self.recorder and time.monotonic() >= next_flush:
-                self.recorder.flush()
-                next_flush = time.monotonic() + RECORD_FLUSH_PERIOD_S
+                self.recorder.flush()   # on a fixed grid: a flush's own time does not stretch the period
+                next_flush = max(next_flush + flush_period, time.monotonic())
         self._record_cpu(cpu0, self._cpu_sample(), time.monotonic() - wall0)
         if self.signal is not None:
             self._event("INFO", f"signal {signal.Signals(self.signal).name}: stopping the set")

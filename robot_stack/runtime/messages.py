@@ -12,6 +12,8 @@ real time); `wall_stamp_s` is CLOCK_MONOTONIC when that source data was produced
 Decoding returns read-only numpy views into the received buffer (no copy).
 A payload that is truncated, has the wrong magic, another schema or an unknown
 version raises a `MessageError` subclass; subscribers count these and carry on.
+A schema may name fields that must hold finite values (`finite`): a subscriber's runner
+refuses a message with NaN or inf there (`nonfinite`; decode itself does not look).
 
 Speed: the byte layout of a message (field headers, data offsets) depends only on its
 schema and field shapes. `encode` and `decode` keep the layouts they have validated
@@ -63,6 +65,7 @@ class Schema:
     name: str
     version: int
     fields: Mapping[str, tuple[int, ...]]
+    finite: tuple[str, ...] = ()   # fields whose values must be finite (NodeRunner.offer refuses others)
     name_hash: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -76,6 +79,10 @@ class Schema:
             if not all(isinstance(d, int) and (d >= 0 or d == ANY) for d in shape):
                 raise ValueError(f"schema {self.name!r}: field {fname!r} has an invalid shape {shape!r}")
         object.__setattr__(self, "fields", dict(self.fields))
+        unknown = [f for f in self.finite if f not in self.fields]
+        if unknown:
+            raise ValueError(f"schema {self.name!r}: finite names unknown fields {unknown}")
+        object.__setattr__(self, "finite", tuple(self.finite))
         object.__setattr__(self, "name_hash", zlib.crc32(self.name.encode()))
         # validated layouts: by field shapes (encode) and by payload size (decode)
         object.__setattr__(self, "_by_shapes", {})
@@ -174,6 +181,12 @@ def encode(schema: Schema, seq: int, stamp_s: float, wall_stamp_s: float,
         view[start:start + count] = np.ravel(arr)
     del view   # release the buffer export
     return buffer
+
+
+def nonfinite(msg: Message) -> bool:
+    """Whether a field its schema declares finite holds a NaN or an inf."""
+    data = msg.data
+    return any(not np.isfinite(data[f]).all() for f in msg.schema.finite)
 
 
 def peek_header(payload: bytes | bytearray) -> tuple[int, int, int, float, float]:

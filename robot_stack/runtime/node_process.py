@@ -185,6 +185,13 @@ class NodeHost:
         runner.set_telemetry_capacity(telemetry_rows_per_message(runner))
         self.pubs = {topic: data_publisher(session, keys.data(topic), spec.data_plane)
                      for topic in set(ns.outputs.values())}
+        self.injectors = []
+        if any(spec.faults.get(topic) is not None and spec.faults[topic].active for topic in self.pubs):
+            from robot_stack.runtime.fault_injection import FaultyPublisher, wrap_publishers
+
+            schemas = {topic: cls.OUTPUTS[port] for port, topic in ns.outputs.items()}
+            self.pubs = wrap_publishers(spec, ns, schemas, self.pubs, runner.counters)
+            self.injectors = [p for p in self.pubs.values() if isinstance(p, FaultyPublisher)]
         # Inputs a real-time tick may wait for, or whose arrival is recorded, are taken by a
         # callback that stamps the arrival and wakes a waiting tick (`arrived`).
         self.arrived = threading.Condition()
@@ -228,6 +235,8 @@ class NodeHost:
             warnings = list(warnings)
             if self.realtime:
                 warnings.append(set_realtime_policy(spec.realtime_policy, ns_priority(spec, self.name)))
+            for injector in self.injectors:   # after the policy: its threads inherit the control thread's
+                injector.start(t0)
             for w in dict.fromkeys(w for w in warnings if w):
                 self.event("WARN", w)
             self.event("INFO", f"node {self.name} started", pid=os.getpid())
@@ -250,6 +259,8 @@ class NodeHost:
     def close(self) -> None:
         """Send the final telemetry, counters and exit code; close the node; drop the token."""
         runner = self.runner
+        for injector in getattr(self, "injectors", []):
+            injector.close()
         if runner is not None:
             try:
                 batch = runner.take_batch()
@@ -279,58 +290,74 @@ def subscription(session, key: str, inp: InputSpec, realtime: bool, arrived: thr
     return LatestInput(session, key)
 
 
+INPUT_DEPTH = 256  # samples an input keeps between two ticks (the oldest go first when more arrive)
+
+
 class LatestInput:
-    """The newest sample of a subscription (a RingChannel(1)), read by the control loop when it ticks."""
+    """The samples of a subscription since the last take (a RingChannel(INPUT_DEPTH)), read by
+    the control loop when it ticks. Every one is handed to the runner, oldest first, which keeps
+    the newest good one: a flood of bad messages does not push a good one out unread."""
 
     def __init__(self, session, key: str) -> None:
         import zenoh
 
-        self._sub = session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+        self._sub = session.declare_subscriber(key, zenoh.handlers.RingChannel(INPUT_DEPTH))
+        self.dropped = 0   # samples pushed out unread (not known for a RingChannel: 0)
 
-    def take(self) -> tuple[bytes, float] | None:
-        """(payload, arrival time) of the newest unread sample, arrival NaN (unknown); None if none."""
-        sample = self._sub.try_recv()
-        return None if sample is None else (sample.payload.to_bytes(), math.nan)
+    def take(self) -> list[tuple[bytes, float]]:
+        """(payload, arrival time) of every unread sample, oldest first, arrival NaN (unknown)."""
+        out = []
+        while (sample := self._sub.try_recv()) is not None:
+            out.append((sample.payload.to_bytes(), math.nan))
+        return out
 
 
 class PolledInput(LatestInput):
-    """LatestInput whose take stamps the sample with the time it was taken (time.monotonic):
+    """LatestInput whose take stamps the samples with the time they were taken (time.monotonic):
     a waiting tick polls it (inputs.PORT.wait_poll_s), so that no Python runs on Zenoh's
     receiving thread; the arrival errs late by up to the poll interval."""
 
-    def take(self) -> tuple[bytes, float] | None:
-        sample = self._sub.try_recv()
-        return None if sample is None else (sample.payload.to_bytes(), time.monotonic())
+    def take(self) -> list[tuple[bytes, float]]:
+        out = []
+        while (sample := self._sub.try_recv()) is not None:
+            out.append((sample.payload.to_bytes(), time.monotonic()))
+        return out
 
 
 class ArrivalStampedInput:
-    """The newest sample of a subscription with its arrival time (time.monotonic), taken by a
-    callback on Zenoh's receiving thread (it needs the GIL there: a few us per message, delayed
-    while the control loop holds the GIL, so the recorded arrival errs late, never early).
-    Each arrival notifies `arrived`, on which a tick waiting for fresh inputs sleeps."""
+    """The samples of a subscription since the last take, each with its arrival time
+    (time.monotonic), taken by a callback on Zenoh's receiving thread (it needs the GIL there: a
+    few us per message, delayed while the control loop holds the GIL, so the recorded arrival
+    errs late, never early). Each arrival notifies `arrived`, on which a tick waiting for fresh
+    inputs sleeps. At most INPUT_DEPTH are kept; older ones are pushed out unread (`dropped`)."""
 
     def __init__(self, session, key: str, arrived: threading.Condition) -> None:
         import zenoh
 
         self._arrived = arrived
-        self._item: tuple[bytes, float] | None = None
+        self._items: list[tuple[bytes, float]] = []
+        self.dropped = 0
         self._sub = session.declare_subscriber(key, zenoh.handlers.Callback(self._put, indirect=False))
 
     def _put(self, sample) -> None:
         now = time.monotonic()
         item = (sample.payload.to_bytes(), now)
         with self._arrived:
-            self._item = item
+            items = self._items
+            if len(items) >= INPUT_DEPTH:
+                del items[0]
+                self.dropped += 1
+            items.append(item)
             self._arrived.notify_all()
 
-    def take(self) -> tuple[bytes, float] | None:
+    def take(self) -> list[tuple[bytes, float]]:
         with self._arrived:
-            item, self._item = self._item, None
-        return item
+            items, self._items = self._items, []
+        return items
 
     def has_new(self) -> bool:
         """Whether a sample arrived since the last take (call with `arrived` held)."""
-        return self._item is not None
+        return bool(self._items)
 
 
 def telemetry_rows_per_message(runner: NodeRunner) -> int:
@@ -446,11 +473,13 @@ def realtime_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
 
 
 def take_inputs(subs: list, runner: NodeRunner) -> None:
-    """Hand the newest unread sample of every subscription to the runner."""
+    """Hand every unread sample of every subscription to the runner, oldest first (it keeps the
+    newest good one), and the count of samples pushed out unread."""
     for port, sub in subs:
-        item = sub.take()
-        if item is not None:
+        for item in sub.take():
             runner.offer(port, *item)
+        if sub.dropped:
+            runner.counters[f"in/{runner.spec.inputs[port].topic}/dropped_unread"] = sub.dropped
 
 
 def wait_for_fresh_inputs(waits: list[tuple[str, float, float, float]], subs: list, runner: NodeRunner,
@@ -512,8 +541,7 @@ def lockstep_loop(spec: LaunchSpec, ns: NodeSpec, runner: NodeRunner, subs: list
         for port, sub in subs:
             want = expect.get(port_topic[port], -1)
             while True:
-                item = sub.take()
-                if item is not None:
+                for item in sub.take():
                     runner.offer(port, *item)
                 if runner.latest_seq(port) >= want:
                     break

@@ -26,7 +26,7 @@ import numpy as np
 
 from robot_stack.runtime.launch_config import NodeSpec
 from robot_stack.runtime.messages import (Message, MessageError, UnknownVersion, WrongSchema, decode,
-                                          encode)
+                                          encode, nonfinite)
 from robot_stack.runtime.telemetry import DisplayFrame, TelemetryBatch, TelemetryBuffer
 
 # cpu_ms: the CPU time the node's thread itself spent in the tick (compute_ms minus the time
@@ -66,8 +66,12 @@ class NodeRunner:
         self._latest_arrival: dict[str, float] = {p: math.nan for p in spec.inputs}
         self.counters: dict[str, float] = {"ticks": 0, "deadline_misses": 0, "skipped_ticks": 0, "errors": 0}
         for p, inp in spec.inputs.items():
-            for what in ("rejected_malformed", "rejected_version", "rejected_schema", "stale_ticks"):
+            for what in ("accepted", "rejected_malformed", "rejected_version", "rejected_schema",
+                         "rejected_nonfinite", "rejected_old", "stale_ticks"):
                 self.counters[f"in/{inp.topic}/{what}"] = 0
+        self._checks_finite = {p: bool(self._in_schema[p].finite) for p in spec.inputs}
+        for topic in spec.outputs.values():
+            self.counters[f"out/{topic}/published"] = 0
         scalars = getattr(node, "scalars", None)
         self._scalar_names = sorted(scalars()) if callable(scalars) else []
         columns = list(TIMING_COLUMNS)
@@ -114,7 +118,13 @@ class NodeRunner:
 
     # -- inputs ---------------------------------------------------------------
     def offer(self, port: str, payload: bytes, arrival_wall_s: float = math.nan) -> bool:
-        """Decode a payload for `port`; a bad one is counted and dropped (returns False).
+        """Decode a payload for `port`; a bad one is counted and dropped (returns False), and the
+        input keeps its newest good message: malformed, wrong version or schema, a NaN / inf in
+        a field its schema declares finite (`nonfinite`), or `old`: neither its seq nor its
+        source stamp is above the held message's (a copy of it, or a late or reordered one; a
+        restarted publisher's seq starts again but its stamps do not, and a newer message may
+        carry an older source stamp, e.g. a command computed on a fresh estimate after ones
+        stamped with their own tick time). Good ones are counted in in/TOPIC/accepted.
 
         `arrival_wall_s`: when it arrived (time.monotonic), for inputs that record arrival.
         """
@@ -130,6 +140,14 @@ class NodeRunner:
         except MessageError:
             self.counters[f"in/{topic}/rejected_malformed"] += 1
             return False
+        if self._checks_finite[port] and nonfinite(msg):
+            self.counters[f"in/{topic}/rejected_nonfinite"] += 1
+            return False
+        prev = self._latest[port]
+        if prev is not None and msg.seq <= prev.seq and msg.stamp_s <= prev.stamp_s:
+            self.counters[f"in/{topic}/rejected_old"] += 1
+            return False
+        self.counters[f"in/{topic}/accepted"] += 1
         self._latest[port] = msg
         self._latest_arrival[port] = arrival_wall_s
         return True
@@ -236,10 +254,11 @@ class NodeRunner:
                     continue  # declared by the class but not wired in this config
                 raise ValueError(f"node {self.spec.name}: step returned unknown output port {port!r}")
             seq = self._out_seq[port]
-            published.append((self.spec.outputs[port],
-                               encode(self._out_schema[port], seq, stamp, wall_stamp, data)))
+            topic = self.spec.outputs[port]
+            published.append((topic, encode(self._out_schema[port], seq, stamp, wall_stamp, data)))
             self._out_seq[port] = seq + 1
-            self.last_outputs_seq[self.spec.outputs[port]] = seq
+            self.last_outputs_seq[topic] = seq
+            self.counters[f"out/{topic}/published"] += 1
         return published
 
     def record(self, t: float, wall_s: float, compute_s: float, period_s: float, lateness_s: float,

@@ -8,9 +8,15 @@ Entity paths:
     /nodes/<node>/timing/{compute_ms, period_ms, lateness_ms, deadline_miss, cpu_ms, loop_cpu_ms}
     /nodes/<node>/inputs/<topic>/{age_ms, latency_ms, stale, rejected}
                                            age every tick; latency = age when a message is first seen;
-                                           rejected = malformed/wrong-version messages so far
+                                           rejected = messages refused so far (malformed, wrong
+                                           version or schema, non-finite, old)
     /nodes/<node>/inputs/<topic>/arrival_latency_ms
                                            inputs with record_arrival: arrival - source wall stamp
+    /nodes/<node>/inputs/<topic>/{accepted, dropped_unread}
+                                           good messages taken, samples pushed out unread (so far)
+    /nodes/<node>/outputs/<topic>/published messages published so far
+    /nodes/<node>/faults/<topic>/<counter> injected faults so far (one point per batch): sent,
+                                           dropped, delayed, reordered, duplicated, corrupted
     /nodes/<node>/scalars/<name>           the node's own scalars
     /nodes/<node>/errors                   warnings and errors with tracebacks (TextLog)
     /nodes/<node>/summary                  final counters (JSON): ticks, misses, rejected, stale
@@ -55,6 +61,7 @@ class RecordingSettings:
 
     display_rate_hz: float = 40.0     # 3D scene frames per second of sim time; 0: none
     compact: bool = True              # `rerun rrd optimize` the file on close
+    flush_period_s: float = 0.5       # the launcher writes pending telemetry to the file this often
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> RecordingSettings:
@@ -64,7 +71,8 @@ class RecordingSettings:
         t = Config.load(p).table("recording", {})
         d = cls()
         return cls(display_rate_hz=t.number("display_rate_hz", d.display_rate_hz, min=0.0),
-                   compact=t.get("compact", d.compact, type=bool))
+                   compact=t.get("compact", d.compact, type=bool),
+                   flush_period_s=t.positive("flush_period_s", d.flush_period_s))
 
 
 def scene_class_paths(node_classes: list[type]) -> list[str]:
@@ -210,6 +218,17 @@ class Recorder:
                     total = np.array([sum(v for k, v in b.counters.items() if k.startswith(f"in/{topic}/rejected_"))
                                       for b in same if b.rows.shape[0]], dtype=float)
                     send(f"{base}/inputs/{topic}/rejected", total, t=ends[:, 0], wall=ends[:, 1])
+                # and what was injected, published, taken and pushed out unread
+                for key in sorted(k for k in same[-1].counters if k.startswith("fault/")
+                                  or k.endswith(("/accepted", "/dropped_unread", "/published"))):
+                    total = np.array([b.counters.get(key, 0.0) for b in same if b.rows.shape[0]], dtype=float)
+                    if key.startswith("fault/"):
+                        entity = f"{base}/faults/{key[len('fault/'):]}"
+                    elif key.startswith("out/"):
+                        entity = f"{base}/outputs/{key[len('out/'):]}"
+                    else:
+                        entity = f"{base}/inputs/{key[len('in/'):]}"
+                    send(entity, total, t=ends[:, 0], wall=ends[:, 1])
 
     def close(self, summaries: dict[str, dict] | None = None) -> None:
         """Flush, write the per-node summaries, and finish the file."""

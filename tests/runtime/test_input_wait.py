@@ -28,6 +28,8 @@ class _Sub:
     """A callback subscription: `deliver()` (from another thread) stores a sample stamped now and
     notifies the condition, as ArrivalStampedInput's Zenoh callback does."""
 
+    dropped = 0
+
     def __init__(self, arrived: threading.Condition) -> None:
         self.arrived, self.item, self.takes = arrived, None, 0
 
@@ -40,7 +42,7 @@ class _Sub:
         self.takes += 1
         with self.arrived:
             item, self.item = self.item, None
-        return item
+        return [] if item is None else [item]
 
     def has_new(self) -> bool:
         return self.item is not None
@@ -136,6 +138,8 @@ class _PolledSub:
     """A polled subscription (PolledInput): no callback, no notification; the sample becomes
     visible to take() once `deliver()` ran."""
 
+    dropped = 0
+
     def __init__(self) -> None:
         self.item, self.takes = None, 0
 
@@ -145,7 +149,7 @@ class _PolledSub:
     def take(self):
         self.takes += 1
         item, self.item = self.item, None
-        return item
+        return [] if item is None else [item]
 
 
 def test_a_polled_wait_finds_the_sample_without_a_notification():
