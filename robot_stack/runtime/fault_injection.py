@@ -13,8 +13,9 @@ A FaultyPublisher's `put(payload)` (the control thread, once per message), insid
 - reorder: it is held back and sent right after the next message (`reordered`);
 - duplicate: it is sent twice (`duplicated`);
 
-and, with `corrupt` set, a thread sends junk at corrupt_rate_hz (`corrupted`), built from the
-newest valid message: every value NaN or inf (header, seq and stamps kept), the payload cut
+and, with `corrupt` set, a thread sends junk at corrupt_rate_hz (`corrupted`), built once from
+each newest valid message (a flood thread that decoded and encoded a large plan at 1 kHz held
+the MPC process's GIL long enough to delay its ticks): every value NaN or inf (header, seq and stamps kept), the payload cut
 short by 8 bytes (`malformed`), or its schema version + 1 (`wrong_version`). Every message
 handed to put inside the window is counted in `sent`. The random draws come from one
 numpy Generator per topic seeded with (launch seed, topic, [faults.TOPIC] seed): the same
@@ -166,11 +167,14 @@ class FaultyPublisher:
             time.sleep(min(0.01, max(0.0, self._t_start - time.monotonic())))
         k = 0
         begin = time.monotonic()
+        source, msg = None, b""
         while not self._closed:
             now = time.monotonic()
             if now >= self._t_stop:
                 return
-            msg = junk(kind, self.schema, self._last)
+            last = self._last
+            if last is not source or not msg:   # made once per valid message, not per junk message
+                source, msg = last, junk(kind, self.schema, last)
             if msg:
                 self._pub.put(msg)
                 self._count("corrupted")

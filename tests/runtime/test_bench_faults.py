@@ -64,9 +64,15 @@ def _run(exit_code: int | None = 1) -> dict:
     return {"ready": {"t0": T0}, "fault_monotonic": T0 + FAULT_S, "exit_code": exit_code}
 
 
-def test_the_rows_cover_kill_and_stop_of_every_node():
+def test_the_rows_cover_kill_and_stop_of_every_node_then_the_injected_faults():
     assert [f.name for f in fb.faults()] == ["kill-estimator", "kill-mpc", "kill-wbc", "kill-plant",
-                                             "stop-estimator", "stop-mpc", "stop-wbc", "stop-plant"]
+                                             "stop-estimator", "stop-mpc", "stop-wbc", "stop-plant",
+                                             "loss-10pct", "delay-5ms", "duplicate", "reorder", "nan-sensors",
+                                             "nan-estimate", "nan-plan", "nan-tau", "malformed-sensors",
+                                             "malformed-estimate", "malformed-plan", "malformed-tau", "malformed-all",
+                                             "wrong-version-sensors", "wrong-version-estimate", "wrong-version-plan",
+                                             "wrong-version-tau", "wrong-version-all",
+                                             "hog-cpu0", "hog-cpu1", "kill-launcher"]
 
 
 def test_detection_is_the_launchers_noticed_time_of_that_node():
