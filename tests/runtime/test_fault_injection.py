@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ from robot_stack.runtime.launch_config import FaultSpec, LaunchSpec, parse_launc
 from robot_stack.runtime.messages import encode
 
 from .launch_tables import BASE
-from .process_set import LauncherProcess, pid_alive
+from .process_set import ROOT, LauncherProcess, pid_alive
 
 SOURCE = {"class": "robot_stack.runtime.fault_nodes:TickSource", "rate_hz": 200.0, "outputs": {"count": "count"}}
 SINK = {"class": "robot_stack.runtime.fault_nodes:CountSink", "rate_hz": 200.0, "offset_s": 0.001,
@@ -215,3 +216,32 @@ def test_a_seeded_real_time_run_counts_every_injected_fault_at_the_receiver(tmp_
     # every message that was sent (once) is taken: published minus dropped (the last one may
     # come after the sink's last tick)
     assert src["out/count/published"] - dropped - 1 <= sink["in/count/accepted"] <= src["out/count/published"] - dropped
+
+
+def test_a_door_run_counts_every_junk_message_and_keeps_the_valid_ones(tmp_path):
+    """The real-time door set for 4 s with malformed torque commands and NaN sensor readings at
+    1 kHz from 1.5 to 3.5 s: the plant refuses every malformed command and the estimator every
+    NaN reading (none pushed out unread), and both take at least 99 % of the valid messages."""
+    from robot_stack.runtime.inspect_recording import read_recording
+
+    door = open(os.path.join(ROOT, "configs", "launch", "b1_z1_door.toml"), encoding="utf-8").read()
+    cfg = tmp_path / "door_faults.toml"
+    cfg.write_text(door + '\n[faults."b1_z1/tau"]\ncorrupt = "malformed"\nstart_s = 1.5\nstop_s = 3.5\n'
+                   '[faults."b1_z1/sensors"]\ncorrupt = "nan"\nstart_s = 1.5\nstop_s = 3.5\n', encoding="utf-8")
+    rec = tmp_path / "door_faults.rrd"
+    launcher = LauncherProcess(str(cfg), "--mode", "realtime", "--duration", "4", "--record", str(rec))
+    try:
+        ready = launcher.ready(timeout=120)
+        launcher.finish(timeout=60)
+    finally:
+        launcher.kill()
+    assert not any(pid_alive(p) for p in ready["pids"].values())
+    data = read_recording(rec, keep=lambda e: e.endswith("/summary"))
+    s = {n: json.loads(data.documents[f"/nodes/{n}/summary"]) for n in ("plant", "estimator", "wbc")}
+    tau_junk, sensor_junk = s["wbc"]["fault/b1_z1/tau/corrupted"], s["plant"]["fault/b1_z1/sensors/corrupted"]
+    assert tau_junk > 1500 and sensor_junk > 1500                     # ~2000 each: 2 s at 1 kHz
+    assert s["plant"]["in/b1_z1/tau/rejected_malformed"] + s["plant"].get("in/b1_z1/tau/dropped_unread", 0) == tau_junk
+    assert s["estimator"]["in/b1_z1/sensors/rejected_nonfinite"] \
+        + s["estimator"].get("in/b1_z1/sensors/dropped_unread", 0) == sensor_junk
+    assert s["plant"]["in/b1_z1/tau/accepted"] >= 0.99 * s["wbc"]["out/b1_z1/tau/published"]
+    assert s["estimator"]["in/b1_z1/sensors/accepted"] >= 0.99 * s["plant"]["out/b1_z1/sensors/published"]
