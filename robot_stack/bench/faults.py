@@ -85,13 +85,14 @@ from pathlib import Path
 
 import numpy as np
 
+from robot_stack.bench.soak import stop_group
+
 DEFAULT_CONFIG = Path("configs") / "launch" / "b1_z1_door.toml"
 DETECT_LIMIT_S = 0.1          # the launcher notices a lost node within this
 FALLBACK_PERIODS = 2          # a dependant is in its fallback this many of its periods after the detection
 DROP_LIMIT_M = 0.02           # base height drop allowed ...
 DROP_LIMIT_WBC_LOST_M = 0.05  # ... and when the WBC is lost
 FALL_BASE_Z_M = 0.30          # a base lower than this has fallen (the B1 stands at ~0.52 m)
-STOP_GRACE_S = 30.0
 OUTPUT_TAIL_LINES = 200
 
 
@@ -282,7 +283,7 @@ def run_with_fault(cmd: list[str], fault: Fault, duration_s: float, fault_at_s: 
                 hog.kill()
                 hog.wait()
         if proc.poll() is None:
-            _stop_group(proc)
+            stop_group(proc)
         reader.join(timeout=5.0)
     out["output"] = "".join(tail)
     return out
@@ -305,19 +306,6 @@ def _orphans(pids: list[int], wait_s: float) -> list[int]:
         if not left or time.monotonic() > give_up:
             return left
         time.sleep(0.02)
-
-
-def _stop_group(proc: subprocess.Popen) -> None:
-    for sig, grace in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, 5.0)):
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            return
-        try:
-            proc.wait(timeout=grace)
-            return
-        except subprocess.TimeoutExpired:
-            continue
 
 
 # -- the figures of one row from its recording --------------------------------------------------

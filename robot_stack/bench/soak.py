@@ -328,7 +328,7 @@ def run_and_sample(cmd: list[str], duration_s: float, rss_period_s: float, timeo
                 timed_out = True
     finally:
         if proc.poll() is None:
-            _stop_group(proc)
+            stop_group(proc)
         reader.join(timeout=5.0)
     return (None if timed_out else proc.returncode), pids, samples, "".join(tail)
 
@@ -342,8 +342,9 @@ def _wait_exit(proc: subprocess.Popen, seconds: float) -> bool:
         return False
 
 
-def _stop_group(proc: subprocess.Popen) -> None:
-    """SIGTERM the launch's process group (the launcher stops its set), SIGKILL after STOP_GRACE_S."""
+def stop_group(proc: subprocess.Popen) -> None:
+    """SIGTERM the launch's process group (the launcher stops its set), SIGKILL after STOP_GRACE_S
+    (shared by the benches that start `robot-stack launch` in a process group of its own)."""
     for sig, grace in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, 5.0)):
         try:
             os.killpg(proc.pid, sig)
