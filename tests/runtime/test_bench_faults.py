@@ -18,6 +18,8 @@ from robot_stack.runtime.inspect_recording import RecordingData
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DOOR = os.path.join(ROOT, "configs", "launch", "b1_z1_door.toml")
+# the nominal MPC: these runs need no trained model (a fresh clone has none)
+NOMINAL = ["--set", 'nodes.mpc.params.controller="nominal"', "--set", 'nodes.wbc.params.controller="nominal"']
 ROW = {f.name: f for f in fb.faults()}
 T0 = 1000.0          # the set's t0 (monotonic)
 FAULT_S = 4.0        # the fault, s after t0
@@ -159,7 +161,7 @@ def test_killing_the_wbc_of_a_door_run_puts_the_plant_into_its_hold_and_the_b1_s
 
     rec = tmp_path / "kill-wbc.rrd"
     cmd = [sys.executable, "-m", "robot_stack", "launch", DOOR, "--mode", "realtime", "--duration", "4",
-           "--record", str(rec)]
+           "--record", str(rec), *NOMINAL]
     start = time.monotonic()
     run = fb.run_with_fault(cmd, ROW["kill-wbc"], 4.0, 2.0, 0.2, timeout_s=60.0)
     assert run["fault_monotonic"] is not None and rec.is_file(), run["output"]

@@ -229,7 +229,9 @@ def test_a_door_run_counts_every_junk_message_and_keeps_the_valid_ones(tmp_path)
     cfg.write_text(door + '\n[faults."b1_z1/tau"]\ncorrupt = "malformed"\nstart_s = 1.5\nstop_s = 3.5\n'
                    '[faults."b1_z1/sensors"]\ncorrupt = "nan"\nstart_s = 1.5\nstop_s = 3.5\n', encoding="utf-8")
     rec = tmp_path / "door_faults.rrd"
-    launcher = LauncherProcess(str(cfg), "--mode", "realtime", "--duration", "4", "--record", str(rec))
+    launcher = LauncherProcess(str(cfg), "--mode", "realtime", "--duration", "4", "--record", str(rec),
+                               "--set", 'nodes.mpc.params.controller="nominal"',    # no trained model needed
+                               "--set", 'nodes.wbc.params.controller="nominal"')
     try:
         ready = launcher.ready(timeout=120)
         launcher.finish(timeout=60)

@@ -195,7 +195,11 @@ def make_controller(name: str, settings: LoadScenarioSettings, ab: tuple[float, 
                     say: Callable[[str], None]) -> Controller:
     """The controller `name` on the task (a, b) (a learned model trained on first use)."""
     if name not in CONTROLLERS:
-        learned_spec(name, settings)   # an ablation name, or ValueError
+        try:
+            learned_spec(name, settings)   # an ablation name
+        except ValueError:
+            raise ValueError(f"unknown sin_exp controller {name!r}; choose one of {', '.join(CONTROLLERS)}, or a "
+                             f"learned one with _t<tasks> (and, for nn, _w<hidden width>), e.g. nn20_t15_w100") from None
     if name == "nominal":
         return Controller(name, *nominal_model(INPUT_NAMES_2D, OUTPUT_NAMES), adapt=False)
     if name == "ground_truth":
