@@ -150,11 +150,14 @@ class WholeBodyController:
         e = tk.table("end_effector")
         self.ee_task = T.EndEffectorPositionTask(L, self.ee_frame, e.number("weight", min=0.0),
                                                  e.number("kp", min=0.0), e.number("kd", min=0.0))
+        sw = tk.table("swing_foot")
+        self.swing_task = T.SwingFootTask(L, self.feet, sw.number("weight", min=0.0), sw.number("kp", min=0.0),
+                                          sw.number("kd", min=0.0))
         self.contact_force_task = T.ContactForceTask(L, tk.table("contact_force").number("weight", min=0.0))
         self.ee_force_task = T.EndEffectorForceTask(L, tk.table("ee_force").number("weight", min=0.0))
         self.regularisation = T.AccelerationRegularisation(L, tk.table("regularisation").positive("acceleration_weight"))
         self.tasks: list[T.Task] = [self.base_task, self.arm_task, self.gripper_task, self.posture_task, self.ee_task,
-                                    self.contact_force_task, self.ee_force_task, self.regularisation]
+                                    self.swing_task, self.contact_force_task, self.ee_force_task, self.regularisation]
 
         # constraints
         sc_cfg = cfg.table("self_collision")

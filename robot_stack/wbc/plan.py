@@ -48,6 +48,9 @@ class WholeBodyPlan:
     stance                   (4,)   bool   feet in contact (FOOT_NAMES order)
     leg_q                    (12,) | None rad  optional leg joint references (posture task)
     ee_pos_world, ee_vel_world, ee_acc_world  (3,) | None  optional tool-point position task
+    foot_pos_world, foot_vel_world, foot_acc_world  (4, 3) | None  m, m/s, m/s^2  optional
+                             swing-foot targets (FOOT_NAMES order; tracked only for feet
+                             out of stance; without them a swing foot has no task)
     """
 
     stamp: float
@@ -66,11 +69,15 @@ class WholeBodyPlan:
     ee_pos_world: np.ndarray | None = None
     ee_vel_world: np.ndarray | None = None
     ee_acc_world: np.ndarray | None = None
+    foot_pos_world: np.ndarray | None = None
+    foot_vel_world: np.ndarray | None = None
+    foot_acc_world: np.ndarray | None = None
 
     _SHAPES = {"base_pos_world": (3,), "base_quat_xyzw": (4,), "base_vel_world": (6,), "base_acc_world": (6,),
                "arm_q": (N_ARM,), "arm_v": (N_ARM,), "arm_acc": (N_ARM,), "contact_forces_world": (N_FEET, 3),
                "ee_force_on_robot_world": (3,), "leg_q": (N_LEG_JOINTS,), "ee_pos_world": (3,),
-               "ee_vel_world": (3,), "ee_acc_world": (3,)}
+               "ee_vel_world": (3,), "ee_acc_world": (3,), "foot_pos_world": (N_FEET, 3),
+               "foot_vel_world": (N_FEET, 3), "foot_acc_world": (N_FEET, 3)}
 
     def __post_init__(self) -> None:
         """Convert to float arrays (views into the plan's own parameter vector, see pack);
@@ -99,6 +106,8 @@ class WholeBodyPlan:
         self.gripper_q = float(self.gripper_q)
         if self.ee_pos_world is None and (self.ee_vel_world is not None or self.ee_acc_world is not None):
             raise ValueError("WholeBodyPlan.ee_vel_world / ee_acc_world need ee_pos_world")
+        if self.foot_pos_world is None and (self.foot_vel_world is not None or self.foot_acc_world is not None):
+            raise ValueError("WholeBodyPlan.foot_vel_world / foot_acc_world need foot_pos_world")
 
     def problem(self) -> str | None:
         """Why this plan cannot be used (non-finite field, wrong shape, bad quaternion), or None."""
@@ -147,23 +156,26 @@ class WholeBodyPlan:
         vector[_GRIPPER] = self.gripper_q
         vector[_HAS_LEG_Q] = fields["leg_q"] is not None
         vector[_HAS_EE_POS] = fields["ee_pos_world"] is not None
+        vector[_HAS_FOOT_POS] = fields["foot_pos_world"] is not None
         out[:] = vector
         return None
 
 
 #: The plan as the parameter vector of the QP's generated function, (name, size) in order:
 #: the array fields (optional ones zero when None), then gripper_q, stance (0/1) and the
-#: flags has_leg_q, has_ee_pos_world (0/1: the optional field is given). ee_vel_world and
-#: ee_acc_world are zero when None (the end-effector task's rate and feedforward).
+#: flags has_leg_q, has_ee_pos_world, has_foot_pos_world (0/1: the optional field is given).
+#: ee_vel_world, ee_acc_world, foot_vel_world and foot_acc_world are zero when None (their
+#: task's rate and feedforward).
 PARAMETER_FIELDS: tuple[tuple[str, int], ...] = (
     *((name, int(np.prod(shape))) for name, shape in WholeBodyPlan._SHAPES.items()),
-    ("gripper_q", 1), ("stance", N_FEET), ("has_leg_q", 1), ("has_ee_pos_world", 1))
+    ("gripper_q", 1), ("stance", N_FEET), ("has_leg_q", 1), ("has_ee_pos_world", 1), ("has_foot_pos_world", 1))
 _OFFSETS = np.cumsum([0] + [n for _, n in PARAMETER_FIELDS])
 #: name -> slice of the parameter vector
 PARAMETER_SLICES: dict[str, slice] = {name: slice(int(a), int(a) + n)
                                       for (name, n), a in zip(PARAMETER_FIELDS, _OFFSETS)}
 N_PARAMETERS = int(_OFFSETS[-1])
-_OPTIONAL = ("leg_q", "ee_pos_world", "ee_vel_world", "ee_acc_world")
+_OPTIONAL = ("leg_q", "ee_pos_world", "ee_vel_world", "ee_acc_world", "foot_pos_world", "foot_vel_world",
+             "foot_acc_world")
 _ARRAY_FIELDS = tuple((name, shape, PARAMETER_SLICES[name]) for name, shape in WholeBodyPlan._SHAPES.items())
 _FLOATS = slice(0, PARAMETER_SLICES["gripper_q"].start)
 _GRIPPER = PARAMETER_SLICES["gripper_q"].start
@@ -171,3 +183,4 @@ _STANCE = PARAMETER_SLICES["stance"]
 _QUAT = PARAMETER_SLICES["base_quat_xyzw"]
 _HAS_LEG_Q = PARAMETER_SLICES["has_leg_q"].start
 _HAS_EE_POS = PARAMETER_SLICES["has_ee_pos_world"].start
+_HAS_FOOT_POS = PARAMETER_SLICES["has_foot_pos_world"].start

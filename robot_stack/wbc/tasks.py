@@ -168,6 +168,34 @@ class EndEffectorPositionTask(Task):
         return TaskTerms(A, b, weight)
 
 
+class SwingFootTask(Task):
+    """Linear acceleration of each foot out of stance (world) = PD to plan.foot_pos_world (rate
+    foot_vel_world, feedforward foot_acc_world); 3 rows per foot, weight w (1 - stance_i): the
+    rows of a stance foot weigh nothing (its contact rows hold it); all weigh nothing when the
+    plan has no foot_pos_world."""
+
+    def __init__(self, layout: QpLayout, feet: list[str], weight: float, kp: float, kd: float) -> None:
+        super().__init__(layout, 3 * len(feet), "swing_foot")
+        self.feet, self.task_weight, self.kp, self.kd = list(feet), weight, kp, kd
+
+    def terms(self, sym: QpSymbols) -> TaskTerms:
+        L, m, s = self.layout, sym.model, sym.settings
+        kp, kd = s.add("swing_foot.kp", self.kp), s.add("swing_foot.kd", self.kd)
+        w = s.add("swing_foot.weight", self.task_weight) * sym.plan("has_foot_pos_world")
+        stance = sym.plan("stance")
+        pos, vel, acc = sym.plan("foot_pos_world"), sym.plan("foot_vel_world"), sym.plan("foot_acc_world")
+        A = ca.SX(self.n_rows, L.n_x)
+        b = ca.SX(self.n_rows, 1)
+        weight = ca.SX(self.n_rows, 1)
+        for i, name in enumerate(self.feet):
+            rows, src = slice(3 * i, 3 * i + 3), m.point_rows(name)
+            A[rows, L.a] = m.J_points[src, :]
+            b[rows] = (acc[3 * i: 3 * i + 3] + kp * (pos[3 * i: 3 * i + 3] - m.pos_points[src])
+                       + kd * (vel[3 * i: 3 * i + 3] - m.vel_points[src]) - m.Jdot_v_points[src])
+            weight[rows] = ca.repmat(w * (1.0 - stance[i]), 3, 1)
+        return TaskTerms(A, b, weight)
+
+
 class ContactForceTask(Task):
     """Foot forces (world, N) = the plan's contact_forces_world."""
 

@@ -30,6 +30,7 @@ from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
 from robot_stack.scenarios.b1_z1.rigid_body import IDX_EE_FORCE, interpolate
 from robot_stack.scenarios.b1_z1 import joint_limits as jl
 from robot_stack.scenarios.b1_z1.settings import B1Z1ScenarioSettings
+from robot_stack.scenarios.b1_z1.walking import feet_positions, make_walking
 from robot_stack.wbc import WholeBodyController, WholeBodyPlan
 
 TOOL_FRAME = "tool_point"
@@ -130,6 +131,16 @@ def whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, dt: f
     return out
 
 
+def apply_gait(plan: WholeBodyPlan, walking, t: float, feet_now: np.ndarray) -> None:
+    """The gait's part of a WholeBodyPlan at t (s), in place: the schedule's stance, the swing
+    feet's targets (walking.Walking.swing_targets from the measured feet (4, 3) m) and no
+    force planned on a swing foot."""
+    stance, pos, vel, acc = walking.swing_targets(t, feet_now)
+    plan.stance = stance
+    plan.contact_forces_world[~stance] = 0.0
+    plan.foot_pos_world, plan.foot_vel_world, plan.foot_acc_world = pos, vel, acc
+
+
 def applied_input(plan_u: np.ndarray | None, plan_t: float, dt: float, t: float, rest: np.ndarray) -> np.ndarray:
     """The gripper force (N) the plan applies at t (linear between its knots), `rest` without a plan."""
     return rest if plan_u is None else interpolate(plan_u, (t - plan_t) / dt)[IDX_EE_FORCE]
@@ -158,6 +169,8 @@ class ManipulationLoop:
         self.planner = ObjectPlanner(self.object, controller.error_model, q, solver_options(settings))
         self.planner.warm_up_at_start(q, np.asarray(controller.k0, float))   # as the MPC node does
         self.planner.set_origin(q, v, self.out0["sensors"]["object_q"])
+        self.walking = make_walking(settings, self.planner, q)   # None: standing
+        self.planner.walking = self.walking
         self.adapter = make_adapter(settings, controller)
         self.planner.attach_adapter(self.adapter)   # a cautious row's P: the adapter's
         self.estimator = None
@@ -222,6 +235,9 @@ class ManipulationLoop:
                 v_w = gt["v_pin"] if self.estimator is None else v
                 wplan = whole_body_plan(plan.x, plan.u, plan_t, planner.dt, t, obj, em, k,
                                         *obj.arm_reference(q_w, v_w, self.arm_q0), out=wplan)
+                if self.walking is not None:
+                    apply_gait(wplan, self.walking, t, feet_positions(planner.model, self._fk_data,
+                                                                      planner.foot_ids, q_w))
                 out = plant.step(t, {"tau": wbc.step(t, q_w, v_w, wplan)})
             if step % 1000 == 0 and step > 0:
                 say(f"t={t:.1f}s object={np.round(sens['object_q'], 3).tolist()} "

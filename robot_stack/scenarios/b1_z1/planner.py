@@ -11,6 +11,11 @@ lockstep loop's default). The real-time scheme `feedback` + `prepare_next` solve
 the QP prepared after the previous tick (its feet, CoM offset, object parameters and K from
 the previous measurement, its reference at the predicted time of this one) and prepares the
 next QP after the plan has gone out; its first tick, with nothing prepared, is a `step`.
+
+Walking (`walking`, a walking.Walking, set by the loop or node for a gait that walks): per
+tick also the stance flags, the feet per stage (their footholds after each touch-down), the
+foot forces' reference (the weight shared by the stance feet) and the base reference moving
+with the commanded velocity.
 """
 
 from __future__ import annotations
@@ -50,6 +55,8 @@ class ObjectPlanner:
         self.caution = obj.caution(self.ocp)
         self._caution_ms = 0.0
         self._caution_rows: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.walking = None   # a walking.Walking for a gait that walks (set by the caller)
+        self.horizon_feet = None   # its HorizonFeet of the last tick
         self.set_origin(q0, np.zeros(self.model.nv), obj.start_object_state(q0)[0])
 
     def set_origin(self, q: np.ndarray, v: np.ndarray, object_q: np.ndarray) -> None:
@@ -62,7 +69,10 @@ class ObjectPlanner:
     def reference(self, t: float) -> np.ndarray:
         """x_ref (N+1, nx) over the horizon from t (s)."""
         ref = np.empty((self.n_stages, self.ocp.nx))
-        ref[:, :N_BASE] = self.x_ref_base
+        if self.walking is not None:
+            ref[:, :N_BASE] = self.walking.base_reference(t + self.horizon_t, self.x_ref_base)
+        else:
+            ref[:, :N_BASE] = self.x_ref_base
         ref[:, N_BASE:] = self.object.reference(t + self.horizon_t)
         return ref
 
@@ -108,8 +118,8 @@ class ObjectPlanner:
     def prepare_next(self, t_next: float, q: np.ndarray, v: np.ndarray, k: np.ndarray) -> float:
         """Set the parameters for the tick expected at t_next (s) from the latest state (q, v)
         and K, and prepare its QP; returns the preparation time in ms."""
-        _, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
-        self._set_parameters(t_next, q, feet, com_offset, k)
+        x_base, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
+        self._set_parameters(t_next, q, feet, com_offset, k, x_base)
         self._prepared_next = True
         return self.solver.prepare() + (self._caution_ms if self.caution is not None else 0.0)
 
@@ -127,20 +137,29 @@ class ObjectPlanner:
         self._prepared_next = False
         x_base, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
         x0 = self.object.mpc_state(x_base, object_q, object_v)
-        ref = self._set_parameters(t, q, feet, com_offset, k)
+        ref = self._set_parameters(t, q, feet, com_offset, k, x_base)
         plan = solve(x0)
         plan.preparation_ms += self._caution_ms   # the back-off is part of this tick's preparation
         self._note_caution(t, plan)
         return plan, ref
 
     def _set_parameters(self, t: float, q: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
-                        k: np.ndarray) -> np.ndarray:
-        """Every per-tick parameter of the OCP for a tick at t (s); returns x_ref."""
+                        k: np.ndarray, x_base: np.ndarray) -> np.ndarray:
+        """Every per-tick parameter of the OCP for a tick at t (s) from the measured feet (12,),
+        CoM offset and base state x_base (12,); returns x_ref."""
         ref = self.reference(t)
         self.stage_parameters = self.object.stage_parameters(q, self.x_ref_base)
         s = self.solver
         for name, value in (self.stage_parameters or {}).items():
             s.set_parameter(name, value)
+        if self.walking is not None:
+            h = self.walking.horizon(t, t + self.horizon_t, feet, x_base[6:9], self.x_ref_base)
+            self.horizon_feet = h
+            u_ref = np.tile(self.ocp.parameter_block("u_ref").default, (self.n_stages, 1))
+            u_ref[:, 0:12] = h.u_ref_feet
+            s.set_parameter("stance", h.stance)
+            s.set_parameter("u_ref", u_ref)
+            feet = h.feet
         s.set_parameter("feet", feet)
         s.set_parameter("com_offset", com_offset)
         s.set_parameter("x_ref", ref)

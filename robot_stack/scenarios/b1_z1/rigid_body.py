@@ -19,6 +19,13 @@ contact point p_c:
 
 M, I from Pinocchio at the start posture; the CoM offset c and the feet r_i are OCP
 parameters measured every tick.
+
+Walking: the per-stage parameter `stance` (4,) (1 in stance, 0 in swing; a gait's contact
+schedule sets it) multiplies each foot's force wherever it acts (`stance_masked_forces`:
+the dynamics, the joint-torque rows), so a swing foot's force variable acts on nothing and
+its cost (against its u_ref) keeps it at its floor; the plan's foot forces are read through
+the same mask. A swing foot's position r_i at a stage is where it will touch down. Nothing
+recompiles when the gait or its phase changes.
 """
 
 from __future__ import annotations
@@ -54,9 +61,19 @@ def rigid_body(model: pin.Model, q: np.ndarray) -> tuple[RigidBody, np.ndarray]:
     return RigidBody(float(data.Ig.mass), np.array(data.Ig.inertia)), com - q[0:3]
 
 
+def stance_masked_forces(u: ca.SX, stance: ca.SX | None) -> ca.SX:
+    """u with each foot's force (rows 3i..3i+2) times stance[i] (4,); u itself without a stance."""
+    if stance is None:
+        return u
+    rows = [stance[i] * u[3 * i: 3 * i + 3] for i in range(4)]
+    return ca.vertcat(*rows, u[12:])
+
+
 def base_dynamics(x: ca.SX, u: ca.SX, contact_world: ca.SX, feet_world: ca.SX, com_offset: ca.SX,
-                  body: RigidBody, g: float) -> ca.SX:
-    """d/dt of the 12 base states (module docstring) with the object's reaction -f_ee at contact_world."""
+                  body: RigidBody, g: float, stance: ca.SX | None = None) -> ca.SX:
+    """d/dt of the 12 base states (module docstring) with the object's reaction -f_ee at contact_world;
+    with `stance` (4,) the foot forces masked by it (stance_masked_forces)."""
+    u = stance_masked_forces(u, stance)
     p_b, omega, v_b = x[0:3], x[9:12], x[6:9]
     f_ee = u[12:15]
     gravity = ca.vertcat(0, 0, -g)
@@ -76,8 +93,9 @@ def base_dynamics(x: ca.SX, u: ca.SX, contact_world: ca.SX, feet_world: ca.SX, c
 class RobotParameters:
     """The per-stage OCP parameters every B1 + Z1 manipulation OCP declares (symbols), in this order:
     feet (12, m, world), com_offset (3, m), x_ref (nx), u_ref (nu, the static foot forces by
-    default), and the cost weights q (nx), r (nu), q_N (nx). The planner sets feet, com_offset,
-    x_ref (and K, the error model's block) every tick."""
+    default), the cost weights q (nx), r (nu), q_N (nx), and stance (4, 1 = in stance; all
+    ones by default). The planner sets feet, com_offset, x_ref (and K, the error model's
+    block) every tick; with a gait also stance and u_ref."""
 
     feet: ca.SX
     com_offset: ca.SX
@@ -86,6 +104,7 @@ class RobotParameters:
     q: ca.SX
     r: ca.SX
     q_N: ca.SX
+    stance: ca.SX
 
 
 def add_robot_parameters(ocp, static_foot_force_n: float, state_weights: np.ndarray, input_weights: np.ndarray,
@@ -102,7 +121,8 @@ def add_robot_parameters(ocp, static_foot_force_n: float, state_weights: np.ndar
     q = ocp.parameter("q", nx, state_weights)
     r = ocp.parameter("r", nu, input_weights)
     q_N = ocp.parameter("q_N", nx, terminal_scale * state_weights)
-    return RobotParameters(feet, com_offset, x_ref, u_ref, q, r, q_N)
+    stance = ocp.parameter("stance", 4, np.ones(4))
+    return RobotParameters(feet, com_offset, x_ref, u_ref, q, r, q_N, stance)
 
 
 def apply_horizon(ocp, ocp_settings) -> None:

@@ -2,6 +2,7 @@
 each object's own tables are in its package (load_settings.py, door_settings.py)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -99,6 +100,28 @@ class TrainingSettings:
     seed: int = setting(0, min=0)                         # the training seed (a run's --seed is its noise seed)
 
 
+def _velocity_command_problem(value: tuple[float, ...]) -> str | None:
+    return None if all(math.isfinite(v) for v in value) else "must be finite"
+
+
+@dataclass(frozen=True, kw_only=True)
+class WalkingSettings:
+    """[walking]: the gait the robot manipulates on (none in the scenario files: the defaults
+    stand, as the paper's load experiment; select with --gait / --set walking.gait=trot).
+    The gait's own keys are in configs/gaits/<gait>.toml (robot_stack.locomotion)."""
+
+    gait: str = "stand"                                   # configs/gaits/<gait>.toml, or a path to a gait file
+    gait_overrides: tuple[str, ...] = ()                  # "gait.KEY=VALUE" overrides of that file
+    base_velocity: tuple[float, ...] = setting((0.0, 0.0, 0.0), length=3, check=_velocity_command_problem)
+                                                          # (vx m/s, vy m/s, wz rad/s), heading frame, while walking
+    start_s: float = setting(0.5, min=0.0)                # s, the start command (first lift-off: + the gait's transition_s)
+    stop_s: float = setting(math.inf, min=0.0)            # s, the stop command (inf: walk to the end)
+
+    def __post_init__(self) -> None:
+        if not self.stop_s > self.start_s:
+            raise ValueError(f"walking.stop_s {self.stop_s} must be after walking.start_s {self.start_s}")
+
+
 @dataclass(frozen=True, kw_only=True)
 class B1Z1ScenarioSettings(ScenarioFile):
     """The top-level keys and the tables both B1 + Z1 scenarios have."""
@@ -117,6 +140,7 @@ class B1Z1ScenarioSettings(ScenarioFile):
     model: ModelSettings                                  # an object adds its own keys in a subclass
     closed_loop: B1Z1ClosedLoopSettings
     collect: CollectSettings
+    walking: WalkingSettings = setting(default_factory=WalkingSettings)
 
     def __post_init__(self) -> None:
         if self.training.singletask_task not in self.training_tasks:

@@ -68,9 +68,9 @@ def door_model(d: DoorSettings, handle_position_at_zero: np.ndarray) -> DoorHing
 
 
 def nominal_dynamics(x: ca.SX, u: ca.SX, door: DoorHinge, feet_world: ca.SX, com_offset: ca.SX,
-                     body: RigidBody, g: float) -> ca.SX:
-    """x_dot = f_n(x, u) (14, 1) of the module docstring."""
-    base = base_dynamics(x, u, door.handle_position(x[12]), feet_world, com_offset, body, g)
+                     body: RigidBody, g: float, stance: ca.SX | None = None) -> ca.SX:
+    """x_dot = f_n(x, u) (14, 1) of the module docstring; `stance` (4,) masks the foot forces."""
+    base = base_dynamics(x, u, door.handle_position(x[12]), feet_world, com_offset, body, g, stance)
     return ca.vertcat(base, door.dynamics(x[IDX_DOOR], u[IDX_EE_FORCE]))
 
 
@@ -95,7 +95,7 @@ def build_ocp(settings: DoorScenarioSettings, body: RigidBody, door: DoorHinge, 
     ocp = Ocp(settings.ocp.name, STATES, INPUTS)
     x, u = ocp.x, ocp.u
     p = add_robot_parameters(ocp, body.mass * g / 4.0, state_weights(c), input_weights(c), c.terminal_scale)
-    ocp.set_dynamics(nominal_dynamics(x, u, door, p.feet, p.com_offset, body, g))
+    ocp.set_dynamics(nominal_dynamics(x, u, door, p.feet, p.com_offset, body, g, p.stance))
     ocp.add_error_model(error_model, target_states=["alpha_dot"], z_names=Z_NAMES, parameter="K")
     u_res = ca.vertcat(u[0:12] - p.u_ref[0:12], u[12:15])   # f_ee priced against zero (Eq. 11)
     ocp.set_stage_cost(ca.vertcat(x - p.x_ref, u_res), ca.vertcat(p.q, p.r))

@@ -40,7 +40,8 @@ from robot_stack.scenarios.b1_z1 import joint_limits as jl
 from robot_stack.scenarios.b1_z1.loop import error_mean
 from robot_stack.scenarios.b1_z1.object_model import EndEffectorTarget, ManipulatedObject
 from robot_stack.scenarios.b1_z1.rigid_body import (BASE_STATES, FORCE_INPUTS, IDX_EE_FORCE, RigidBody,
-                                                    add_robot_parameters, apply_horizon, base_dynamics)
+                                                    add_robot_parameters, apply_horizon, base_dynamics,
+                                                    stance_masked_forces)
 from robot_stack.scenarios.b1_z1_load.load_settings import LoadCostSettings, LoadScenarioSettings
 from robot_stack.scenarios.b1_z1_load.sin_exp_features import SinExpFeatures
 
@@ -54,11 +55,13 @@ INPUT_NAMES_2D = ["load_z", "load_vz"]       # the sin + exp task's error depend
 OUTPUT_NAMES = ["load_acc_z"]
 
 
-def nominal_dynamics(x, u, feet_world, com_offset, body: RigidBody, load_mass: float, g: float) -> ca.SX:
-    """x_dot = f_n(x, u) (18,) of the module docstring (CasADi or numpy inputs -> CasADi column)."""
+def nominal_dynamics(x, u, feet_world, com_offset, body: RigidBody, load_mass: float, g: float,
+                     stance: ca.SX | None = None) -> ca.SX:
+    """x_dot = f_n(x, u) (18,) of the module docstring (CasADi or numpy inputs -> CasADi column);
+    `stance` (4,) masks the foot forces (rigid_body.stance_masked_forces)."""
     x, u = ca.SX(x) if not isinstance(x, ca.SX) else x, ca.SX(u) if not isinstance(u, ca.SX) else u
     p_o, v_o = x[12:15], x[15:18]
-    base = base_dynamics(x, u, p_o, feet_world, com_offset, body, g)
+    base = base_dynamics(x, u, p_o, feet_world, com_offset, body, g, stance)
     v_o_dot = u[12:15] / load_mass + ca.vertcat(0, 0, -g)
     return ca.vertcat(base, v_o, v_o_dot)
 
@@ -94,8 +97,9 @@ def add_shared_slack_rows(ocp: Ocp, rows: ca.SX, lb: float, ub: float, s: ca.SX,
         ocp.add_constraint(rows + s, lb, np.inf, name=f"{name}_lower")
 
 
-def joint_limit_fractions(ocp: Ocp, limits: jl.JointLimits) -> list[ca.SX]:
-    """[tau / tau_max (18), base-pose box fraction (6)] with their parameter blocks added."""
+def joint_limit_fractions(ocp: Ocp, limits: jl.JointLimits, stance: ca.SX | None = None) -> list[ca.SX]:
+    """[tau / tau_max (18), base-pose box fraction (6)] with their parameter blocks added; the
+    torques of the foot forces masked by `stance` (4,)."""
     tau_max = np.asarray(limits.tau_max, float)
     if tau_max.shape != (jl.N_TAU,) or np.any(tau_max <= 0):
         raise ValueError(f"limits.tau_max must be ({jl.N_TAU},) positive, got {tau_max}")
@@ -103,7 +107,7 @@ def joint_limit_fractions(ocp: Ocp, limits: jl.JointLimits) -> list[ca.SX]:
     if lo.shape != (6,) or hi.shape != (6,):
         raise ValueError("limits.base_box_lo / base_box_hi must be (6,)")
     P = {name: ocp.parameter(name, size, np.zeros(size)) for name, size in jl.TORQUE_PARAMETERS.items()}
-    tau = jl.joint_torques(ocp.u, P["J_legs"], P["J_arm"], P["tau_gravity"])
+    tau = jl.joint_torques(stance_masked_forces(ocp.u, stance), P["J_legs"], P["J_arm"], P["tau_gravity"])
     pose0 = ocp.parameter("base_pose0", 6, np.zeros(6))
     return [tau / ca.DM(tau_max), box_fraction(ocp.x[0:6], pose0, lo, hi)]
 
@@ -123,7 +127,7 @@ def build_ocp(settings: LoadScenarioSettings, body: RigidBody, error_model: Erro
     x, u = ocp.x, ocp.u
     p = add_robot_parameters(ocp, static_foot_force(body, m_load, g), state_weights(c), input_weights(c),
                              c.terminal_scale)
-    ocp.set_dynamics(nominal_dynamics(x, u, p.feet, p.com_offset, body, m_load, g))
+    ocp.set_dynamics(nominal_dynamics(x, u, p.feet, p.com_offset, body, m_load, g, p.stance))
     ocp.add_error_model(error_model, target_states=["voz"], z_names=["poz", "voz"][:error_model.input_dim], parameter="K")
     s_fric, s_lim = ocp.input("s_friction"), ocp.input("s_limits")
     ocp.bound_inputs(SLACK_INPUTS, [0.0, 0.0], [np.inf, np.inf])
@@ -138,7 +142,7 @@ def build_ocp(settings: LoadScenarioSettings, body: RigidBody, error_model: Erro
     reach_lo, reach_hi = b.reach_min_m, b.reach_max_m
     frac = [box_fraction(x[12:15] - x[0:3], np.zeros(3), reach_lo, reach_hi)]
     if limits is not None:
-        frac += joint_limit_fractions(ocp, limits)
+        frac += joint_limit_fractions(ocp, limits, p.stance)
     add_shared_slack_rows(ocp, ca.vertcat(*frac), -1.0, 1.0, s_lim, "limits")
     # Each slack s is priced l1 s + l2 s^2 / 2 per stage as a least-squares term:
     # dt/2 w (s + c)^2 = dt w c s + dt w s^2 / 2 + const with w = l2 / dt, c = l1 / l2.
