@@ -51,6 +51,8 @@ class GaitSettings:
     period_s: float | None = setting(None, positive=True)       # s, one gait cycle
     duty_factor: float | None = setting(None, positive=True, max=1.0)  # stance fraction of a period per foot
     swing_height_m: float | None = setting(None, min=0.0)       # m, apex above the higher end of a swing
+    swing_xy_delay: float = setting(0.0, min=0.0, max=0.45)      # swing fraction at each end moving only vertically
+    touchdown_depth_m: float = setting(0.0, min=0.0, max=0.05)   # m, the swing ends this far below the ground
     phase_offsets: tuple[float, ...] | None = setting(None, check=_fractions_problem)  # lift-off phase per foot
     transition_s: float | None = setting(None, min=0.0)         # s, lead time of a start / stop command
     max_vx_m_s: float = setting(min=0.0)     # m/s, |forward base velocity command| (heading frame)

@@ -4,13 +4,16 @@ acceleration for the WBC's feed-forward.
 Over the swing phase s = (t - t_liftoff) / duration_s in [0, 1], with the quintic
 smoothstep b(u) = 10 u^3 - 15 u^4 + 6 u^5 (b(0) = 0, b(1) = 1, b' = b'' = 0 at both ends):
 
-    x, y:  p0 + (p1 - p0) b(s)
+    x, y:  p0 + (p1 - p0) b(r),   r = clip((s - d) / (1 - 2 d), 0, 1)
     z:     z0 + (z_apex - z0) b(2 s)          for s <= 1/2
            z_apex + (z1 - z_apex) b(2 s - 1)  for s >  1/2,   z_apex = max(z0, z1) + apex_height_m
 
 Position, velocity and acceleration are continuous everywhere (C2), velocity and
 acceleration are zero at lift-off and touch-down (the foot leaves and meets the ground at
-rest), and z peaks at z_apex at mid-swing. World axes, SI units.
+rest), and z peaks at z_apex at mid-swing. World axes, SI units. d = `xy_delay` in
+[0, 1/2): the fraction of the swing at each end in which the foot moves only vertically
+(it lifts before it moves, and lands after it stopped: no drag at lift-off or touch-down);
+0 moves x, y over the whole swing.
 """
 
 from __future__ import annotations
@@ -33,9 +36,9 @@ class SwingTrajectory:
     above the higher end point."""
 
     def __init__(self, start_world: np.ndarray, end_world: np.ndarray, duration_s: float,
-                 apex_height_m: float) -> None:
+                 apex_height_m: float, xy_delay: float = 0.0) -> None:
         """start_world, end_world (3,) m: the foot at lift-off and its foothold; duration_s > 0
-        (s): the swing's duration; apex_height_m >= 0 (m)."""
+        (s): the swing's duration; apex_height_m >= 0 (m); xy_delay in [0, 1/2) (module docstring)."""
         self.start_world = np.asarray(start_world, dtype=float).copy()
         self.end_world = np.asarray(end_world, dtype=float).copy()
         for name, value in (("start_world", self.start_world), ("end_world", self.end_world)):
@@ -45,6 +48,9 @@ class SwingTrajectory:
             raise ValueError(f"duration_s must be > 0, got {duration_s}")
         if not (math.isfinite(apex_height_m) and apex_height_m >= 0):
             raise ValueError(f"apex_height_m must be >= 0, got {apex_height_m}")
+        if not (math.isfinite(xy_delay) and 0.0 <= xy_delay < 0.5):
+            raise ValueError(f"xy_delay must be in [0, 0.5), got {xy_delay}")
+        self.xy_delay = float(xy_delay)
         self.duration_s = float(duration_s)
         self.apex_height_m = float(apex_height_m)
         self.apex_z_m = max(self.start_world[2], self.end_world[2]) + self.apex_height_m
@@ -59,10 +65,12 @@ class SwingTrajectory:
         inside = (s > 0.0) & (s < 1.0)
         s = np.clip(s, 0.0, 1.0)
         p0, p1, T = self.start_world, self.end_world, self.duration_s
-        b, db, ddb = _smoothstep(s)
+        d = self.xy_delay
+        scale = 1.0 / (1.0 - 2.0 * d)
+        b, db, ddb = _smoothstep(np.clip((s - d) * scale, 0.0, 1.0))
         pos = p0 + np.multiply.outer(b, p1 - p0)
-        vel = np.multiply.outer(db, p1 - p0) / T
-        acc = np.multiply.outer(ddb, p1 - p0) / T**2
+        vel = np.multiply.outer(db * scale, p1 - p0) / T
+        acc = np.multiply.outer(ddb * scale**2, p1 - p0) / T**2
         rising = s <= 0.5
         u = np.where(rising, 2.0 * s, 2.0 * s - 1.0)
         z_from = np.where(rising, p0[2], self.apex_z_m)

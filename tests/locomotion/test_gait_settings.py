@@ -20,13 +20,15 @@ def read(table: dict, *, mpc_stage_s: float = MPC_STAGE_S, **kwargs) -> GaitSett
 def test_example_trot_file():
     gait = load_gait_settings(GAITS / "trot.toml", mpc_stage_s=MPC_STAGE_S)
     assert gait.name == "trot" and gait.feet == FEET
-    assert gait.period_s == 0.5 and gait.duty_factor == 0.6 and gait.swing_height_m == 0.08
+    assert gait.period_s == 0.6 and gait.duty_factor == 0.6 and gait.swing_height_m == 0.08
+    assert gait.swing_xy_delay == 0.1
     assert gait.phase_offsets == (0.5, 0.0, 0.0, 0.5)
-    assert gait.swing_s == pytest.approx(0.2) and gait.stance_s == pytest.approx(0.3)
+    assert gait.swing_s == pytest.approx(0.24) and gait.stance_s == pytest.approx(0.36)
     assert gait.foothold.k_v_s == 0.03 and gait.foothold.capture_point is True
-    assert (gait.max_vx_m_s, gait.max_vy_m_s, gait.max_wz_rad_s) == (0.5, 0.2, 0.5)
+    assert (gait.max_vx_m_s, gait.max_vy_m_s, gait.max_wz_rad_s) == (0.5, 0.3, 0.5)
     schedule = ContactSchedule(gait)
-    assert schedule.start(0.0) == pytest.approx(1.0)      # transition_s = 1 s, FL + RR at phase 0
+    # transition_s = 1 s: lift-offs at 0.3 + 0.6 k (FR + RL) and 0.6 k (FL + RR); the first at or after 1 s
+    assert schedule.start(0.0) == pytest.approx(1.2)
 
 
 def test_example_stand_file():
@@ -36,8 +38,8 @@ def test_example_stand_file():
 
 
 def test_overrides_apply_and_are_named():
-    gait = load_gait_settings(GAITS / "trot.toml", mpc_stage_s=MPC_STAGE_S, overrides=["gait.period_s=0.6"])
-    assert gait.period_s == 0.6
+    gait = load_gait_settings(GAITS / "trot.toml", mpc_stage_s=MPC_STAGE_S, overrides=["gait.period_s=0.5"])
+    assert gait.period_s == 0.5
     with pytest.raises(ConfigError, match=r"gait\.period_s.*from --set gait\.period_s=fast"):
         load_gait_settings(GAITS / "trot.toml", mpc_stage_s=MPC_STAGE_S, overrides=["gait.period_s=fast"])
     with pytest.raises(ConfigError, match=r"unknown key 'gait\.perod_s'.*did you mean 'gait\.period_s'"):

@@ -90,3 +90,24 @@ def test_bad_input_is_rejected(kwargs):
         SwingTrajectory(START, END, 0.0, APEX)
     with pytest.raises(ValueError):
         swing().at_phase(np.nan)
+
+
+def test_xy_delay_lifts_before_it_moves_and_stays_continuous():
+    """With xy_delay d the foot's x, y stay at lift-off for s <= d and at the foothold for
+    s >= 1 - d; position, velocity and acceleration stay continuous (finite differences)."""
+    from robot_stack.locomotion import SwingTrajectory
+
+    p0, p1 = np.array([0.1, -0.2, 0.0]), np.array([0.25, -0.15, 0.02])
+    curve = SwingTrajectory(p0, p1, 0.24, 0.08, xy_delay=0.1)
+    s = np.linspace(0.0, 1.0, 24001)
+    pos, vel, acc = curve.at_phase(s)
+    early, late = s <= 0.1, s >= 0.9
+    np.testing.assert_allclose(pos[early, :2], np.broadcast_to(p0[:2], (early.sum(), 2)), atol=1e-15)
+    np.testing.assert_allclose(pos[late, :2], np.broadcast_to(p1[:2], (late.sum(), 2)), atol=1e-12)
+    assert pos[np.searchsorted(s, 0.1), 2] > p0[2] + 1e-3          # z has risen by then
+    dt = 0.24 * (s[1] - s[0])
+    np.testing.assert_allclose(np.diff(pos, axis=0) / dt, 0.5 * (vel[1:] + vel[:-1]), atol=2e-4)
+    np.testing.assert_allclose(np.diff(vel, axis=0) / dt, 0.5 * (acc[1:] + acc[:-1]), atol=5e-2)
+    assert np.max(np.abs(np.diff(acc, axis=0))) < 0.5               # no jump in acceleration
+    with pytest.raises(ValueError, match="xy_delay"):
+        SwingTrajectory(p0, p1, 0.24, 0.08, xy_delay=0.5)

@@ -25,6 +25,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from sim_bridge.foot_contacts import FootContacts
+
 from robot_stack.scenarios.b1_z1.nodes import (
     ManipulationEstimatorNode,
     ManipulationMpcNode,
@@ -45,14 +47,11 @@ class DisplayedPlantNode(ManipulationPlantNode):
     def __init__(self, params, rng, rate_hz) -> None:
         super().__init__(params, rng, rate_hz)
         m = self.plant.model
-        self._foot_bodies = np.array([m.body(name).id for name in FEET])
-        self._foot_of_geom = np.full(m.ngeom, -1)
-        for i, b in enumerate(self._foot_bodies):
-            self._foot_of_geom[m.geom_bodyid == b] = i
+        self._feet = FootContacts(m, FEET)
+        self._foot_bodies = self._feet.bodies
         site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool_point")
         self._tool_site = site if site >= 0 else None
         self._grasp = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "grasp")
-        self._f6 = np.zeros(6)
 
     def display(self, t: float) -> dict[str, np.ndarray]:
         """The truth at t (the physics has not yet stepped past this tick: see after_publish).
@@ -61,25 +60,9 @@ class DisplayedPlantNode(ManipulationPlantNode):
         gt = self._truth
         if not gt:
             return {}
-        m, d = self.plant.model, self.plant.data
-        force, contact = np.zeros((4, 3)), np.zeros(4)
-        if d.ncon:
-            con = d.contact
-            geom = con.geom
-            f1, f2 = self._foot_of_geom[geom[:, 0]], self._foot_of_geom[geom[:, 1]]
-            feet = np.maximum(f1, f2)
-            idx = np.flatnonzero((feet >= 0) & (con.efc_address >= 0))
-            if idx.size:
-                local = np.empty((idx.size, 3))
-                for row, i in enumerate(idx):
-                    mujoco.mj_contactForce(m, d, int(i), self._f6)
-                    local[row] = self._f6[:3]
-                # world force = sum_k f_k * axis_k (the frame's rows); the normal points from
-                # geom 1 to geom 2, so the force on a foot that is geom 1 is the opposite
-                world = np.einsum("ki,kij->kj", local, con.frame[idx].reshape(-1, 3, 3))
-                world[f2[idx] < 0] *= -1.0
-                np.add.at(force, feet[idx], world)
-                contact[feet[idx]] = 1.0
+        d = self.plant.data
+        feet = self._feet.measure(d, with_slip=False)
+        force, contact = feet.force, feet.contact.astype(float)
         ee_pos = d.site_xpos[self._tool_site] if self._tool_site is not None else np.full(3, np.nan)
         ee_force = np.zeros(3)
         if self._grasp >= 0 and d.nefc:

@@ -27,11 +27,13 @@ from robot_stack.mpc import SolverOptions
 from robot_stack.scenarios.b1_z1.loop_log import LoopLog
 from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
 from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
-from robot_stack.scenarios.b1_z1.rigid_body import IDX_EE_FORCE, interpolate
+from robot_stack.scenarios.b1_z1.gait_log import GaitRecorder
+from robot_stack.scenarios.b1_z1.rigid_body import IDX_EE_FORCE, base_vector, interpolate
 from robot_stack.scenarios.b1_z1 import joint_limits as jl
 from robot_stack.scenarios.b1_z1.settings import B1Z1ScenarioSettings
 from robot_stack.scenarios.b1_z1.walking import feet_positions, make_walking
 from robot_stack.wbc import WholeBodyController, WholeBodyPlan
+from robot_stack.wbc.plan import FOOT_NAMES
 
 TOOL_FRAME = "tool_point"
 
@@ -131,14 +133,15 @@ def whole_body_plan(plan_x: np.ndarray, plan_u: np.ndarray, plan_t: float, dt: f
     return out
 
 
-def apply_gait(plan: WholeBodyPlan, walking, t: float, feet_now: np.ndarray) -> None:
-    """The gait's part of a WholeBodyPlan at t (s), in place: the schedule's stance, the swing
-    feet's targets (walking.Walking.swing_targets from the measured feet (4, 3) m) and no
-    force planned on a swing foot."""
+def apply_gait(plan: WholeBodyPlan, walking, t: float, feet_now: np.ndarray) -> np.ndarray:
+    """The gait's part of a WholeBodyPlan at t (s), in place: the schedule's stance (returned,
+    (4,) bool), the swing feet's targets (walking.Walking.swing_targets from the measured feet
+    (4, 3) m) and no force planned on a swing foot."""
     stance, pos, vel, acc = walking.swing_targets(t, feet_now)
     plan.stance = stance
     plan.contact_forces_world[~stance] = 0.0
     plan.foot_pos_world, plan.foot_vel_world, plan.foot_acc_world = pos, vel, acc
+    return stance
 
 
 def applied_input(plan_u: np.ndarray | None, plan_t: float, dt: float, t: float, rest: np.ndarray) -> np.ndarray:
@@ -171,6 +174,13 @@ class ManipulationLoop:
         self.planner.set_origin(q, v, self.out0["sensors"]["object_q"])
         self.walking = make_walking(settings, self.planner, q)   # None: standing
         self.planner.walking = self.walking
+        self.gait_recorder = None   # a walking run's GaitLog rows (every WBC tick)
+        if self.walking is not None:
+            from sim_bridge.foot_contacts import FootContacts
+
+            self.gait_recorder = GaitRecorder()
+            self._foot_contacts = FootContacts(self.plant.model, FOOT_NAMES)   # MuJoCo's foot bodies
+            self._gait_data = self.planner.model.createData()
         self.adapter = make_adapter(settings, controller)
         self.planner.attach_adapter(self.adapter)   # a cautious row's P: the adapter's
         self.estimator = None
@@ -235,17 +245,30 @@ class ManipulationLoop:
                 v_w = gt["v_pin"] if self.estimator is None else v
                 wplan = whole_body_plan(plan.x, plan.u, plan_t, planner.dt, t, obj, em, k,
                                         *obj.arm_reference(q_w, v_w, self.arm_q0), out=wplan)
+                stance = None
                 if self.walking is not None:
-                    apply_gait(wplan, self.walking, t, feet_positions(planner.model, self._fk_data,
-                                                                      planner.foot_ids, q_w))
+                    stance = apply_gait(wplan, self.walking, t, feet_positions(planner.model, self._fk_data,
+                                                                               planner.foot_ids, q_w))
                 out = plant.step(t, {"tau": wbc.step(t, q_w, v_w, wplan)})
+                if stance is not None:
+                    self._record_gait(t, out["ground_truth"], stance)
             if step % 1000 == 0 and step > 0:
                 say(f"t={t:.1f}s object={np.round(sens['object_q'], 3).tolist()} "
                     f"ref={np.round(rows.ref[-1][:obj.n_object_q], 3).tolist()} base z={gt['q_pin'][2]:.3f} "
                     f"K={np.round(k, 2).tolist()} wall={time.perf_counter() - wall0:.1f}s")
         limits = getattr(obj, "joint_limits", None)
-        return rows.log(base_z0, fell, wbc.fallback_ticks, out["ground_truth"]["q_pin"].copy(),
-                        None if limits is None else limits.tau_max.copy())
+        log = rows.log(base_z0, fell, wbc.fallback_ticks, out["ground_truth"]["q_pin"].copy(),
+                       None if limits is None else limits.tau_max.copy())
+        log.gait = None if self.gait_recorder is None else self.gait_recorder.log()
+        return log
+
+    def _record_gait(self, t: float, gt: dict, stance: np.ndarray) -> None:
+        """One GaitLog row after the plant's step at t: the true base, MuJoCo's foot contacts."""
+        q, v = gt["q_pin"], gt["v_pin"]
+        reading = self._foot_contacts.measure(self.plant.data)
+        feet = feet_positions(self.planner.model, self._gait_data, self.planner.foot_ids, q)
+        self.gait_recorder.add(t, base_vector(q, v), float(self.planner.x_ref_base[2]), stance, reading.contact,
+                               reading.slip_m_s, feet[:, 2])
 
     def grasp_error(self, q_true: np.ndarray, object_q_true: np.ndarray) -> float:
         """|tool point - the object's grasp point| (m) at the true state."""

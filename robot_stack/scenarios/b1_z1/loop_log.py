@@ -39,6 +39,7 @@ class LoopLog:
                                          # acceleration (lockstep only); y - y_true is y's noise
     caution: dict | None = None          # a cautious run's planned constrained state and back-off per tick
                                          # (ObjectPlanner.caution_log; lockstep runs of `robot-stack run`)
+    gait: object | None = None           # a walking run's gait_log.GaitLog (every WBC tick; lockstep only)
 
 
 def loop_statistics(log: LoopLog) -> dict:

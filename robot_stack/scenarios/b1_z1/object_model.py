@@ -120,8 +120,16 @@ class ManipulatedObject(ABC):
         """The object part of x_ref (n_stages, nx - 12) at the stage times t_stages (s)."""
 
     def stage_parameters(self, q: np.ndarray, x_base_ref: np.ndarray) -> dict[str, np.ndarray] | None:
-        """Parameter blocks the OCP needs from the robot's configuration q at this tick (None: none)."""
+        """Parameter blocks the OCP needs from the robot's configuration q at this tick (None: none);
+        x_base_ref the base reference, (12,) standing or (N+1, 12) per stage while walking."""
         return None
+
+    def carried_reference(self, ref: np.ndarray, base_ref: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        """The object part of x_ref (n_stages, nx - 12) while the base reference moves: `ref` from
+        `reference` (relative to the anchor pose (12,) the base stood at), `base_ref` (n_stages,
+        12) the moving base reference. Unchanged by default (an object fixed in the world, such
+        as a door); a carried object follows the base."""
+        return ref
 
     @abstractmethod
     def start_object_state(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -69,11 +69,13 @@ class ObjectPlanner:
     def reference(self, t: float) -> np.ndarray:
         """x_ref (N+1, nx) over the horizon from t (s)."""
         ref = np.empty((self.n_stages, self.ocp.nx))
+        ref[:, N_BASE:] = self.object.reference(t + self.horizon_t)
         if self.walking is not None:
-            ref[:, :N_BASE] = self.walking.base_reference(t + self.horizon_t, self.x_ref_base)
+            base_ref = self.walking.base_reference(t + self.horizon_t, self.x_ref_base)
+            ref[:, :N_BASE] = base_ref
+            ref[:, N_BASE:] = self.object.carried_reference(ref[:, N_BASE:], base_ref, self.x_ref_base)
         else:
             ref[:, :N_BASE] = self.x_ref_base
-        ref[:, N_BASE:] = self.object.reference(t + self.horizon_t)
         return ref
 
     def attach_adapter(self, adapter) -> None:
@@ -148,7 +150,8 @@ class ObjectPlanner:
         """Every per-tick parameter of the OCP for a tick at t (s) from the measured feet (12,),
         CoM offset and base state x_base (12,); returns x_ref."""
         ref = self.reference(t)
-        self.stage_parameters = self.object.stage_parameters(q, self.x_ref_base)
+        self.stage_parameters = self.object.stage_parameters(q, self.x_ref_base if self.walking is None
+                                                             else ref[:, :N_BASE])
         s = self.solver
         for name, value in (self.stage_parameters or {}).items():
             s.set_parameter(name, value)

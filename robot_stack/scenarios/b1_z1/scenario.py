@@ -25,6 +25,9 @@ from robot_stack.scenarios.b1_z1.settings import B1Z1ScenarioSettings
 from robot_stack.scenarios.protocol import CollectOptions, RunOptions, RunResult, check_run_options, say_function
 
 
+GAIT_WINDOW_S = 15.0   # s, a walking run's mean velocity is taken over its last 15 s (or 3/4 of a shorter run)
+
+
 class ManipulationScenario:
     """The scenario of one object type (see the module docstring)."""
 
@@ -147,5 +150,11 @@ class ManipulationScenario:
         statistics (`obj` an object of these settings if the caller has one)."""
         dz_base = np.abs(log.base_height_m - log.base_height0_m)
         tol = settings.closed_loop.fall_height_tolerance_m
+        walking = {}
+        if log.gait is not None:
+            from robot_stack.scenarios.b1_z1.gait_log import gait_figures
+
+            duration = float(log.t_s[-1]) if log.t_s.size else 0.0
+            walking = gait_figures(log.gait, settings.walking.base_velocity, min(GAIT_WINDOW_S, 0.75 * duration))
         return {**(obj or self.object_type(settings)).summarise(log), "fell": bool(log.fell or dz_base.max() > tol),
-                "base_height_error_max": float(dz_base.max()), **loop_statistics(log)}
+                "base_height_error_max": float(dz_base.max()), **loop_statistics(log), **walking}

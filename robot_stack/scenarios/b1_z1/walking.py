@@ -18,9 +18,10 @@ stop_s.
   turned by the reference yaw, with the measured base velocity against the command.
 - WBC (`Walking.swing_targets`): the stance flags at the tick from the same schedule, and
   for a foot in swing the quintic swing curve from where it lifted off to its foothold
-  (position, velocity, acceleration). Touch-down follows the schedule: an early contact is
-  held by the stance rows only when the schedule says stance, a late one is pressed down
-  by the curve's end point (the plant's contact sensing is not used).
+  (position, velocity, acceleration). Touch-down follows the schedule (the plant's contact
+  sensing is not used): the curve ends the gait's touchdown_depth_m below the foothold, so
+  a foot meets the ground early, still moving down, rather than late; an early contact
+  is then held by the curve's end point until the schedule switches it to stance.
 """
 
 from __future__ import annotations
@@ -217,12 +218,14 @@ class Walking:
         targets = self.footholds if footholds is None else np.asarray(footholds, float).reshape(N_FEET, 3)
         state = self.schedule.state(t)
         pos, vel, acc = feet_now.copy(), np.zeros((N_FEET, 3)), np.zeros((N_FEET, 3))
+        depth = np.array([0.0, 0.0, self.gait.touchdown_depth_m])
         for i in range(N_FEET):
             if state.stance[i]:
                 continue
             if self._was_stance[i]:
                 self._liftoff_pos[i] = feet_now[i]
-            curve = SwingTrajectory(self._liftoff_pos[i], targets[i], self.gait.swing_s, self.gait.swing_height_m)
+            curve = SwingTrajectory(self._liftoff_pos[i], targets[i] - depth, self.gait.swing_s,
+                                    self.gait.swing_height_m, self.gait.swing_xy_delay)
             pos[i], vel[i], acc[i] = curve.at_phase(float(state.phase[i]))
         self._was_stance = state.stance.copy()
         return state.stance, pos, vel, acc

@@ -232,12 +232,26 @@ class LoadObject(ManipulatedObject):
         return ref
 
     def stage_parameters(self, q: np.ndarray, x_base_ref: np.ndarray) -> dict[str, np.ndarray] | None:
-        """The joint-torque rows' maps at q and the base-pose box's centre (with joint limits)."""
+        """The joint-torque rows' maps at q and the base-pose box's centre (with joint limits): the
+        base reference, (12,) or per stage (N+1, 12)."""
         if self.torque_map is None:
             return None
         params = self.torque_map.parameters(q)
-        params["base_pose0"] = x_base_ref[0:6]
+        params["base_pose0"] = x_base_ref[..., 0:6]
         return params
+
+    def carried_reference(self, ref: np.ndarray, base_ref: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        """The load's reference carried by the moving base: its offset from the anchor's position
+        turned by the base reference's yaw change and added to its position; its velocity the
+        base's at that point (v + w x r)."""
+        out = ref.copy()
+        dyaw = base_ref[:, 5] - float(anchor[5])
+        c, s = np.cos(dyaw), np.sin(dyaw)
+        r = ref[:, 0:3] - anchor[0:3]
+        r_turned = np.column_stack([c * r[:, 0] - s * r[:, 1], s * r[:, 0] + c * r[:, 1], r[:, 2]])
+        out[:, 0:3] = base_ref[:, 0:3] + r_turned
+        out[:, 3:6] = ref[:, 3:6] + base_ref[:, 6:9] + np.cross(base_ref[:, 9:12], r_turned)
+        return out
 
     def start_object_state(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The load at the tool point of q0 (where the scene puts it), at rest."""

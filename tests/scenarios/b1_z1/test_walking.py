@@ -88,6 +88,7 @@ def test_a_foot_moves_to_its_foothold_at_the_stage_of_its_touch_down():
 
 def test_swing_targets_start_at_the_lift_off_and_end_on_the_foothold():
     w = trot()
+    assert w.gait.touchdown_depth_m > 0.0
     feet = FEET0.copy()
     t_lift = w.schedule.intervals[0][0]
     swing_s = w.gait.swing_s
@@ -99,10 +100,11 @@ def test_swing_targets_start_at_the_lift_off_and_end_on_the_foothold():
             phase = w.schedule.state(t).phase[i]
             if first is None:
                 first = (i, pos[i].copy(), vel[i].copy())
-            assert pos[i, 2] >= FEET0[i, 2] - 1e-12
+            depth = w.gait.touchdown_depth_m
+            assert pos[i, 2] >= FEET0[i, 2] - depth - 1e-12
             assert pos[i, 2] <= FEET0[i, 2] + w.gait.swing_height_m + 1e-9
-            if phase > 0.999:
-                np.testing.assert_allclose(pos[i], target[i], atol=1e-4)
+            if phase > 0.999:   # the curve ends touchdown_depth_m below the foothold
+                np.testing.assert_allclose(pos[i], target[i] - [0.0, 0.0, depth], atol=1e-4)
     i, p0, v0 = first
     np.testing.assert_allclose(p0, FEET0[i], atol=1e-12)      # from where the foot lifted off
     np.testing.assert_allclose(v0, 0.0, atol=1e-12)
