@@ -44,15 +44,17 @@ Their figures: the base drop is the largest height by which the true base is bel
 planned base height (base_plan_z, interpolated at the plant's ticks) from the fault to 1 s
 (--settle-s) after its window: these rows keep the door task running and its plan moves the
 base by +-3 cm (the set's timing shifts that motion by a few hundred ms from run to run);
-plant hold: its first hold in that span; injected / counted (cumulative counters between the
-window's start and its end + settle, per topic and receiving node, summed in the table):
-junk: the publisher's `corrupted` = the receiver's refused + pushed out unread, and the valid
-messages it took >= 99 % of those published; loss: `dropped` against published minus taken
-(within 1 % of the published); duplicate / reorder: duplicated + reordered = refused (within
-1: a message held at the window's end goes out in order); delay: delayed against refused
-(overtaken late ones), reported only. kill-launcher: no node process alive 2 s after the kill
-(each has PR_SET_PDEATHSIG), and the recording, read as the killed launcher left it, holds
-telemetry up to at most 1 s before the kill ([recording] flush_period_s: 0.5 s).
+plant hold: its first hold in that span; injected / counted (cumulative counters between
+COUNT_LEAD_S before the window's start and its end + settle, per topic and receiving node,
+summed in the table):
+junk: the publisher's `corrupted` = the receiver's refused + pushed out unread (less the valid
+ones pushed out), and the valid messages it took >= 99 % of those published; loss: `dropped`
+against published minus taken (within 1 % of the published); duplicate / reorder: duplicated +
+reordered = refused (within 1: the transport may drop the original of a copy under
+congestion); delay: delayed against refused (overtaken late ones), reported only.
+kill-launcher: no node process alive 2 s after the kill (each has PR_SET_PDEATHSIG), and the
+recording, read as the killed launcher left it, holds telemetry up to at most 1 s before the
+kill ([recording] flush_period_s: 0.5 s).
 
 Pass, per row: the expected end (the set stops when the plant is lost, else it runs to the
 end); detect <= 100 ms when the launcher declares the failure (every kill); the fallback no
@@ -98,6 +100,12 @@ OUTPUT_TAIL_LINES = 200
 
 TOPICS = {"sensors": "b1_z1/sensors", "estimate": "b1_z1/estimate", "plan": "b1_z1/plan", "tau": "b1_z1/tau"}
 WINDOW_S = 3.0                # an injected fault's window: from --fault-at, this long
+# The injected / counted figures start this long before the window [s]: a batch's counters are
+# taken when it is shipped, at the end of the tick of its last row (an MPC tick and its prepare:
+# tens of ms, more on a busy host), but stand at that row's wake-up, so a bound at the window's
+# start splits the first injected messages between the publisher's snapshot and the receiver's.
+# Nothing is injected before the window.
+COUNT_LEAD_S = 0.5
 JUNK_RATE_HZ = 1000.0
 VALID_USED_MIN = 0.99         # a junk flood leaves the receivers at least this fraction of the valid messages
 HOG_MS = 50.0                 # the CPU hog's one burst
@@ -470,6 +478,22 @@ def value_at(series: dict | None, wall_s: float) -> float:
     return float(series["value"][idx[-1]]) if idx.size else 0.0
 
 
+def point_before(series: dict | None, wall_s: float) -> float:
+    """The wall time [s] of a counter's last point at or before wall_s (0.0 before any)."""
+    if not series or not series.get("value", np.zeros(0)).size:
+        return 0.0
+    idx = np.flatnonzero(series["wall_time"] <= wall_s)
+    return float(series["wall_time"][idx[-1]]) if idx.size else 0.0
+
+
+def interpolated(series: dict | None, wall_s: float) -> float:
+    """A cumulative counter at wall time wall_s, linear between its points (from 0 at the start)."""
+    if not series or not series.get("value", np.zeros(0)).size:
+        return 0.0
+    return float(np.interp(wall_s, np.concatenate([[0.0], series["wall_time"]]),
+                           np.concatenate([[0.0], series["value"]])))
+
+
 def drop_below_plan(z: dict | None, plan_z: dict | None, t_from: float, t_to: float) -> float | None:
     """The largest height [m] by which the true base (plant base_z) is below the MPC's planned base
     height (base_plan_z, interpolated on the plant's ticks) from t_from to t_to (wall times, s)."""
@@ -488,13 +512,20 @@ def injected_counts(fault: Fault, data, spec: dict, t_from: float, t_to: float) 
     """Per faulted topic and receiving node, from the cumulative counters between t_from and t_to
     (wall times): what the publisher injected and what the receiver counted.
 
-    - junk (corrupt): injected = corrupted; counted = refused (rejected) + pushed out unread;
-      must be equal; valid = good messages the receiver took / messages published (>= VALID_USED_MIN);
+    - junk (corrupt): injected = corrupted; counted = refused (rejected) + pushed out unread, less
+      the valid messages among those pushed out (a receiver that does not take its input for
+      256 messages pushes out valid ones too: published - taken, at most the unread); must be
+      equal; valid = good messages the receiver took / messages published (>= VALID_USED_MIN);
     - loss: injected = dropped; counted = published - taken by the receiver (the gaps it saw);
       equal within 1 % of the published;
     - duplicate, reorder: injected = duplicated + reordered; counted = refused (each copy and each
-      overtaken message is old); equal within 1 (a message held at the window's end is sent in order);
+      overtaken message is old); equal within 1 (the transport may drop the original of a copy,
+      or the message that overtook a held one, under congestion: the other is then taken);
     - delay: injected = delayed; counted = refused (the late ones that were overtaken): reported only.
+
+    published, against what a receiver took, is the publisher's counter interpolated at the
+    receiver's own counter points (the nodes ship their batches at different times: up to a
+    telemetry period, 100 ms and ~40 messages at 400 Hz, apart).
     """
     out = []
     publisher = {t: n["name"] for n in spec["nodes"] for t in n["outputs"].values()}
@@ -507,19 +538,23 @@ def injected_counts(fault: Fault, data, spec: dict, t_from: float, t_to: float) 
 
         f = {c: d(f"/nodes/{pub}/faults/{topic}/{c}") for c in ("sent", "dropped", "delayed", "reordered",
                                                                 "duplicated", "corrupted")}
-        published = d(f"/nodes/{pub}/outputs/{topic}/published")
+        out_series = data.scalars.get(f"/nodes/{pub}/outputs/{topic}/published")
         for n in spec["nodes"]:
             if topic not in {i["topic"] for i in n["inputs"].values()}:
                 continue
             rec = n["name"]
             rejected = d(f"/nodes/{rec}/inputs/{topic}/rejected")
             accepted = d(f"/nodes/{rec}/inputs/{topic}/accepted")
+            taken = data.scalars.get(f"/nodes/{rec}/inputs/{topic}/accepted")
+            published = interpolated(out_series, point_before(taken, t_to)) \
+                - interpolated(out_series, point_before(taken, t_from))
             unread = d(f"/nodes/{rec}/inputs/{topic}/dropped_unread")
             row = {"topic": topic, "publisher": pub, "receiver": rec, "published": published, "accepted": accepted,
                    "rejected": rejected, "dropped_unread": unread, **{f"injected_{k}": v for k, v in f.items()}}
             if table.get("corrupt", "none") != "none":
-                row.update(kind="junk", injected=f["corrupted"], counted=rejected + unread,
-                           valid_used=accepted / published if published else None)
+                valid_unread = min(unread, max(0.0, round(published - accepted)))
+                row.update(kind="junk", injected=f["corrupted"], counted=rejected + unread - valid_unread,
+                           valid_unread=valid_unread, valid_used=accepted / published if published else None)
                 row["ok"] = row["injected"] == row["counted"] and row["injected"] > 0 and \
                     row["valid_used"] is not None and row["valid_used"] >= VALID_USED_MIN
             elif table.get("loss", 0.0):
@@ -606,7 +641,7 @@ def evaluate_disturbance(fault: Fault, run: dict, data, spec: dict, window_s: fl
         elif k is None:
             failures.append(f"{n}: no final counters")
     if fault.how == "inject":
-        counts = injected_counts(fault, data, spec, tf, t_end)
+        counts = injected_counts(fault, data, spec, tf - COUNT_LEAD_S, t_end)
         result["counts"] = counts
         result["injected"] = sum(c["injected"] for c in counts)
         result["counted"] = sum(c["counted"] for c in counts)

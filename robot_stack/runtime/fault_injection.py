@@ -9,14 +9,21 @@ A FaultyPublisher's `put(payload)` (the control thread, once per message), insid
 
 - loss: the message is not sent (`dropped`);
 - delay_fraction / delay_ms: it is handed to a timer thread that sends it delay_ms later
-  (`delayed`);
-- reorder: it is held back and sent right after the next message (`reordered`);
+  (`delayed`, counted when sent: one still waiting at `close` is neither sent nor counted);
+- reorder: it is held back and sent right after the next message (`reordered`, counted when
+  sent), also when that next message comes after the window: every one counted was overtaken;
 - duplicate: it is sent twice (`duplicated`);
 
 and, with `corrupt` set, a thread sends junk at corrupt_rate_hz (`corrupted`), built once from
 each newest valid message (a flood thread that decoded and encoded a large plan at 1 kHz held
 the MPC process's GIL long enough to delay its ticks): every value NaN or inf (header, seq and stamps kept), the payload cut
-short by 8 bytes (`malformed`), or its schema version + 1 (`wrong_version`). Every message
+short by 8 bytes (`malformed`), or its schema version + 1 (`wrong_version`). The junk goes
+through a blocking twin of the topic's publisher (zenoh_transport.blocking_twin: the same key
+at the BACKGROUND priority, unless the transport is low-latency): the data publishers drop a
+message when the link's queue is full, which a receiving process that stalls for tens of ms
+causes for large messages (a 20 kB plan at 1 kHz lost tens of junk messages per stall), so
+junk counted as sent never reached a receiver to be refused; blocking, the flood thread
+waits instead, in a queue of its own (valid messages are not held behind it). Every message
 handed to put inside the window is counted in `sent`. The random draws come from one
 numpy Generator per topic seeded with (launch seed, topic, [faults.TOPIC] seed): the same
 messages of a run are lost, delayed, reordered and duplicated every time, in every mode.
@@ -41,6 +48,7 @@ import numpy as np
 
 from robot_stack.runtime.launch_config import FaultSpec, LaunchSpec, NodeSpec
 from robot_stack.runtime.messages import Schema, decode, encode
+from robot_stack.runtime.zenoh_transport import blocking_twin
 
 COUNTERS = ("sent", "dropped", "delayed", "reordered", "duplicated", "corrupted")
 _VERSION_OFFSET = 6    # the schema version's u16 in the message header (messages.py)
@@ -69,8 +77,10 @@ def junk(kind: str, schema: Schema, last: bytes | None) -> bytes:
 class FaultyPublisher:
     """A publisher's stand-in that injects one topic's faults (see the module docstring)."""
 
-    def __init__(self, pub, fault: FaultSpec, schema: Schema, launch_seed: int, counters: dict[str, float]) -> None:
+    def __init__(self, pub, fault: FaultSpec, schema: Schema, launch_seed: int, counters: dict[str, float],
+                 junk_pub=None) -> None:
         self._pub = pub
+        self._junk_pub = pub if junk_pub is None else junk_pub   # the flood's (blocking) publisher
         self.fault = fault
         self.schema = schema
         self._rng = np.random.default_rng(fault_seed(launch_seed, fault.topic, fault.seed))
@@ -105,8 +115,8 @@ class FaultyPublisher:
         self._last = payload
         now = time.monotonic()
         if not self._t_start <= now < self._t_stop:
-            self._release_held()
             self._pub.put(payload)
+            self._release_held()     # a message held at the window's end is still overtaken
             return
         f = self.fault
         self._count("sent")
@@ -115,11 +125,9 @@ class FaultyPublisher:
             self._count("dropped")
             return
         if delay < f.delay_fraction:
-            self._count("delayed")
             self._later(now + f.delay_ms * 1e-3, payload)
             return
         if reorder < f.reorder and self._held is None:
-            self._count("reordered")
             self._held = bytes(payload)
             return
         self._pub.put(payload)
@@ -129,12 +137,15 @@ class FaultyPublisher:
             self._pub.put(payload)
 
     def _release_held(self) -> None:
+        """Send the held message (after a newer one) and count it `reordered`."""
         if self._held is not None:
             held, self._held = self._held, None
             self._pub.put(held)
+            self._count("reordered")
 
     # -- delays -----------------------------------------------------------------------------
     def _later(self, due: float, payload) -> None:
+        """Send `payload` at monotonic time `due` [s] from the timer thread (counted `delayed` then)."""
         with self._due_cv:
             self._n_due += 1
             heapq.heappush(self._due, (due, self._n_due, bytes(payload)))
@@ -158,6 +169,7 @@ class FaultyPublisher:
                     continue
                 heapq.heappop(self._due)
             self._pub.put(payload)
+            self._count("delayed")
 
     # -- junk -------------------------------------------------------------------------------
     def _flood_loop(self) -> None:
@@ -176,7 +188,7 @@ class FaultyPublisher:
             if last is not source or not msg:   # made once per valid message, not per junk message
                 source, msg = last, junk(kind, self.schema, last)
             if msg:
-                self._pub.put(msg)
+                self._junk_pub.put(msg)   # blocks while the link is full: each one counted is delivered
                 self._count("corrupted")
             k += 1
             left = begin + k * period - time.monotonic()
@@ -203,5 +215,6 @@ def wrap_publishers(spec: LaunchSpec, node: NodeSpec, schemas: dict[str, Schema]
     for topic in pubs:
         fault = spec.faults.get(topic)
         if fault is not None and fault.active:
-            out[topic] = FaultyPublisher(pubs[topic], fault, schemas[topic], spec.seed, counters)
+            junk_pub = blocking_twin(pubs[topic]) if fault.corrupt != "none" and not spec.lowlatency else None
+            out[topic] = FaultyPublisher(pubs[topic], fault, schemas[topic], spec.seed, counters, junk_pub)
     return out

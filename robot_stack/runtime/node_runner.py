@@ -38,6 +38,10 @@ TIMING_COLUMNS = ["t_s", "wall_s", "compute_ms", "period_ms", "lateness_ms", "de
 
 
 STALE_REPORT_PERIOD_S = 1.0   # node time between two stale-input WARNs of one input
+# A message whose seq is at most this many below the held one's is a late, copied or reordered
+# message of the same publisher, old whatever its stamp; further below with a newer stamp, it
+# is from a restarted publisher (its seq counts from 0 again).
+OVERTAKEN_SPAN = 64
 
 
 class NodeRunner:
@@ -120,11 +124,16 @@ class NodeRunner:
     def offer(self, port: str, payload: bytes, arrival_wall_s: float = math.nan) -> bool:
         """Decode a payload for `port`; a bad one is counted and dropped (returns False), and the
         input keeps its newest good message: malformed, wrong version or schema, a NaN / inf in
-        a field its schema declares finite (`nonfinite`), or `old`: neither its seq nor its
-        source stamp is above the held message's (a copy of it, or a late or reordered one; a
-        restarted publisher's seq starts again but its stamps do not, and a newer message may
-        carry an older source stamp, e.g. a command computed on a fresh estimate after ones
-        stamped with their own tick time). Good ones are counted in in/TOPIC/accepted.
+        a field its schema declares finite (`nonfinite`), or `old`: its seq is not above the
+        held message's and either its source stamp is not above it either or its seq is at most
+        OVERTAKEN_SPAN below (a copy of it, or a late or reordered one; a restarted publisher's
+        seq starts again but its stamps do not). Stamps alone do not order one publisher's
+        messages: a newer message may carry an older source stamp, e.g. a command computed on a
+        fresh estimate after one stamped with its own tick time (its estimate stale), so the
+        older command, overtaken, has the newer stamp. (A publisher restarted within its first
+        OVERTAKEN_SPAN messages is taken once its seq passes the held one's, or at once after
+        `forget`, which follows the launcher's declaring it failed.) Good ones are counted in
+        in/TOPIC/accepted.
 
         `arrival_wall_s`: when it arrived (time.monotonic), for inputs that record arrival.
         """
@@ -144,7 +153,8 @@ class NodeRunner:
             self.counters[f"in/{topic}/rejected_nonfinite"] += 1
             return False
         prev = self._latest[port]
-        if prev is not None and msg.seq <= prev.seq and msg.stamp_s <= prev.stamp_s:
+        if prev is not None and msg.seq <= prev.seq and (msg.stamp_s <= prev.stamp_s
+                                                         or prev.seq - msg.seq <= OVERTAKEN_SPAN):
             self.counters[f"in/{topic}/rejected_old"] += 1
             return False
         self.counters[f"in/{topic}/accepted"] += 1

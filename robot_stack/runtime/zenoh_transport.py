@@ -178,10 +178,36 @@ def data_publisher(session, key: str, data_plane: str, block: bool = False):
 
     cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
     if data_plane == "express":
-        return session.declare_publisher(key, congestion_control=cc, priority=zenoh.Priority.REAL_TIME, express=True)
-    if data_plane == "plain":
-        return session.declare_publisher(key, congestion_control=cc)
-    raise ValueError(f"data_plane must be 'plain' or 'express', got {data_plane!r}")
+        pub = session.declare_publisher(key, congestion_control=cc, priority=zenoh.Priority.REAL_TIME, express=True)
+    elif data_plane == "plain":
+        pub = session.declare_publisher(key, congestion_control=cc)
+    else:
+        raise ValueError(f"data_plane must be 'plain' or 'express', got {data_plane!r}")
+    _declared[id(pub)] = (pub, session, key, data_plane)
+    return pub
+
+
+# How each data publisher was declared: id -> (publisher, session, key, data plane), for
+# `blocking_twin` (Zenoh's publishers neither name their session nor take weak references).
+_declared: dict[int, tuple[Any, Any, str, str]] = {}
+
+
+def blocking_twin(pub):
+    """A publisher on the key of `pub` (a `data_publisher`) that waits for the link instead of
+    dropping when its queue is full, at Zenoh's BACKGROUND priority; None for any other object.
+
+    Its own priority gives it its own queue: a put blocked on a full queue also holds up every
+    put into that queue, so a blocking publisher at the data plane's priority held a control
+    loop's dropping puts of valid messages for ~100 ms while a receiver stalled. Needs QoS
+    (not with `[transport] lowlatency`, which has one queue for all priorities)."""
+    import zenoh
+
+    entry = _declared.get(id(pub))
+    if entry is None or entry[0] is not pub:
+        return None
+    _, session, key, data_plane = entry
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                     priority=zenoh.Priority.BACKGROUND, express=data_plane == "express")
 
 
 def telemetry_publisher(session, key: str):

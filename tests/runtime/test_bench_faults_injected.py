@@ -173,3 +173,51 @@ def test_the_table_shows_injected_and_counted():
     _junk_on_tau(d, 3000, 3000, 4000, 4000)
     line = fb.format_table([_evaluate("nan-tau", d)])[2]
     assert line.startswith("nan-tau") and "3000/3000" in line and line.endswith("PASS")
+
+
+def test_the_counts_start_before_the_window_so_no_snapshot_splits_its_first_messages():
+    """A batch's counters stand at its last row's wake-up but are taken at the tick's end: here
+    the receiver's batch at 3.99 s already holds 3 refusals of junk sent from 4.0 s."""
+    d = _data()
+    _junk_on_tau(d, 3000, 3000, 4000, 4000)
+    after = BATCH > 4.0
+    d.scalars["/nodes/plant/inputs/b1_z1/tau/rejected"] = _series(np.concatenate([[3.99], BATCH[after]]),
+                                                                  np.concatenate([[3.0], _ramp(3000)[after]]))
+    r = _evaluate("nan-tau", d)
+    assert r["pass"], r["failures"]
+    assert (r["injected"], r["counted"]) == (3000, 3000)
+
+
+def test_the_valid_fraction_takes_the_published_count_at_the_receivers_own_points():
+    """The receiver's last batch is 10 ms before the publisher's at the start of the counts and
+    90 ms before it at their end (every published message taken): compared at each node's own
+    points, the receiver would seem to have taken 80 ms of messages fewer than were published."""
+    d = _data()
+    rate = 400.0
+    _counter(d, "/nodes/wbc/faults/b1_z1/tau/corrupted", _ramp(3000))
+    _counter(d, "/nodes/plant/inputs/b1_z1/tau/rejected", _ramp(3000))
+    _counter(d, "/nodes/wbc/outputs/b1_z1/tau/published", rate * BATCH)
+    wall = np.concatenate([np.arange(0.09, 3.5, 0.1), np.arange(3.51, 10.0, 0.1)])
+    d.scalars["/nodes/plant/inputs/b1_z1/tau/accepted"] = _series(wall, rate * wall)
+    r = _evaluate("nan-tau", d)
+    (c,) = r["counts"]
+    assert c["valid_used"] == pytest.approx(1.0) and r["pass"], r["failures"]
+    t_from, t_to = FAULT_S - fb.COUNT_LEAD_S, FAULT_S + fb.WINDOW_S + 1.0
+    taken = d.scalars["/nodes/plant/inputs/b1_z1/tau/accepted"]
+    published = d.scalars["/nodes/wbc/outputs/b1_z1/tau/published"]
+    assert (fb.value_at(taken, t_to) - fb.value_at(taken, t_from)) \
+        / (fb.value_at(published, t_to) - fb.value_at(published, t_from)) < fb.VALID_USED_MIN
+
+
+def test_valid_messages_pushed_out_unread_are_not_counted_as_junk():
+    """A stalled receiver pushed out 40 samples unread: 30 junk, 10 valid (published - taken)."""
+    d = _data()
+    _junk_on_tau(d, 3000, 2970, 4000, 4000)
+    _counter(d, "/nodes/plant/inputs/b1_z1/tau/accepted", _ramp(4000, 0.0, 10.0) - _ramp(10))
+    _counter(d, "/nodes/plant/inputs/b1_z1/tau/dropped_unread", _ramp(40))
+    r = _evaluate("nan-tau", d)
+    (c,) = r["counts"]
+    assert (c["injected"], c["counted"], c["valid_unread"]) == (3000, 3000, 10) and r["pass"], r["failures"]
+    _counter(d, "/nodes/plant/inputs/b1_z1/tau/dropped_unread", _ramp(35))   # 5 junk neither refused nor unread
+    r = _evaluate("nan-tau", d)
+    assert not r["pass"] and "injected 3000 (junk), counted 2995" in r["failures"][0], r["failures"]

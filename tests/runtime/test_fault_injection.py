@@ -247,3 +247,101 @@ def test_a_door_run_counts_every_junk_message_and_keeps_the_valid_ones(tmp_path)
         + s["estimator"].get("in/b1_z1/sensors/dropped_unread", 0) == sensor_junk
     assert s["plant"]["in/b1_z1/tau/accepted"] >= 0.99 * s["wbc"]["out/b1_z1/tau/published"]
     assert s["estimator"]["in/b1_z1/sensors/accepted"] >= 0.99 * s["plant"]["out/b1_z1/sensors/published"]
+
+
+def test_a_message_held_at_the_windows_end_is_still_overtaken_and_counted_when_sent():
+    pub, counters = _Pub(), {}
+    faulty = FaultyPublisher(pub, FaultSpec("count", reorder=1.0), COUNT, 0, counters)
+    faulty._t_start, faulty._t_stop = -math.inf, math.inf
+    first, second, third = _messages(3)
+    faulty.put(first)                                    # held
+    assert pub.sent == [] and counters["fault/count/reordered"] == 0
+    faulty._t_stop = -math.inf                           # the window ends
+    faulty.put(second)
+    faulty.put(third)
+    assert pub.sent == [second, first, third] and counters["fault/count/reordered"] == 1
+    faulty._t_stop = math.inf
+    faulty.put(first)                                    # held again, never released: not counted
+    assert counters["fault/count/reordered"] == 1
+
+
+def test_a_delayed_message_is_counted_when_the_timer_sends_it():
+    import time
+
+    pub, counters = _Pub(), {}
+    faulty = FaultyPublisher(pub, FaultSpec("count", delay_fraction=1.0, delay_ms=1.0), COUNT, 0, counters)
+    faulty._t_start, faulty._t_stop = -math.inf, math.inf
+    try:
+        faulty.put(_messages(1)[0])
+        give_up = time.monotonic() + 5.0
+        while not pub.sent and time.monotonic() < give_up:
+            time.sleep(0.001)
+        for _ in range(100):                             # the count follows the put
+            if counters["fault/count/delayed"]:
+                break
+            time.sleep(0.001)
+        assert len(pub.sent) == 1 and counters["fault/count/delayed"] == 1
+    finally:
+        faulty.close()
+
+
+def test_junk_goes_through_its_own_publisher_and_each_one_counted_was_put():
+    import time
+
+    pub, junk_pub, counters = _Pub(), _Pub(), {}
+    faulty = FaultyPublisher(pub, FaultSpec("count", corrupt="malformed", corrupt_rate_hz=1000.0), COUNT, 0,
+                             counters, junk_pub)
+    faulty.put(_messages(1)[0])                          # before the window: sent as is
+    now = time.monotonic()
+    faulty.fault = FaultSpec("count", corrupt="malformed", corrupt_rate_hz=1000.0, start_s=0.0, stop_s=0.05)
+    faulty.start(now)
+    try:
+        give_up = now + 5.0
+        while faulty._flood.is_alive() and time.monotonic() < give_up:
+            time.sleep(0.005)
+        assert not faulty._flood.is_alive()
+    finally:
+        faulty.close()
+    assert len(pub.sent) == 1 and 0 < len(junk_pub.sent) == counters["fault/count/corrupted"]
+
+
+def test_the_junk_of_a_zenoh_data_publisher_waits_for_the_link_in_a_queue_of_its_own():
+    import zenoh
+
+    from robot_stack.runtime.zenoh_transport import blocking_twin, data_publisher, session_config
+
+    assert blocking_twin(_Pub()) is None
+    with zenoh.open(session_config([], [])) as session:
+        for plane in ("plain", "express"):
+            pub = data_publisher(session, f"faults/test/{plane}", plane)
+            twin = blocking_twin(pub)
+            assert str(twin.key_expr) == str(pub.key_expr)
+            assert twin.congestion_control == zenoh.CongestionControl.BLOCK
+            assert pub.congestion_control == zenoh.CongestionControl.DROP
+            assert twin.priority == zenoh.Priority.BACKGROUND != pub.priority
+
+
+def test_a_reordered_message_is_refused_even_with_a_newer_stamp_a_restarted_publisher_is_not():
+    from robot_stack.runtime.fault_nodes import CountSink
+    from robot_stack.runtime.launch_config import InputSpec, NodeSpec
+    from robot_stack.runtime.node_runner import OVERTAKEN_SPAN, NodeRunner
+
+    ns = NodeSpec(name="sink", class_path="x", rate_hz=100.0, offset_s=0.0, cpus=(), seed=0,
+                  inputs={"count": InputSpec("count", "count", 1.0)}, outputs={}, stamp_from=None, params={},
+                  min_rate_hz=0.0, compute_p99_ms=None, latency_p99_ms={})
+    runner = NodeRunner(ns, CountSink(Config.from_dict({}), None, 100.0), 8)
+
+    def msg(seq: int, stamp: float) -> bytes:
+        return bytes(encode(COUNT, seq, stamp, stamp, {"n": np.array([float(seq)])}))
+
+    base = 1000
+    assert runner.offer("count", msg(base, 10.0))
+    # the next message (seq + 1) may carry an older stamp (computed on an older source)
+    assert runner.offer("count", msg(base + 1, 9.99))
+    # the one it overtook, stamped with its own tick time (newer): old
+    assert not runner.offer("count", msg(base, 10.0))
+    assert not runner.offer("count", msg(base + 1 - OVERTAKEN_SPAN, 10.5))
+    assert runner.counters["in/count/rejected_old"] == 2
+    # a restarted publisher: its seq from 0 again, its stamps newer
+    assert runner.offer("count", msg(0, 11.0)) and runner.latest_seq("count") == 0
+    assert runner.offer("count", msg(1, 11.01)) and not runner.offer("count", msg(0, 11.0))
