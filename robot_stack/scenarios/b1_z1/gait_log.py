@@ -44,11 +44,12 @@ class GaitRecorder:
     def __init__(self) -> None:
         self._rows: list[np.ndarray] = []
 
-    def add(self, t: float, x_base: np.ndarray, z_ref: float, stance: np.ndarray, contact: np.ndarray,
+    def add(self, t: float, x_base: np.ndarray, yaw: float, z_ref: float, stance: np.ndarray, contact: np.ndarray,
             slip: np.ndarray, foot_z: np.ndarray) -> None:
-        """One tick: x_base (12,) the true base state (rigid_body.base_vector), z_ref (m) its
-        height reference, stance / contact (4,) bool, slip (4,) m/s, foot_z (4,) m."""
-        self._rows.append(np.concatenate([[t], x_base[0:3], [x_base[5]], x_base[6:9], [x_base[11], z_ref],
+        """One tick: x_base (12,) the true base state (rigid_body.base_vector), yaw (rad) its
+        heading, z_ref (m) its height reference, stance / contact (4,) bool, slip (4,) m/s,
+        foot_z (4,) m."""
+        self._rows.append(np.concatenate([[t], x_base[0:3], [yaw], x_base[6:9], [x_base[11], z_ref],
                                           stance, contact, slip, foot_z]).astype(float))
 
     def log(self) -> GaitLog:

@@ -28,6 +28,7 @@ from robot_stack.scenarios.b1_z1.loop_log import LoopLog
 from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
 from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
 from robot_stack.scenarios.b1_z1.gait_log import GaitRecorder
+from robot_stack.scenarios.b1_z1.heading_frame import yaw_of_quaternion_xyzw
 from robot_stack.scenarios.b1_z1.rigid_body import IDX_EE_FORCE, base_vector, interpolate
 from robot_stack.scenarios.b1_z1 import joint_limits as jl
 from robot_stack.scenarios.b1_z1.settings import B1Z1ScenarioSettings
@@ -267,8 +268,8 @@ class ManipulationLoop:
         q, v = gt["q_pin"], gt["v_pin"]
         reading = self._foot_contacts.measure(self.plant.data)
         feet = feet_positions(self.planner.model, self._gait_data, self.planner.foot_ids, q)
-        self.gait_recorder.add(t, base_vector(q, v), float(self.planner.x_ref_base[2]), stance, reading.contact,
-                               reading.slip_m_s, feet[:, 2])
+        self.gait_recorder.add(t, base_vector(q, v), yaw_of_quaternion_xyzw(q[3:7]), float(self.planner.x_ref_base[2]),
+                               stance, reading.contact, reading.slip_m_s, feet[:, 2])
 
     def grasp_error(self, q_true: np.ndarray, object_q_true: np.ndarray) -> float:
         """|tool point - the object's grasp point| (m) at the true state."""

@@ -124,6 +124,25 @@ class ManipulatedObject(ABC):
         x_base_ref the base reference, (12,) standing or (N+1, 12) per stage while walking."""
         return None
 
+    def guided_base_reference(self, base_ref: np.ndarray, ref: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        """The base reference (n_stages, 12) while walking, from the gait's (`base_ref`: the anchor
+        moving with the commanded velocity) and the object's reference `ref` (n_stages, nx - 12):
+        unchanged by default (a carried object); an object fixed in the world may lead the base
+        (the door keeps its handle where the arm reaches it)."""
+        return base_ref
+
+    #: the object's MPC may be planned in a turned frame (planner.py's heading frame): its
+    #: states and stage parameters rotate about z (rotate_object_states / rotate_stage_parameters)
+    heading_frame = False
+
+    def rotate_object_states(self, x_o: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The object's MPC states (..., nx - 12) in axes turned by R (3, 3; new = R old)."""
+        raise NotImplementedError(f"{type(self).__name__} is not planned in a turned frame")
+
+    def rotate_stage_parameters(self, params: dict[str, np.ndarray], R: np.ndarray) -> dict[str, np.ndarray]:
+        """`stage_parameters` blocks in axes turned by R (none by default)."""
+        return params
+
     def carried_reference(self, ref: np.ndarray, base_ref: np.ndarray, anchor: np.ndarray) -> np.ndarray:
         """The object part of x_ref (n_stages, nx - 12) while the base reference moves: `ref` from
         `reference` (relative to the anchor pose (12,) the base stood at), `base_ref` (n_stages,

@@ -15,7 +15,10 @@ next QP after the plan has gone out; its first tick, with nothing prepared, is a
 Walking (`walking`, a walking.Walking, set by the loop or node for a gait that walks): per
 tick also the stance flags, the feet per stage (their footholds after each touch-down), the
 foot forces' reference (the weight shared by the stance feet) and the base reference moving
-with the commanded velocity.
+with the commanded velocity. An object that allows it (`heading_frame`) is planned in the
+heading frame of the base reference's yaw at the tick (heading_frame.py: the small-angle
+rigid body stays valid while the robot turns through full circles); plans come out in
+world axes.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from robot_stack.learning.error_model import ErrorModel
 from robot_stack.models import robot
 from robot_stack.mpc import RTISolver, SolverOptions
 from robot_stack.mpc.rti_solver import Plan
+from robot_stack.scenarios.b1_z1.heading_frame import (continuous_rotation_vectors, from_heading, rotate_base_states,
+                                                      rotate_vectors, to_heading)
 from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
 from robot_stack.scenarios.b1_z1.rigid_body import N_BASE, base_state, base_vector, foot_frame_ids, rigid_body
 
@@ -56,6 +61,7 @@ class ObjectPlanner:
         self._caution_ms = 0.0
         self._caution_rows: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self.walking = None   # a walking.Walking for a gait that walks (set by the caller)
+        self.heading = 0.0    # rad, yaw of the OCP's frame about world z (heading_frame.py; 0: the world)
         self.horizon_feet = None   # its HorizonFeet of the last tick
         self.set_origin(q0, np.zeros(self.model.nv), obj.start_object_state(q0)[0])
 
@@ -72,6 +78,7 @@ class ObjectPlanner:
         ref[:, N_BASE:] = self.object.reference(t + self.horizon_t)
         if self.walking is not None:
             base_ref = self.walking.base_reference(t + self.horizon_t, self.x_ref_base)
+            base_ref = self.object.guided_base_reference(base_ref, ref[:, N_BASE:], self.x_ref_base)
             ref[:, :N_BASE] = base_ref
             ref[:, N_BASE:] = self.object.carried_reference(ref[:, N_BASE:], base_ref, self.x_ref_base)
         else:
@@ -112,8 +119,8 @@ class ObjectPlanner:
         if not self._prepared_next:
             return self.step(t, q, v, object_q, object_v, k)
         self._prepared_next = False
-        x0 = self.object.mpc_state(base_vector(q, v), object_q, object_v)
-        plan = self.solver.feedback(x0, reuse_preparation=True)
+        x0 = self._to_frame_state(self.object.mpc_state(base_vector(q, v), object_q, object_v))
+        plan = self._to_world_plan(self.solver.feedback(x0, reuse_preparation=True))
         self._note_caution(t, plan)
         return plan, self.reference(t)
 
@@ -138,12 +145,53 @@ class ObjectPlanner:
     def _solve(self, solve, t, q, v, object_q, object_v, k) -> tuple[Plan, np.ndarray]:
         self._prepared_next = False
         x_base, feet, com_offset = base_state(self.model, self.data, q, v, self.foot_ids)
-        x0 = self.object.mpc_state(x_base, object_q, object_v)
         ref = self._set_parameters(t, q, feet, com_offset, k, x_base)
-        plan = solve(x0)
+        x0 = self._to_frame_state(self.object.mpc_state(x_base, object_q, object_v))
+        plan = self._to_world_plan(solve(x0))
         plan.preparation_ms += self._caution_ms   # the back-off is part of this tick's preparation
         self._note_caution(t, plan)
         return plan, ref
+
+    # -- the heading frame (heading_frame.py): a turning robot's OCP in the world turned by psi
+    @property
+    def _frame_rotation(self) -> np.ndarray | None:
+        """R (3, 3) from world axes into the OCP's frame; None while the frame is the world's."""
+        return None if self.heading == 0.0 else to_heading(self.heading)
+
+    def _turn_frame(self, psi: float) -> None:
+        """Plan in the heading frame of yaw psi (rad) from now on; the solver's iterate (in the
+        previous frame) turned into it, so that the warm start stays where it was in the world."""
+        if psi == self.heading:
+            return
+        R = to_heading(psi) @ from_heading(self.heading)
+        plan = self.solver.plan()
+        x, u = self._rotate_states(plan.x, R), plan.u.copy()
+        u[:, 0:15] = rotate_vectors(u[:, 0:15], R)
+        self.solver.set_initial_guess(x, u)
+        self.heading = psi
+
+    def _rotate_states(self, x: np.ndarray, R: np.ndarray) -> np.ndarray:
+        x = np.array(x, float)
+        out = x.copy()
+        out[..., :N_BASE] = rotate_base_states(x[..., :N_BASE], R)
+        out[..., N_BASE:] = self.object.rotate_object_states(x[..., N_BASE:], R)
+        return out
+
+    def _to_frame_state(self, x: np.ndarray) -> np.ndarray:
+        """A world MPC state (or states (n, nx)) in the OCP's frame."""
+        R = self._frame_rotation
+        return x if R is None else self._rotate_states(x, R)
+
+    def _to_world_plan(self, plan: Plan) -> Plan:
+        """The solver's plan with its states and forces back in world axes (the plan itself in the world frame)."""
+        R = self._frame_rotation
+        if R is None:
+            return plan
+        plan.x = self._rotate_states(plan.x, R.T)
+        plan.x[:, 3:6] = continuous_rotation_vectors(plan.x[:, 3:6])   # knots interpolated by the WBC
+        plan.u = plan.u.copy()
+        plan.u[:, 0:15] = rotate_vectors(plan.u[:, 0:15], R.T)
+        return plan
 
     def _set_parameters(self, t: float, q: np.ndarray, feet: np.ndarray, com_offset: np.ndarray,
                         k: np.ndarray, x_base: np.ndarray) -> np.ndarray:
@@ -163,9 +211,17 @@ class ObjectPlanner:
             s.set_parameter("stance", h.stance)
             s.set_parameter("u_ref", u_ref)
             feet = h.feet
+            if self.object.heading_frame:
+                self._turn_frame(float(ref[0, 5]))
+        R = self._frame_rotation
+        if R is not None:   # the heading frame: every world quantity of the OCP turned into it
+            feet = rotate_vectors(feet, R)
+            com_offset = R @ com_offset
+            for name, value in self.object.rotate_stage_parameters(self.stage_parameters or {}, R).items():
+                s.set_parameter(name, value)
         s.set_parameter("feet", feet)
         s.set_parameter("com_offset", com_offset)
-        s.set_parameter("x_ref", ref)
+        s.set_parameter("x_ref", ref if R is None else self._to_frame_state(ref))
         s.set_parameter("K", k)
         if self.caution is not None:   # beta std per stage at the iterate the preparation linearises at
             t0 = time.perf_counter()

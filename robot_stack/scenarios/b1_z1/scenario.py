@@ -22,6 +22,7 @@ from robot_stack.scenarios.b1_z1.loop_log import LoopLog, loop_statistics
 from robot_stack.scenarios.b1_z1.object_model import ManipulatedObject
 from robot_stack.scenarios.b1_z1.plots import save_plots
 from robot_stack.scenarios.b1_z1.settings import B1Z1ScenarioSettings
+from robot_stack.scenarios.b1_z1.walking import load_gait
 from robot_stack.scenarios.protocol import CollectOptions, RunOptions, RunResult, check_run_options, say_function
 
 
@@ -143,6 +144,7 @@ class ManipulationScenario:
         if implied and caution is not None and caution.inflation_level > 0:
             settings = self.settings(implied + [f"adaptation.inflation_level={caution.inflation_level!r}"]
                                      + list(overrides))
+        load_gait(settings.walking, settings.ocp.T_s / settings.ocp.N)   # a bad gait or command: ConfigError now
         return settings
 
     def summarise(self, settings: B1Z1ScenarioSettings, log: LoopLog, obj: ManipulatedObject | None = None) -> dict:

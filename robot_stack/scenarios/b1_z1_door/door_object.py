@@ -328,6 +328,18 @@ class DoorObject(ManipulatedObject):
         a_des, ad_des = door_reference(self.points, t_stages, self.period_s)
         return np.stack([a_des, ad_des], axis=1)
 
+    def guided_base_reference(self, base_ref: np.ndarray, ref: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        """Walking: the base follows the handle's horizontal path along its circle, so the handle
+        stays where it was relative to the base at the anchor (alpha = 0: the arm's start reach);
+        velocity the handle's. The panel sweeps ahead of the handle, away from the base."""
+        out = base_ref.copy()
+        h0 = self.handle_kinematics(0.0, 0.0, 0.0)[0].reshape(3)
+        for k in range(ref.shape[0]):
+            p, v, _ = self.handle_kinematics(float(ref[k, 0]), float(ref[k, 1]), 0.0)
+            out[k, 0:2] += np.asarray(p).reshape(3)[0:2] - h0[0:2]
+            out[k, 6:8] += np.asarray(v).reshape(3)[0:2]
+        return out
+
     def start_object_state(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The door at the start: closed, at rest (rad, rad/s)."""
         return np.zeros(1), np.zeros(1)

@@ -37,6 +37,7 @@ from robot_stack.models import robot
 from robot_stack.models.object_models import PointMassLoad
 from robot_stack.mpc.ocp import Ocp
 from robot_stack.scenarios.b1_z1 import joint_limits as jl
+from robot_stack.scenarios.b1_z1.heading_frame import rotate_base_states, rotate_vectors
 from robot_stack.scenarios.b1_z1.loop import error_mean
 from robot_stack.scenarios.b1_z1.object_model import EndEffectorTarget, ManipulatedObject
 from robot_stack.scenarios.b1_z1.rigid_body import (BASE_STATES, FORCE_INPUTS, IDX_EE_FORCE, RigidBody,
@@ -239,6 +240,27 @@ class LoadObject(ManipulatedObject):
         params = self.torque_map.parameters(q)
         params["base_pose0"] = x_base_ref[..., 0:6]
         return params
+
+    heading_frame = True
+
+    def rotate_object_states(self, x_o: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """p_o, v_o turned (the error model's inputs, height and vertical velocity, are unchanged)."""
+        return rotate_vectors(x_o, R)
+
+    def rotate_stage_parameters(self, params: dict[str, np.ndarray], R: np.ndarray) -> dict[str, np.ndarray]:
+        """The torque maps J (tau = J^T f, world) become R J; the base-pose box's centre turned."""
+        if not params:
+            return params
+        out = dict(params)
+        J_legs = np.concatenate([(R @ params["J_legs"][9 * i: 9 * i + 9].reshape(3, 3, order="F")).ravel(order="F")
+                                 for i in range(4)])
+        out["J_legs"] = J_legs
+        out["J_arm"] = (R @ params["J_arm"].reshape(3, 6, order="F")).ravel(order="F")
+        pose = np.asarray(params["base_pose0"], float)
+        padded = np.zeros(pose.shape[:-1] + (12,))
+        padded[..., 0:6] = pose
+        out["base_pose0"] = rotate_base_states(padded, R)[..., 0:6]
+        return out
 
     def carried_reference(self, ref: np.ndarray, base_ref: np.ndarray, anchor: np.ndarray) -> np.ndarray:
         """The load's reference carried by the moving base: its offset from the anchor's position
