@@ -24,6 +24,9 @@ Types (`type = ...`):
   offset along the panel, the scene's box_lever). Its value: that friction change [N m] (0 before `time`).
   MuJoCo's constants computed at compile time from the masses (dof_invweight0, which scales
   constraint softness, and body_subtreemass) stay those of the first box.
+- `base_push`: a constant force `force` (3,) [N, world] on the robot's trunk at its CoM for
+  `duration` [s] from `start_time` [s] (a push test); its value: the force's norm [N] while
+  it acts, else 0.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from robot_stack.config import Config, ConfigError, check_keys
 
 _BODY = mujoco.mjtObj.mjOBJ_BODY
 DISTURBANCE_TYPES = ("load_force_constant", "load_force_sine", "load_force_sine_exp", "door_human_pulses",
-                     "door_box_switch")
+                     "door_box_switch", "base_push")
 # The keys of each type's table (besides `type`); any other is a ConfigError naming it.
 DISTURBANCE_KEYS = {
     "load_force_constant": ("value", "height_offset"),
@@ -46,6 +49,7 @@ DISTURBANCE_KEYS = {
     "load_force_sine_exp": ("amplitude", "exp_gain", "frequency", "exponent", "height_offset"),
     "door_human_pulses": ("rate", "duration", "force", "lever", "direction", "shape", "start_time"),
     "door_box_switch": ("time", "box_mass", "box_friction_coefficient"),
+    "base_push": ("force", "start_time", "duration"),
 }
 
 
@@ -234,6 +238,26 @@ class DoorBoxSwitch:
         return self.friction_change
 
 
+class BasePush:
+    """A constant force on the trunk over a time window (see the module docstring)."""
+
+    kind = "base_force"
+
+    def __init__(self, cfg: Config, model: mujoco.MjModel) -> None:
+        self.body = mujoco.mj_name2id(model, _BODY, "trunk")
+        if self.body < 0:
+            raise ConfigError(f"{cfg.source}: table '{cfg.path}' (base_push) needs a robot with a 'trunk' body")
+        self.force = np.asarray(cfg.vector("force", length=3), float)
+        self.start_time = cfg.number("start_time", min=0.0)
+        self.duration = cfg.positive("duration")
+
+    def apply(self, t: float, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        if not self.start_time <= t < self.start_time + self.duration:
+            return 0.0
+        data.xfrc_applied[self.body, 0:3] += self.force
+        return float(np.linalg.norm(self.force))
+
+
 def make_disturbance(cfg: Config, model: mujoco.MjModel, rng: np.random.Generator):
     """The disturbance object of one `[[disturbances]]` table."""
     kind = cfg.string("type", choices=DISTURBANCE_TYPES)
@@ -246,4 +270,6 @@ def make_disturbance(cfg: Config, model: mujoco.MjModel, rng: np.random.Generato
         return LoadForceSineExp(cfg, model)
     if kind == "door_box_switch":
         return DoorBoxSwitch(cfg, model)
+    if kind == "base_push":
+        return BasePush(cfg, model)
     return DoorHumanPulses.from_config(cfg, model, rng)
