@@ -142,6 +142,103 @@ class TorqueLimits:
         return sym.model.h[N_BASE:]
 
 
+
+class JointPositionLimits:
+    """One row per actuated joint on its acceleration a_j (rad/s^2) keeping it inside
+    [lo_j, hi_j] (rad): the look-ahead position q_j + v_j T + a_j T^2 / 2 inside the range,
+    the velocity after T, v_j + a_j T, no faster than a braking at a_max can stop at the bound
+    from the look-ahead position (a velocity damper), and never more than a_max asked of a
+    joint. With d_hi = hi_j - q_j - v_j T, d_lo = q_j + v_j T - lo_j (rad):
+
+        u_j = max(min(2 d_hi / T^2, (sqrt(2 a_max max(d_hi, 0)) - v_j) / T), -a_max)
+        l_j = min(max(-2 d_lo / T^2, (-sqrt(2 a_max max(d_lo, 0)) - v_j) / T), a_max, u_j)
+
+    The look-ahead term acts near a bound (a PD toward it, q'' = 2 (hi - q) / T^2 - 2 q' / T,
+    damping ratio 1 / sqrt(2)); the damper term starts the braking of a fast joint early
+    enough that it needs at most a_max; the clip at -a_max (a_max) means a joint moving too
+    fast, or outside [lo, hi], is only asked to brake or come back at a_max; a joint at rest
+    exactly on a bound may stay (its bound is 0). l_j <= u_j always. A side whose bound allows
+    a_max or more toward the limit (u_j >= a_max, l_j <= -a_max: the joint far from it, or not
+    moving toward it fast) is written as no bound (+-QP_INFINITY), and a row with neither side
+    as a zero row, so that the solver meets the rows only near a limit (far from every limit,
+    the QP is the one without the rows); a side engages before the joint's velocity outgrows
+    its damper (at v > sqrt(2 a_max d) - a_max T).
+
+    lo_j = q_min,j + margin and hi_j = q_max,j - margin (the model's range), except on a side
+    where the posture to keep (`keep`, the configured nominal posture) lies within the margin
+    of the limit, a rest stop (the Z1 arm rests folded on its joint2 / joint3 stops, the gripper
+    closed on its stop): with `free_rest_stops` that side has no bound (the stop holds the joint,
+    the tasks may press it there), else its bound is that posture (not beyond the model's
+    limit). T is the horizon (s)."""
+
+    def __init__(self, layout: QpLayout, q_indices, v_indices, q_min: np.ndarray, q_max: np.ndarray,
+                 margin: float, horizon: float, max_acceleration: float, keep: np.ndarray | None = None,
+                 free_rest_stops: bool = False) -> None:
+        self.layout = layout
+        self.q_indices = np.asarray(q_indices, dtype=int)
+        self.v_indices = np.asarray(v_indices, dtype=int)
+        q_min, q_max = np.asarray(q_min, dtype=float), np.asarray(q_max, dtype=float)
+        n = self.q_indices.size
+        if self.v_indices.shape != (n,) or q_min.shape != (n,) or q_max.shape != (n,):
+            raise ValueError(f"joint position limits: {n} q indices need as many v indices and limits")
+        if not (np.all(np.isfinite(q_min)) and np.all(np.isfinite(q_max))):
+            raise ValueError("joint position limits must be finite")
+        if margin < 0.0 or horizon <= 0.0 or max_acceleration <= 0.0:
+            raise ValueError(f"joint position limits need margin >= 0, horizon > 0, max_acceleration > 0, "
+                             f"got {margin}, {horizon}, {max_acceleration}")
+        if np.any(q_max - q_min <= 2.0 * margin):
+            raise ValueError(f"margin {margin} rad leaves no range of some joint (smallest range "
+                             f"{np.min(q_max - q_min)} rad)")
+        keep = q_min + margin if keep is None else np.asarray(keep, dtype=float)
+        if keep.shape != (n,):
+            raise ValueError(f"keep must have shape ({n},), got {keep.shape}")
+        self.q_min, self.q_max = q_min, q_max
+        self.lower = np.maximum(q_min, np.minimum(q_min + margin, keep))      #: lo (n,) rad
+        self.upper = np.minimum(q_max, np.maximum(q_max - margin, keep))      #: hi (n,) rad
+        #: the sides left without a bound (rest stops, with free_rest_stops), (n,) bool each
+        self.free_lower = np.asarray(free_rest_stops & (keep < q_min + margin), dtype=bool)
+        self.free_upper = np.asarray(free_rest_stops & (keep > q_max - margin), dtype=bool)
+        self.margin, self.horizon, self.max_acceleration = float(margin), float(horizon), float(max_acceleration)
+        self.n_rows = n
+
+    def bounds(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(l, u) (n_rows,) rad/s^2 at q (nq,), v (nv,): the numbers `terms` writes, in numpy."""
+        T, a_max = self.horizon, self.max_acceleration
+        vj = np.asarray(v)[self.v_indices]
+        ahead = np.asarray(q)[self.q_indices] + vj * T
+        d_hi, d_lo = self.upper - ahead, ahead - self.lower
+        u = np.maximum(np.minimum(2.0 * d_hi / T ** 2, (np.sqrt(2.0 * a_max * np.maximum(d_hi, 0.0)) - vj) / T),
+                       -a_max)
+        l = np.minimum(np.maximum(-2.0 * d_lo / T ** 2, (-np.sqrt(2.0 * a_max * np.maximum(d_lo, 0.0)) - vj) / T),
+                       a_max)
+        l = np.minimum(l, u)
+        return (np.where(self.free_lower | (l <= -a_max), -QP_INFINITY, l),
+                np.where(self.free_upper | (u >= a_max), QP_INFINITY, u))
+
+    def terms(self, sym: QpSymbols) -> InequalityTerms:
+        L, m, s = self.layout, sym.model, sym.settings
+        lo, hi = s.add("limits.position_lower", self.lower), s.add("limits.position_upper", self.upper)
+        T = s.add("limits.position_horizon_s", self.horizon)
+        a_max = s.add("limits.position_max_acceleration", self.max_acceleration)
+        free_lo = s.add("limits.position_free_lower", self.free_lower.astype(float))
+        free_hi = s.add("limits.position_free_upper", self.free_upper.astype(float))
+        C = ca.SX(self.n_rows, L.n_x)
+        l, u = ca.SX(self.n_rows, 1), ca.SX(self.n_rows, 1)
+        for r, (iq, iv) in enumerate(zip(self.q_indices.tolist(), self.v_indices.tolist())):
+            v = m.v[iv]
+            ahead = m.q[iq] + v * T                            # where the joint is after T at a = 0
+            d_hi, d_lo = hi[r] - ahead, ahead - lo[r]
+            damper_hi = (ca.sqrt(2.0 * a_max * ca.fmax(d_hi, 0.0)) - v) / T
+            damper_lo = (-ca.sqrt(2.0 * a_max * ca.fmax(d_lo, 0.0)) - v) / T
+            u_r = ca.fmax(ca.fmin(2.0 * d_hi / T ** 2, damper_hi), -a_max)
+            l_r = ca.fmin(ca.fmin(ca.fmax(-2.0 * d_lo / T ** 2, damper_lo), a_max), u_r)
+            no_hi, no_lo = ca.logic_or(free_hi[r] > 0.5, u_r >= a_max), ca.logic_or(free_lo[r] > 0.5, l_r <= -a_max)
+            u[r] = ca.if_else(no_hi, QP_INFINITY, u_r)
+            l[r] = ca.if_else(no_lo, -QP_INFINITY, l_r)
+            C[r, iv] = ca.if_else(ca.logic_and(no_hi, no_lo), 0.0, 1.0)   # a zero row with no bound
+        return InequalityTerms(C, l, u)
+
+
 def solution_function(layout: QpLayout) -> ca.Function:
     """(x (n_x,), C_tau (nv - 6, n_x) row-major, tau_offset (nv - 6,), tau_min, tau_max) ->
     (tau = clip(C_tau x + tau_offset, tau_min, tau_max) N m, a (nv,), foot forces (3 n_feet,),

@@ -45,8 +45,8 @@ from robot_stack.config import Config, ConfigError, repo_configs_dir
 from robot_stack.wbc.configuration import WbcConfiguration, model_fingerprint
 from robot_stack import codegen
 from robot_stack.wbc.bound_function import BoundFunction
-from robot_stack.wbc.constraints import (N_BASE, FloatingBaseDynamics, FrictionPyramids, StanceContacts,
-                                         TorqueLimits, check_stack_order, solution_function)
+from robot_stack.wbc.constraints import (N_BASE, FloatingBaseDynamics, FrictionPyramids, JointPositionLimits,
+                                         StanceContacts, TorqueLimits, check_stack_order, solution_function)
 from robot_stack.wbc.fallback import PostureHold
 from robot_stack.wbc.plan import FOOT_NAMES, N_FEET, WholeBodyPlan
 from robot_stack.wbc.qp_data import QpData
@@ -166,16 +166,33 @@ class WholeBodyController:
         n_eq = N_BASE + 3 * N_FEET
         n_fric = FrictionPyramids.ROWS_PER_FOOT * N_FEET
         n_tau = m.nv - N_BASE
+        lim = cfg.table("limits")
+        self.position_limits = None
+        if bool(lim.get("position_limits", type=bool)):
+            q_lo, q_hi = m.lowerPositionLimit[self._q_joints], m.upperPositionLimit[self._q_joints]
+            margin = lim.number("position_margin_rad", min=0.0)
+            if np.any(q_hi - q_lo <= 2.0 * margin):
+                raise ConfigError(f"{cfg.source}: key 'limits.position_margin_rad' = {margin} leaves no range of "
+                                  f"joint {self.joint_names[int(np.argmin(q_hi - q_lo))]}")
+            self.position_limits = JointPositionLimits(L, self._q_joints, self._v_joints, q_lo, q_hi, margin,
+                                                       lim.positive("position_horizon_s"),
+                                                       lim.positive("position_max_acceleration"),
+                                                       keep=self.posture_task.q_nominal,
+                                                       free_rest_stops=bool(lim.get("position_free_rest_stops",
+                                                                                    type=bool)))
+        n_pos = 0 if self.position_limits is None else self.position_limits.n_rows
         s = cfg.table("solver")
-        self.qp = WholeBodyQP(L.n_x, n_eq, n_fric + n_tau + n_sc, s.positive("eps_abs"),
+        self.qp = WholeBodyQP(L.n_x, n_eq, n_fric + n_tau + n_pos + n_sc, s.positive("eps_abs"),
                               s.integer("max_iter", min=1), s.positive("feasibility_tolerance"), codegen_options)
         qp = self.qp
         self.dynamics = FloatingBaseDynamics(L, self.feet, self.ee_frame)
         self.contacts = StanceContacts(L, self.feet)
         c = cfg.table("contact")
-        r2 = n_fric + n_tau                            # the self-collision rows start here
+        #: the position-limit rows of C (empty with them off), after friction and torque rows
+        self.position_rows = slice(n_fric + n_tau, n_fric + n_tau + n_pos)
+        r2 = n_fric + n_tau + n_pos                    # the self-collision rows start here (last)
         self.friction = FrictionPyramids(L, c.positive("mu"), c.number("fz_min", min=0.0), c.positive("fz_max"))
-        scale = cfg.table("limits").positive("torque_limit_scale")
+        scale = lim.positive("torque_limit_scale")
         self.tau_max = np.asarray(m.effortLimit[N_BASE:], dtype=float) * scale
         self._tau_min = -self.tau_max
         self.torque_limits = TorqueLimits(L, self.feet, self.ee_frame, self.tau_max)
@@ -184,6 +201,9 @@ class WholeBodyController:
             self.self_collision = _build_self_collision(m, sc_cfg, L, qp.C[r2:], qp.l[r2:], qp.u[r2:])
         self.constraints = [self.dynamics, self.contacts, self.friction, self.torque_limits]
         inequalities = [self.friction, self.torque_limits]
+        if self.position_limits is not None:
+            self.constraints.append(self.position_limits)
+            inequalities.append(self.position_limits)
         if self.self_collision is not None:
             self.constraints.append(self.self_collision)
             inequalities.append(self.self_collision)

@@ -1,5 +1,8 @@
 """The generated QP data against a stored reference (data/qp_reference.npz, recorded by
-record_qp_data.py), the rotation log against Pinocchio's, the plan's parameter vector."""
+record_qp_data.py), the rotation log against Pinocchio's, the plan's parameter vector.
+
+The reference was recorded before the joint position-limit rows: C, l, u are compared without
+those rows (`_recorded_rows`; they are checked in test_joint_position_limits.py)."""
 
 from __future__ import annotations
 
@@ -20,6 +23,14 @@ from .record_qp_data import OUTPUTS, load_reference, plan_of
 
 DATA_TOLERANCE = 1e-10    # relative to max(1, the largest finite entry of the matrix)
 TORQUE_TOLERANCE = 1e-8   # N m
+
+
+def _recorded_rows(ctrl, name: str, value: np.ndarray) -> np.ndarray:
+    """`value` of QP output `name` without the rows the reference does not have (the
+    position-limit rows of C, l, u)."""
+    if name not in ("C", "l", "u"):
+        return value
+    return np.delete(value, np.arange(ctrl.position_rows.start, ctrl.position_rows.stop), axis=0)
 
 
 def _relative_difference(got: np.ndarray, want: np.ndarray) -> float:
@@ -44,31 +55,42 @@ def test_reference_covers_the_cases(reference):
     assert reference["has_ee_pos_world"].any() and not reference["has_ee_pos_world"].all()
     assert (~reference["stance"]).any()
     assert reference["has_leg_q"].any() and not reference["has_leg_q"].all()
-    n_rows = 20 + 19
+    n_rows = 20 + 19                              # friction, torque rows; then self-collision
+    assert reference["C"].shape[1] == n_rows + 6
     assert np.any(reference["C"][:, n_rows:] != 0.0)
 
 
 def test_qp_data_and_torques_equal_the_stored_assembly(reference):
     """Each recorded segment replayed on a new controller (as it was recorded): H, g, A, b,
     C, l, u to 1e-10 relative, the solution x to 1e-8 relative, tau to 1e-8 N m; and tau
-    from the stored x through the generated torque map."""
-    worst = {name: 0.0 for name in OUTPUTS}
-    worst_tau = worst_tau_of_x = 0.0
-    for segment in np.unique(reference["segment"]):
-        ctrl = WholeBodyController.from_config_file()
-        for i in np.flatnonzero(reference["segment"] == segment):
-            tau = ctrl.step(float(reference["t"][i]), reference["q"][i], reference["v"][i], plan_of(reference, i))
-            assert ctrl.status.mode == "qp", ctrl.status
-            for name in OUTPUTS:
-                worst[name] = max(worst[name], _relative_difference(getattr(ctrl.qp, name), reference[name][i]))
-            worst_tau = max(worst_tau, float(np.max(np.abs(tau - reference["tau"][i]))))
-            C_tau = ctrl.qp.C[ctrl.qp_data.torque_rows]
-            tau_of_x = np.clip(C_tau @ reference["x"][i] + ctrl.qp_data.tau_offset, -ctrl.tau_max, ctrl.tau_max)
-            worst_tau_of_x = max(worst_tau_of_x, float(np.max(np.abs(tau_of_x - reference["tau"][i]))))
-    for name in ("H", "g", "A", "b", "C", "l", "u"):
-        assert worst[name] < DATA_TOLERANCE, (name, worst[name])
-    assert worst["x"] < 1e-8, worst["x"]
-    assert worst_tau < TORQUE_TOLERANCE and worst_tau_of_x < TORQUE_TOLERANCE, (worst_tau, worst_tau_of_x)
+    from the stored x through the generated torque map. Twice: with the position-limit rows
+    off (the QP the reference was recorded with: every output), and on (H, g, A, b and the
+    recorded rows of C, l, u; the added rows bind where the gripper is past its stop, so x
+    and tau differ there)."""
+    for rows_on in (False, True):
+        overrides = [] if rows_on else ["limits.position_limits=false"]
+        worst = {name: 0.0 for name in OUTPUTS}
+        worst_tau = worst_tau_of_x = 0.0
+        for segment in np.unique(reference["segment"]):
+            ctrl = WholeBodyController.from_config_file(overrides=overrides)
+            assert (ctrl.position_limits is not None) == rows_on
+            for i in np.flatnonzero(reference["segment"] == segment):
+                tau = ctrl.step(float(reference["t"][i]), reference["q"][i], reference["v"][i],
+                                plan_of(reference, i))
+                assert ctrl.status.mode == "qp", ctrl.status
+                for name in OUTPUTS:
+                    got = _recorded_rows(ctrl, name, getattr(ctrl.qp, name))
+                    worst[name] = max(worst[name], _relative_difference(got, reference[name][i]))
+                worst_tau = max(worst_tau, float(np.max(np.abs(tau - reference["tau"][i]))))
+                C_tau = ctrl.qp.C[ctrl.qp_data.torque_rows]
+                tau_of_x = np.clip(C_tau @ reference["x"][i] + ctrl.qp_data.tau_offset, -ctrl.tau_max, ctrl.tau_max)
+                worst_tau_of_x = max(worst_tau_of_x, float(np.max(np.abs(tau_of_x - reference["tau"][i]))))
+        for name in ("H", "g", "A", "b", "C", "l", "u"):
+            assert worst[name] < DATA_TOLERANCE, (rows_on, name, worst[name])
+        assert worst_tau_of_x < TORQUE_TOLERANCE, (rows_on, worst_tau_of_x)
+        if not rows_on:
+            assert worst["x"] < 1e-8, worst["x"]
+            assert worst_tau < TORQUE_TOLERANCE, worst_tau
 
 
 def test_virtual_machine_evaluates_the_same_function(reference):
