@@ -23,8 +23,9 @@ def test_pair_selection_respects_config_and_srdf(make_controller):
     body = set(ctrl.config.table("self_collision").get("body_links"))
     assert sc.pairs
     assert all(p.link_arm in arm and p.link_body in body for p in sc.pairs)
-    assert ctrl.qp.n_in == 20 + 19 + ctrl.config.table("self_collision").integer("max_rows")
-    assert make_controller("self_collision.enabled=false").qp.n_in == 20 + 19
+    # friction 20, torque 19, joint position 19, then the self-collision rows
+    assert ctrl.qp.n_in == 20 + 19 + 19 + ctrl.config.table("self_collision").integer("max_rows")
+    assert make_controller("self_collision.enabled=false").qp.n_in == 20 + 19 + 19
 
 
 def test_distance_rate_and_witness_acceleration_match_finite_differences(make_controller, home_q):
