@@ -40,6 +40,7 @@ import numpy as np
 from robot_stack.config import Config, ConfigError, check_keys
 
 _BODY = mujoco.mjtObj.mjOBJ_BODY
+MAX_EXPONENT = 30.0   # load_force_sine_exp: exp(30) b ~ 1e13 b N, a load long run away
 DISTURBANCE_TYPES = ("load_force_constant", "load_force_sine", "load_force_sine_exp", "door_human_pulses",
                      "door_box_switch", "base_push")
 # The keys of each type's table (besides `type`); any other is a ConfigError naming it.
@@ -130,8 +131,10 @@ class LoadForceSineExp(LoadForce):
 
     def force(self, z0: float, z0dot: float) -> float:
         k0, k1 = self.exponent
+        # the exponent capped at MAX_EXPONENT: beyond it the load has run away (a collection run
+        # stops there), and exp would overflow before the run could stop
         return (self.amplitude * math.sin(-2.0 * math.pi * self.frequency * z0)
-                + self.exp_gain * math.exp(k0 * z0 + k1 * z0dot))
+                + self.exp_gain * math.exp(min(k0 * z0 + k1 * z0dot, MAX_EXPONENT)))
 
 
 @dataclass
