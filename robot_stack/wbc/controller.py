@@ -11,7 +11,8 @@ which also finds what is wrong with it); with self-collision on, the joint place
 rows' pairs and witness points; one call of the generated QP-data function
 (robot_stack.wbc.qp_data: the model terms at (q, v), every task's and constraint's rows,
 H and g, written into the QP's buffers); one warm-started dense proxsuite solve (cold
-retry on failure); tau from the actuated dynamics rows (tau = C_tau x + h_j).
+retry on failure, then a cold solve without the torque-limit and joint-position rows, the
+torques clipped to their limits: `limit_relaxations`); tau from the actuated dynamics rows (tau = C_tau x + h_j).
 
 Fallback (PostureHold: joint PD toward the last posture the QP controlled, plus the arm
 joints' gravity torques, exact for the arm rows) when: no plan ("no_plan"), a plan with
@@ -50,7 +51,7 @@ from robot_stack.wbc.constraints import (N_BASE, FloatingBaseDynamics, FrictionP
 from robot_stack.wbc.fallback import PostureHold
 from robot_stack.wbc.plan import FOOT_NAMES, N_FEET, WholeBodyPlan
 from robot_stack.wbc.qp_data import QpData
-from robot_stack.wbc.qp_layout import QpLayout
+from robot_stack.wbc.qp_layout import QP_INFINITY, QpLayout
 from robot_stack.wbc.qp_solver import SolveResult, WholeBodyQP
 from robot_stack.wbc import tasks as T
 
@@ -271,6 +272,7 @@ class WholeBodyController:
         self.ticks = 0
         self.qp_solves = 0
         self.cold_restarts = 0
+        self.limit_relaxations = 0   # ticks solved without the torque and position rows (_solve_without_limit_rows)
         for buffer in (self.tau, self.tau_qp, self.a, self.contact_forces_world, self.ee_force_on_robot_world):
             buffer[:] = 0.0                            # in place: the solution function writes them
         self.gripper_command = 0.0
@@ -384,6 +386,8 @@ class WholeBodyController:
         self.qp_data.update()                          # model terms, H, g, A, b, C, l, u
         t2 = time.perf_counter()
         result = self.qp.solve()
+        if not result.ok:
+            result = self._solve_without_limit_rows(result)
         t3 = time.perf_counter()
         self.qp_solves += 1
         self.cold_restarts += int(result.cold_restart)
@@ -393,6 +397,22 @@ class WholeBodyController:
         timings.pinocchio, timings.build, timings.solve = t1 - t0, t2 - t1, t3 - t2
         if result.ok:
             self._solution()                           # tau_qp, a, forces from qp.x
+        return result
+
+    def _solve_without_limit_rows(self, failed: SolveResult) -> SolveResult:
+        """A QP found infeasible solved again without its torque-limit and joint-position rows:
+        near a limit these bound accelerations from noisy rates and can conflict with the
+        friction and contact rows (two stance feet carrying the robot). The tick then tracks its
+        plan with its torques clipped to the limits (as every tick's are) rather than dropping
+        to the posture hold; counted in `limit_relaxations`. The rows return at the next tick."""
+        rows = [self.qp_data.torque_rows, self.position_rows]
+        for r in rows:
+            self.qp.l[r], self.qp.u[r] = -QP_INFINITY, QP_INFINITY
+        result = self.qp.solve_cold()
+        result.iterations += failed.iterations
+        if not result.ok:
+            return failed
+        self.limit_relaxations += 1
         return result
 
     def _fallback(self, q: np.ndarray, v: np.ndarray, reason: str) -> np.ndarray:

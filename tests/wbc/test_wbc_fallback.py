@@ -49,6 +49,27 @@ def test_infeasible_qp_from_the_start_falls_back(make_controller, closed_loop):
     assert np.all(np.isfinite(tau))
 
 
+def test_an_infeasible_tick_is_solved_without_its_limit_rows(make_controller):
+    """A tick recorded in a trot on the estimator's state (data/infeasible_trot_tick.npz: two
+    stance feet, the friction and torque rows in conflict, PROXQP_PRIMAL_INFEASIBLE): solved
+    again without the torque-limit and joint-position rows, it stays in mode "qp" with its
+    torques clipped to the limits, counted once; the friction rows still hold."""
+    from pathlib import Path
+
+    d = np.load(Path(__file__).parent / "data" / "infeasible_trot_tick.npz")
+    plan = WholeBodyPlan(**{k[5:]: d[k] for k in d.files if k.startswith("plan_")})
+    ctrl = make_controller("tasks.arm.weight=0.05", "tasks.end_effector.kp=0.0", "tasks.end_effector.kd=0.0")
+    tau = ctrl.step(float(d["t"]), d["q"], d["v"], plan)
+    assert ctrl.status.mode == "qp" and ctrl.limit_relaxations == 1, ctrl.status
+    assert ctrl.fallback_ticks == 0
+    assert np.all(np.abs(tau) <= ctrl.tau_max + 1e-12)
+    f = ctrl.contact_forces_world
+    mu = ctrl.friction.mu
+    for i in np.flatnonzero(plan.stance):
+        assert abs(f[i, 0]) <= mu * f[i, 2] + 1e-6 and abs(f[i, 1]) <= mu * f[i, 2] + 1e-6
+    np.testing.assert_allclose(f[~plan.stance], 0.0, atol=1e-5)
+
+
 def test_qp_failure_mid_run_holds_last_good_posture(make_controller, closed_loop):
     ctrl = make_controller()
     loop = closed_loop(ctrl)
