@@ -93,6 +93,15 @@ def make_adapter(settings: B1Z1ScenarioSettings, controller: Controller) -> Kalm
                          inflation_level=a.inflation_level or None)
 
 
+def estimator_config(walking: bool):
+    """configs/estimation/b1_z1_base.toml; walking, with the stance feet from the gait's schedule
+    (contact.rule "input": only feet in stance give leg-kinematics measurements)."""
+    from robot_stack.config import Config
+
+    cfg = Config.load(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
+    return cfg.with_overrides(['base_estimator.contact.rule="input"']) if walking else cfg
+
+
 def solver_options(settings: B1Z1ScenarioSettings) -> SolverOptions:
     """The RTI solver's options from the [solver] table."""
     return SolverOptions.from_config(settings.solver)
@@ -188,7 +197,7 @@ class ManipulationLoop:
         if self.timing.state_source == "estimator":
             from robot_stack.estimation import FloatingBaseEstimator
 
-            self.estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
+            self.estimator = FloatingBaseEstimator.from_config(estimator_config(self.walking is not None))
         self._tool_id = self.planner.model.getFrameId(TOOL_FRAME)
         self._fk_data = self.planner.model.createData()
 
@@ -220,6 +229,8 @@ class ManipulationLoop:
             obj_q, obj_v = sens["object_q"], sens["object_v"]
             a_hat = obj.acceleration_of_interest(acc_filter.update(t, obj_q, obj_v).acceleration)
             if self.estimator is not None:
+                if self.walking is not None:   # leg kinematics from the schedule's stance feet only
+                    sens = {**sens, "stance_mask": self.walking.schedule.stance(t)}
                 est = self.estimator.step(t, sens)
                 q, v = est["q"], est["v"]
             else:
@@ -231,11 +242,15 @@ class ManipulationLoop:
                 if self.controller.adapt and t >= tm.settle_s:
                     self.adapter.update(sample.z, sample.y)
                     k = self.adapter.stacked_mean()
-                plan, ref = planner.step(t, q, v, obj_q, obj_v, k)
+                mpc_q, mpc_v = obj_q, obj_v
+                if self.walking is not None and self.estimator is not None:   # the estimate's odometry frame
+                    mpc_q, mpc_v = obj.odometry_frame_state(obj_q, obj_v, q, v)
+                plan, ref = planner.step(t, q, v, mpc_q, mpc_v, k)
                 plan_t = t
                 true = meas_true.measure(t, obj.acceleration_of_interest(gt["object_acc"]),
                                          np.concatenate([gt["object_q"], gt["object_v"]]), f_now)
-                rows.add(self, t, sens, gt, plan, ref, sample, k, f_now, float(true.y[0]))
+                logged = sens if mpc_q is obj_q else {**sens, "object_q": mpc_q, "object_v": mpc_v}   # as the MPC saw it
+                rows.add(self, t, logged, gt, plan, ref, sample, k, f_now, float(true.y[0]))
                 if abs(gt["q_pin"][2] - base_z0) > 4 * tm.fall_height_tolerance_m:
                     say(f"t={t:.2f}s: the robot fell (base height {gt['q_pin'][2]:.3f} m); stopping")
                     fell = True

@@ -131,6 +131,13 @@ class ManipulatedObject(ABC):
         (the door keeps its handle where the arm reaches it)."""
         return base_ref
 
+    def odometry_frame_state(self, object_q: np.ndarray, object_v: np.ndarray, q: np.ndarray,
+                             v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The object's measured (world) state in the frame of the robot's estimated state (q, v),
+        for a robot that walks on odometry (whose x, y drift from the world's): unchanged by
+        default (an object fixed in the world, whose model is the world's)."""
+        return object_q, object_v
+
     #: the object's MPC may be planned in a turned frame (planner.py's heading frame): its
     #: states and stage parameters rotate about z (rotate_object_states / rotate_stage_parameters)
     heading_frame = False

@@ -213,12 +213,16 @@ class Walking:
         """(stance (4,) bool, foot position (4, 3) m, velocity (4, 3) m/s, acceleration (4, 3)
         m/s^2) at t (s): stance feet where they are (zero rate), swing feet on their curve from
         the lift-off position (the measured foot at the first tick of the swing) to `footholds`
-        (4, 3) (default: the last `horizon`'s)."""
+        (4, 3) (default: the last `horizon`'s) at the height of the stance feet now (the ground
+        as the state given sees it: an estimate a few mm off in height moves the touch-down with it)."""
         feet_now = np.asarray(feet_now, float).reshape(N_FEET, 3)
         targets = self.footholds if footholds is None else np.asarray(footholds, float).reshape(N_FEET, 3)
         state = self.schedule.state(t)
         pos, vel, acc = feet_now.copy(), np.zeros((N_FEET, 3)), np.zeros((N_FEET, 3))
         depth = np.array([0.0, 0.0, self.gait.touchdown_depth_m])
+        if state.stance.any():   # the ground where the stance feet are, in the frame of the state given
+            targets = targets.copy()
+            targets[:, 2] = float(np.mean(feet_now[state.stance, 2]))
         for i in range(N_FEET):
             if state.stance[i]:
                 continue

@@ -243,6 +243,20 @@ class LoadObject(ManipulatedObject):
 
     heading_frame = True
 
+    def odometry_frame_state(self, object_q: np.ndarray, object_v: np.ndarray, q: np.ndarray,
+                             v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The load is in the gripper: its x, y and their rates from the arm's kinematics at the
+        estimated state (the tool point, as a robot without a world sensor would), its height and
+        vertical rate from the sensors (the error model's inputs, unaffected by the drift)."""
+        m, d = self._model, self._data
+        pin.forwardKinematics(m, d, q, v)
+        tool = m.getFrameId(jl.EE_FRAME)
+        p = pin.updateFramePlacement(m, d, tool).translation
+        vel = pin.getFrameVelocity(m, d, tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).linear
+        oq, ov = np.array(object_q, float), np.array(object_v, float)
+        oq[0:2], ov[0:2] = p[0:2], vel[0:2]
+        return oq, ov
+
     def rotate_object_states(self, x_o: np.ndarray, R: np.ndarray) -> np.ndarray:
         """p_o, v_o turned (the error model's inputs, height and vertical velocity, are unchanged)."""
         return rotate_vectors(x_o, R)
@@ -304,7 +318,7 @@ class LoadObject(ManipulatedObject):
         r_ee = np.array(c.r_ee)
         dt = 1.0 / self.settings.closed_loop.mpc_rate_hz
         e_pos = log.object_q - log.object_ref[:, 0:3]
-        e = np.hstack([e_pos, log.object_v])
+        e = np.hstack([e_pos, log.object_v - log.object_ref[:, 3:6]])   # (the velocity reference: 0 standing)
         tracking_cost = float(dt * 0.5 * np.sum(e * e * q_o))
         return {
             "tracking_rmse": float(np.sqrt(np.mean(np.sum(e_pos ** 2, axis=1)))),
