@@ -23,6 +23,8 @@ B1Z1_ESTIMATE = Schema("b1_z1/estimate", 1, {
     "error_z": (ANY,), "error_y": (ANY,)},
     finite=("q", "v", "object_q", "object_v"))
 # MPC -> WBC and estimator: knots x (N+1, nx) and u (N, nu) every dt seconds from t0 (the stamp
-# of the state it started from), and the error model's coefficients K the plan was made with.
-OBJECT_PLAN = Schema("b1_z1/plan", 1, {"t0": (1,), "dt": (1,), "x": (ANY, ANY), "u": (ANY, ANY), "k": (ANY,)},
-    finite=("t0", "dt", "x", "u", "k"))
+# of the state it started from), the error model's coefficients K the plan was made with, and
+# while walking each foot's foothold of its current or next swing (12,) m world (empty standing).
+OBJECT_PLAN = Schema("b1_z1/plan", 2, {"t0": (1,), "dt": (1,), "x": (ANY, ANY), "u": (ANY, ANY), "k": (ANY,),
+                                       "footholds": (ANY,)},
+    finite=("t0", "dt", "x", "u", "k", "footholds"))

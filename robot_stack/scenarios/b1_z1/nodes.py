@@ -27,6 +27,9 @@ scenario's `--set KEY=VALUE` strings).
   is out, so the estimate-to-plan latency is the QP alone). The reference is anchored at the first estimate; before the node
   is ready the OCP is solved to convergence at the start posture (a warm first tick).
   Fallback: no fresh estimate -> no plan this tick (the WBC's plan goes stale -> its fallback).
+  Walking ([walking] of the scenario): every node builds the gait's schedule from the same
+  settings (a function of the clock); the plan carries the footholds, the WBC follows the
+  swing curves to them, the estimator takes leg kinematics from the stance feet only.
   Scalars per tick: object_q_i, object_v_i, object_ref_i, f_ee_plan_{x,y,z}, f_ee_applied_{x,y,z},
   error_y, error_z<i>, e_pred, k_i, rti_ms (prep_ms + feedback_ms: the last preparation and
   this tick's QP), qp_iterations, plan_ok, base_plan_z, state_t.
@@ -49,13 +52,16 @@ import numpy as np
 
 from robot_stack.config import Config, repo_configs_dir
 from robot_stack.runtime.messages import Message
-from robot_stack.scenarios.b1_z1.loop import (Controller, applied_input, error_mean, make_adapter,
-                                              make_wbc, solver_options, whole_body_plan)
+from robot_stack.locomotion import ContactSchedule
+from robot_stack.scenarios.b1_z1.loop import (Controller, applied_input, apply_gait, error_mean, estimator_config,
+                                              make_adapter, make_wbc, solver_options, whole_body_plan)
 from robot_stack.scenarios.b1_z1.planner import ObjectPlanner
-from robot_stack.scenarios.b1_z1.rigid_body import IDX_EE_FORCE
+from robot_stack.scenarios.b1_z1.rigid_body import IDX_EE_FORCE, foot_frame_ids
+from robot_stack.scenarios.b1_z1.walking import feet_positions, load_gait, make_walking, walking_at
 from robot_stack.schemas.b1_z1 import B1Z1_ESTIMATE, B1Z1_SENSORS, B1Z1_TAU, OBJECT_PLAN
 from sim_bridge.b1_z1_plant_node import B1Z1PlantNode
 
+_NO_FOOTHOLDS = np.zeros(0)   # the plan's footholds while standing
 _SENSOR_KEYS = ("imu_quat_wxyz", "imu_gyro_body", "imu_accel_body", "joint_q", "joint_v")
 _CHECKED_KEYS = _SENSOR_KEYS + ("object_q", "object_v", "q_pin", "v_pin")
 
@@ -112,8 +118,15 @@ class ManipulationEstimatorNode:
         self.meas = self.obj.measurement(list(self.obj.input_names))
         self.rest = self.obj.rest_input()
         self.estimator = None
+        self.schedule = None   # walking: the gait's contact schedule (the stance feet's leg kinematics only)
+        gait = load_gait(settings.walking, settings.ocp.T_s / settings.ocp.N)
+        if gait.walks:
+            self.schedule = ContactSchedule(gait)
+            self.schedule.start(settings.walking.start_s)
+            if np.isfinite(settings.walking.stop_s):
+                self.schedule.stop(settings.walking.stop_s)
         if self.source == "estimator":
-            self.estimator = FloatingBaseEstimator.from_config(repo_configs_dir() / "estimation" / "b1_z1_base.toml")
+            self.estimator = FloatingBaseEstimator.from_config(estimator_config(self.schedule is not None))
         self._last_stamp = -np.inf
         self._y = np.nan
         self.rejected = 0
@@ -131,6 +144,8 @@ class ManipulationEstimatorNode:
         self._last_stamp = ts
         acc = self.filter.update(ts, obj_q, obj_v).acceleration
         if self.estimator is not None:
+            if self.schedule is not None:
+                data = {**data, "stance_mask": self.schedule.stance(ts)}
             est = self.estimator.step(ts, data)   # the decoded float64 fields, read as they are
             q, v = est["q"], est["v"]
         else:
@@ -162,6 +177,8 @@ class ManipulationMpcNode:
         self.obj = sc.object_type(settings)
         q0 = self.obj.start_configuration()
         self.planner = ObjectPlanner(self.obj, self.error_model, q0, solver_options(settings))
+        self.planner.walking = make_walking(settings, self.planner, q0)   # None: standing
+        self.odometry = self.planner.walking is not None and settings.closed_loop.state_source == "estimator"
         self.adapter = make_adapter(settings, self.controller)
         self.settle_s = settings.closed_loop.settle_s
         self.rest = self.obj.rest_input()
@@ -206,6 +223,8 @@ class ManipulationMpcNode:
         f_now = self.rest if self._last_plan is None else applied_input(
             self._last_plan[0], self._last_plan[1], self.planner.dt, ts, self.rest)
         solve = self.planner.feedback if self.prepare_after_publish else self.planner.step
+        if self.odometry:   # the object in the estimate's odometry frame (ManipulatedObject.odometry_frame_state)
+            obj_q, obj_v = self.obj.odometry_frame_state(obj_q, obj_v, q, v)
         plan, ref = solve(ts, q, v, obj_q, obj_v, self.k)
         self._last_plan = (plan.u, ts)
         self._last_state = (ts, q, v)
@@ -227,8 +246,9 @@ class ManipulationMpcNode:
         s["state_t"] = ts
         for key, k in zip(self._k_keys, self.k):
             s[key] = float(k)
+        walking = self.planner.walking
         return {"plan": {"t0": np.array([ts]), "dt": np.array([self.planner.dt]), "x": plan.x, "u": plan.u,
-                         "k": self.k}}
+                         "k": self.k, "footholds": _NO_FOOTHOLDS if walking is None else walking.footholds.reshape(-1)}}
 
     def after_publish(self, t: float) -> None:
         """With `prepare = after_publish`: prepare the next tick's QP now that the plan is out."""
@@ -254,6 +274,11 @@ class ManipulationWbcNode:
         q0 = self.obj.start_configuration()
         self.arm_q0 = self.wbc.hold_plan(0.0, q0).arm_q.copy()
         self._wplan = None   # the WholeBodyPlan refilled every tick (whole_body_plan's out)
+        model = self.wbc.model
+        self._foot_ids = foot_frame_ids(model)
+        self._fk_data = model.createData()
+        # walking: the same schedule as the MPC's (a function of the clock), swing curves to its footholds
+        self.walking = walking_at(settings, model, self._foot_ids, q0, settings.ocp.T_s / settings.ocp.N, 0.0)
         # QP solves at the start posture before the run, then forgotten (WholeBodyController.warm_up)
         self.wbc.warm_up(q0, params.integer("warm_up_ticks", 20, min=0))
         self.estimate_hold_s = params.number("estimate_hold_s", 0.05, min=0.0)
@@ -280,6 +305,10 @@ class ManipulationWbcNode:
             wplan = self._wplan = whole_body_plan(p["x"], p["u"], float(p["t0"][0]), float(p["dt"][0]), t, self.obj,
                                                   self.error_model, p["k"], *self.obj.arm_reference(q, v, self.arm_q0),
                                                   out=self._wplan)
+            if self.walking is not None:
+                if p["footholds"].size == 12:
+                    self.walking.footholds = np.asarray(p["footholds"], float).reshape(4, 3)
+                apply_gait(wplan, self.walking, t, feet_positions(self.wbc.model, self._fk_data, self._foot_ids, q))
         return {"tau": {"tau": self.wbc.step(t, q, v, wplan)}}
 
     def scalars(self) -> dict[str, float]:
@@ -289,4 +318,5 @@ class ManipulationWbcNode:
                 "build_ms": 1e3 * st.timings.build, "qp_iterations": float(st.qp_iterations),
                 "collision_rows": float(np.sum(sc.active_pairs >= 0)) if sc is not None else 0.0,
                 "qp": float(st.mode == "qp"), "fallback_ticks": float(self.wbc.fallback_ticks),
-                "estimate_hold_active": float(self.estimate_hold_active)}
+                "estimate_hold_active": float(self.estimate_hold_active),
+                "stance_feet": float(np.sum(self._wplan.stance)) if self._wplan is not None else 4.0}

@@ -238,15 +238,25 @@ class Walking:
 def make_walking(settings, planner, q0: np.ndarray) -> Walking | None:
     """The Walking of a scenario's [walking] for `planner` (an ObjectPlanner) from the start
     posture q0 (26,), or None for a gait that does not walk (the planner then stands as before)."""
+    if not load_gait(settings.walking, planner.dt).walks:
+        return None
+    u_ref = planner.ocp.parameter_block("u_ref").default
+    return walking_at(settings, planner.model, planner.foot_ids, q0, planner.dt, float(np.sum(u_ref[2:12:3])))
+
+
+def walking_at(settings, model, foot_ids: list[int], q0: np.ndarray, mpc_stage_s: float,
+               total_weight_n: float) -> Walking | None:
+    """The Walking of [walking] for the Pinocchio model (its foot frames foot_ids) from the start
+    posture q0, the MPC stage (s) and the weight the stance feet share (N; only the MPC's
+    horizon uses it); None for a gait that does not walk. Every node of a set builds the same
+    schedule from the same settings: the gait is a function of the clock."""
     from robot_stack.scenarios.b1_z1.rigid_body import base_state
 
-    gait = load_gait(settings.walking, planner.dt)
+    gait = load_gait(settings.walking, mpc_stage_s)
     if not gait.walks:
         return None
-    x0, feet0, _ = base_state(planner.model, planner.model.createData(), q0, np.zeros(planner.model.nv),
-                              planner.foot_ids)
-    u_ref = planner.ocp.parameter_block("u_ref").default
-    return Walking(settings.walking, gait, feet0.reshape(N_FEET, 3), x0, float(np.sum(u_ref[2:12:3])),
+    x0, feet0, _ = base_state(model, model.createData(), q0, np.zeros(model.nv), foot_ids)
+    return Walking(settings.walking, gait, feet0.reshape(N_FEET, 3), x0, total_weight_n,
                    settings.bounds.fz_min_n, settings.model.gravity_m_s2)
 
 

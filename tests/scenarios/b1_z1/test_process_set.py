@@ -129,3 +129,27 @@ def test_lockstep_node_set_adapts_k_like_the_single_process_loop(tmp_path, monke
     assert b.k[-1, 0] == pytest.approx(a.k[-1, 0], abs=0.15)
     late = b.t_s > 1.0
     assert np.mean(b.y[late]) == pytest.approx(np.mean(a.y[a.t_s > 1.0]), abs=0.2)   # m/s^2
+
+
+def test_lockstep_node_set_trots_like_the_single_process_loop(tmp_path):
+    """[walking] gait = trot through the node set (every node builds the schedule from the same
+    settings; the plan carries the footholds): 3 s, the gait from 1.5 s. The WBC's plans have
+    two stance feet half the time after the start (the trot's diagonal pairs), the robot stands
+    on its reference in both, and the loads agree as when standing (to a few mm)."""
+    from robot_stack.runtime.inspect_recording import read_recording
+
+    trot = [*STEP, 'walking.gait="trot"']
+    settings = LOAD.settings(trot)
+    nominal = Controller("nominal", *nominal_model(load_object.INPUT_NAMES, load_object.OUTPUT_NAMES), adapt=False)
+    a = ManipulationLoop(settings, load_object.LoadObject, "load_sin_w2", nominal).run(3.0)
+    opts = RunOptions(controller="nominal", mode="lockstep", record=str(tmp_path / "run.rrd"), overrides=trot,
+                      quiet=True)
+    fields, b = run_process_set(LOAD, settings, opts, "load_sin_w2", 3.0, _quiet)
+    assert fields["exit_code"] == 0
+    stance = np.asarray(read_recording(tmp_path / "run.rrd").scalars["/nodes/wbc/scalars/stance_feet"]["value"])
+    assert set(np.unique(stance)) == {2.0, 4.0} and 0.3 < np.mean(stance == 2.0) < 0.6
+    assert a.gait is not None and np.mean(a.gait.block("stance").sum(axis=1) == 2) > 0.3
+    assert np.abs(b.base_height_m - b.base_height0_m).max() < 0.01 and not b.fell
+    for axis in range(3):
+        d = np.interp(a.t_s, b.t_s, b.object_q[:, axis]) - a.object_q[:, axis]
+        assert np.sqrt(np.mean(d ** 2)) < 0.006
