@@ -36,6 +36,18 @@ def test_run_overrides_reach_every_controller_node():
     assert spec.seed == 3
 
 
+def _loop_and_node_set(tmp_path, overrides: list[str], duration_s: float):
+    """(the ManipulationLoop's LoopLog, the node set's fields, its LoopLog) of the nominal MPC on
+    load_sin_w2 with `overrides`, the node set in lockstep recorded to tmp_path/run.rrd."""
+    settings = LOAD.settings(overrides)
+    nominal = Controller("nominal", *nominal_model(load_object.INPUT_NAMES, load_object.OUTPUT_NAMES), adapt=False)
+    a = ManipulationLoop(settings, load_object.LoadObject, "load_sin_w2", nominal).run(duration_s)
+    opts = RunOptions(controller="nominal", mode="lockstep", record=str(tmp_path / "run.rrd"), overrides=overrides,
+                      quiet=True)
+    fields, b = run_process_set(LOAD, settings, opts, "load_sin_w2", duration_s, _quiet)
+    return a, fields, b
+
+
 def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
     """The launch config in the runtime's in-process lockstep vs the ManipulationLoop, 2.5 s,
     nominal MPC, 10 cm step at 0.3 s. They differ by the node set's 400 Hz exchange (the
@@ -43,12 +55,7 @@ def test_lockstep_node_set_gives_the_single_process_loop(tmp_path):
     next tick: 2-3 ms of command delay instead of 1) and by the sensor noise draws, nothing
     else: measured load positions agree to a few mm (the load sensor noise), the end points
     to 3 mm, the robot stands in both."""
-    settings = LOAD.settings(STEP)
-    nominal = Controller("nominal", *nominal_model(load_object.INPUT_NAMES, load_object.OUTPUT_NAMES), adapt=False)
-    a = ManipulationLoop(settings, load_object.LoadObject, "load_sin_w2", nominal).run(2.5)
-    opts = RunOptions(controller="nominal", mode="lockstep", record=str(tmp_path / "run.rrd"), overrides=STEP,
-                      quiet=True)
-    fields, b = run_process_set(LOAD, settings, opts, "load_sin_w2", 2.5, _quiet)
+    a, fields, b = _loop_and_node_set(tmp_path, STEP, 2.5)
     assert fields["exit_code"] == 0 and len(set(fields["pids"].values())) == 1   # one process
     assert abs(b.t_s.size - a.t_s.size) <= 1 and b.t_s[0] == 0.0
     for axis in range(3):
@@ -138,13 +145,7 @@ def test_lockstep_node_set_trots_like_the_single_process_loop(tmp_path):
     on its reference in both, and the loads agree as when standing (to a few mm)."""
     from robot_stack.runtime.inspect_recording import read_recording
 
-    trot = [*STEP, 'walking.gait="trot"']
-    settings = LOAD.settings(trot)
-    nominal = Controller("nominal", *nominal_model(load_object.INPUT_NAMES, load_object.OUTPUT_NAMES), adapt=False)
-    a = ManipulationLoop(settings, load_object.LoadObject, "load_sin_w2", nominal).run(3.0)
-    opts = RunOptions(controller="nominal", mode="lockstep", record=str(tmp_path / "run.rrd"), overrides=trot,
-                      quiet=True)
-    fields, b = run_process_set(LOAD, settings, opts, "load_sin_w2", 3.0, _quiet)
+    a, fields, b = _loop_and_node_set(tmp_path, [*STEP, 'walking.gait="trot"'], 3.0)
     assert fields["exit_code"] == 0
     stance = np.asarray(read_recording(tmp_path / "run.rrd").scalars["/nodes/wbc/scalars/stance_feet"]["value"])
     assert set(np.unique(stance)) == {2.0, 4.0} and 0.3 < np.mean(stance == 2.0) < 0.6
