@@ -18,7 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gait", default=None, metavar="NAME",
                         help="walk with configs/gaits/NAME.toml (B1 + Z1 scenarios; = --set walking.gait=NAME)")
     parser.add_argument("--base-velocity", default=None, metavar="VX,VY,WZ",
-                        help="walking command: m/s forward, m/s left, rad/s (= --set walking.base_velocity=[VX,VY,WZ])")
+                        help="walking command: m/s forward, m/s left, rad/s (= --set walking.base_velocity=[VX,VY,WZ]); "
+                             "write a negative first value as --base-velocity=-0.3,0,0")
     parser.add_argument("--record", default=None, metavar="PATH", help="write a Rerun recording (.rrd)")
     parser.add_argument("--plots", default=None, metavar="DIR", help="folder for the PNG plots")
     parser.add_argument("--no-plots", action="store_true", help="write no PNG plots")
