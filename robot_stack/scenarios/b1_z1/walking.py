@@ -36,6 +36,7 @@ from robot_stack.config import Config, ConfigError, repo_configs_dir
 from robot_stack.locomotion import ContactSchedule, SwingTrajectory, raibert_foothold
 from robot_stack.locomotion.footholds import command_velocity_world
 from robot_stack.locomotion.gait_settings import GaitSettings, base_velocity_problem, read_gait_settings
+from robot_stack.scenarios.b1_z1.rigid_body import interpolate
 from robot_stack.scenarios.b1_z1.settings import WalkingSettings
 from robot_stack.wbc.plan import FOOT_NAMES
 
@@ -201,11 +202,15 @@ class Walking:
         return HorizonFeet(stance, feet.reshape(n, 12), u_ref.reshape(n, 12), base_ref, footholds)
 
     def _touchdown_after(self, i: int, td: float) -> float:
-        return float(self.schedule.state(td + 1e-9).next_touchdown_s[i])
+        """Foot i's touch-down after the one at td (s): one period later if that swing's lift-off
+        lies in a walking interval (the schedule's rule), else none (inf)."""
+        nxt = td + self.gait.period_s
+        return nxt if self.schedule.walking(nxt - self.gait.swing_s) else math.inf
 
     @staticmethod
     def _interpolate(traj: np.ndarray, times: np.ndarray, t: float) -> np.ndarray:
-        return np.array([np.interp(t, times, traj[:, j]) for j in range(traj.shape[1])])
+        """traj's rows (on the uniform grid `times`) linearly at t, held beyond its ends."""
+        return interpolate(traj, (t - times[0]) / (times[1] - times[0]))
 
     # -- WBC side ---------------------------------------------------------------------
     def swing_targets(self, t: float, feet_now: np.ndarray, footholds: np.ndarray | None = None

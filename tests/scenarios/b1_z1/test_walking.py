@@ -164,3 +164,17 @@ def test_wbc_puts_no_force_on_a_swing_foot_and_keeps_stance_forces_in_their_cone
         J = pin.getFrameJacobian(wbc.model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
         assert (J @ wbc.a)[2] > 1.0
     assert math.isfinite(float(np.sum(wbc.tau)))
+
+
+def test_the_next_touch_down_is_the_schedules_through_a_stop():
+    """Walking._touchdown_after (one period on, while lift-offs are scheduled) against the
+    schedule's own next touch-down, for every foot over a walk that starts and stops."""
+    w = trot(start_s=0.0, stop_s=3.0)
+    for i in range(4):
+        td = float(w.schedule.state(0.0).next_touchdown_s[i])
+        while np.isfinite(td):
+            want = float(w.schedule.state(td + 1e-9).next_touchdown_s[i])
+            got = w._touchdown_after(i, td)
+            assert (np.isinf(want) and np.isinf(got)) or abs(got - want) < 1e-9, (i, td, got, want)
+            td = got
+        assert td == np.inf
