@@ -62,6 +62,7 @@ class ObjectPlanner:
         self._caution_rows: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self.walking = None   # a walking.Walking for a gait that walks (set by the caller)
         self.heading = 0.0    # rad, yaw of the OCP's frame about world z (heading_frame.py; 0: the world)
+        self._heading_parameter = any(b.name == "heading" for b in self.ocp.parameter_blocks)
         self.horizon_feet = None   # its HorizonFeet of the last tick
         self.set_origin(q0, np.zeros(self.model.nv), obj.start_object_state(q0)[0])
 
@@ -213,6 +214,8 @@ class ObjectPlanner:
             feet = h.feet
             if self.object.heading_frame:
                 self._turn_frame(float(ref[0, 5]))
+        if self._heading_parameter:   # an object fixed in the world turns itself into the frame
+            s.set_parameter("heading", self.heading)
         R = self._frame_rotation
         if R is not None:   # the heading frame: every world quantity of the OCP turned into it
             feet = rotate_vectors(feet, R)

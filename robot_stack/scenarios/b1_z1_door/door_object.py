@@ -53,6 +53,7 @@ OUTPUT_NAMES = ["door_acc"]
 ARM_Q = slice(19, 25)    # joint1..6 in the Pinocchio q (free-flyer 7 + 12 leg joints)
 ARM_V = slice(18, 24)
 STOP_BACKOFF = "stop_backoff"   # the door-stop row's per-stage back-off parameter (rad)
+HEADING = "heading"             # walking: the OCP frame's yaw (rad), planner.py's heading frame
 STOP_CONTACT_TOL_RAD = math.radians(0.05)   # a true angle this close below the stop counts as at it
 CAUTIOUS_CONTROLLERS = ("multitask_cautious", "nominal_cautious")
 CAUTION_LOOKAHEAD = 10          # stages: the plot's band is of the plan this far ahead
@@ -67,11 +68,24 @@ def door_model(d: DoorSettings, handle_position_at_zero: np.ndarray) -> DoorHing
     return DoorHinge(d.inertia_kg_m2, hinge, [0.0, 0.0, -side], h0)
 
 
+def heading_rotation(psi: ca.SX) -> ca.SX:
+    """R_z(psi) (3, 3) of a symbolic angle (rad): world axes from the OCP's heading frame."""
+    c, s = ca.cos(psi), ca.sin(psi)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
 def nominal_dynamics(x: ca.SX, u: ca.SX, door: DoorHinge, feet_world: ca.SX, com_offset: ca.SX,
-                     body: RigidBody, g: float, stance: ca.SX | None = None) -> ca.SX:
-    """x_dot = f_n(x, u) (14, 1) of the module docstring; `stance` (4,) masks the foot forces."""
-    base = base_dynamics(x, u, door.handle_position(x[12]), feet_world, com_offset, body, g, stance)
-    return ca.vertcat(base, door.dynamics(x[IDX_DOOR], u[IDX_EE_FORCE]))
+                     body: RigidBody, g: float, stance: ca.SX | None = None, heading: ca.SX | None = None) -> ca.SX:
+    """x_dot = f_n(x, u) (14, 1) of the module docstring; `stance` (4,) masks the foot forces;
+    with `heading` (rad) the robot's states and forces are in the frame turned by it about z (the
+    door, fixed in the world, is turned into it: R^T p_h; the gripper force back out: R f_ee)."""
+    if heading is None:
+        base = base_dynamics(x, u, door.handle_position(x[12]), feet_world, com_offset, body, g, stance)
+        return ca.vertcat(base, door.dynamics(x[IDX_DOOR], u[IDX_EE_FORCE]))
+    R = heading_rotation(heading)
+    handle = ca.mtimes(R.T, door.handle_position(x[12]))
+    base = base_dynamics(x, u, handle, feet_world, com_offset, body, g, stance)
+    return ca.vertcat(base, door.dynamics(x[IDX_DOOR], ca.mtimes(R, u[IDX_EE_FORCE])))
 
 
 def state_weights(c: DoorCostSettings) -> np.ndarray:
@@ -95,7 +109,9 @@ def build_ocp(settings: DoorScenarioSettings, body: RigidBody, door: DoorHinge, 
     ocp = Ocp(settings.ocp.name, STATES, INPUTS)
     x, u = ocp.x, ocp.u
     p = add_robot_parameters(ocp, body.mass * g / 4.0, state_weights(c), input_weights(c), c.terminal_scale)
-    ocp.set_dynamics(nominal_dynamics(x, u, door, p.feet, p.com_offset, body, g, p.stance))
+    # walking: the OCP may plan in a heading frame (planner.py), with the door turned into it
+    heading = ocp.parameter(HEADING, 1, 0.0) if walks(settings) else None
+    ocp.set_dynamics(nominal_dynamics(x, u, door, p.feet, p.com_offset, body, g, p.stance, heading))
     ocp.add_error_model(error_model, target_states=["alpha_dot"], z_names=Z_NAMES, parameter="K")
     u_res = ca.vertcat(u[0:12] - p.u_ref[0:12], u[12:15])   # f_ee priced against zero (Eq. 11)
     ocp.set_stage_cost(ca.vertcat(x - p.x_ref, u_res), ca.vertcat(p.q, p.r))
@@ -119,7 +135,9 @@ def build_ocp(settings: DoorScenarioSettings, body: RigidBody, door: DoorHinge, 
                      soft=True, l1=l1, l2=l2, shared_slack=shared)
     f_max = b.ee_force_max_n
     ocp.bound_inputs(["fee_x", "fee_y", "fee_z"], [-f_max] * 3, [f_max] * 3)
-    ocp.add_constraint(door.handle_position(x[12]) - x[0:3], list(b.reach_min_m), list(b.reach_max_m),
+    handle = door.handle_position(x[12]) if heading is None else ca.mtimes(heading_rotation(heading).T,
+                                                                           door.handle_position(x[12]))
+    ocp.add_constraint(handle - x[0:3], list(b.reach_min_m), list(b.reach_max_m),
                        soft=True, l1=l1, l2=l2, name="arm_reach", shared_slack=shared)
     ocp.bound_states(["alpha"], [b.alpha_min_rad], [b.alpha_max_rad], soft=True, l1=l1, l2=l2)
     if settings.mpc.stop_enabled:
@@ -128,6 +146,13 @@ def build_ocp(settings: DoorScenarioSettings, body: RigidBody, door: DoorHinge, 
         ocp.add_constraint(x[12] + backoff, -np.inf, stop_angle(settings), soft=True, l1=l1, l2=l2, name="door_stop")
     apply_horizon(ocp, settings.ocp)
     return ocp
+
+
+def walks(settings: DoorScenarioSettings) -> bool:
+    """Whether the scenario's [walking] gait walks (its OCP then takes the heading parameter)."""
+    from robot_stack.scenarios.b1_z1.walking import load_gait
+
+    return load_gait(settings.walking, settings.ocp.T_s / settings.ocp.N).walks
 
 
 def stop_angle(settings: DoorScenarioSettings) -> float:
@@ -328,16 +353,30 @@ class DoorObject(ManipulatedObject):
         a_des, ad_des = door_reference(self.points, t_stages, self.period_s)
         return np.stack([a_des, ad_des], axis=1)
 
+    heading_frame = True
+
+    def rotate_object_states(self, x_o: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """(alpha, alpha_dot): angles about the hinge, the same in any frame turned about z."""
+        return np.array(x_o, float)
+
     def guided_base_reference(self, base_ref: np.ndarray, ref: np.ndarray, anchor: np.ndarray) -> np.ndarray:
-        """Walking: the base follows the handle's horizontal path along its circle, so the handle
-        stays where it was relative to the base at the anchor (alpha = 0: the arm's start reach);
-        velocity the handle's. The panel sweeps ahead of the handle, away from the base."""
+        """Walking: the base turns with the door about its hinge, by the reference angle: the
+        robot, the handle and the panel keep the pose they had at alpha = 0 relative to each
+        other (the arm's start reach, the pull along the same body axis, the panel where it
+        was, clear of the robot), the base walking a circle about the hinge."""
         out = base_ref.copy()
-        h0 = self.handle_kinematics(0.0, 0.0, 0.0)[0].reshape(3)
+        o, axis = self.door.hinge_position, self.door.hinge_axis
+        turn = float(axis[2])                           # +-1: the door's axis is vertical
         for k in range(ref.shape[0]):
-            p, v, _ = self.handle_kinematics(float(ref[k, 0]), float(ref[k, 1]), 0.0)
-            out[k, 0:2] += np.asarray(p).reshape(3)[0:2] - h0[0:2]
-            out[k, 6:8] += np.asarray(v).reshape(3)[0:2]
+            alpha, rate = float(ref[k, 0]), float(ref[k, 1])
+            c, s_ = math.cos(turn * alpha), math.sin(turn * alpha)
+            r = base_ref[k, 0:3] - o
+            r_turned = np.array([c * r[0] - s_ * r[1], s_ * r[0] + c * r[1], r[2]])
+            out[k, 0:2] = o[0:2] + r_turned[0:2]
+            out[k, 5] = base_ref[k, 5] + turn * alpha
+            w = np.array([0.0, 0.0, turn * rate])
+            out[k, 6:9] = base_ref[k, 6:9] + np.cross(w, r_turned)
+            out[k, 9:12] = base_ref[k, 9:12] + w
         return out
 
     def start_object_state(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
