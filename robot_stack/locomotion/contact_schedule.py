@@ -198,12 +198,13 @@ class ContactSchedule:
         out = np.ones((nodes.size - 1, n))
         if not self.gait.walks:
             return out
+        a, b = nodes[:-1, None], nodes[1:, None]        # (N, 1) stage bounds
         for i in range(n):
-            swings = self._swings_overlapping(i, nodes[0], nodes[-1])
-            for k in range(nodes.size - 1):
-                a, b = nodes[k], nodes[k + 1]
-                swing_time = sum(max(0.0, min(b, lo + self._swing) - max(a, lo)) for lo in swings)
-                out[k, i] = 1.0 - swing_time / (b - a)
+            swings = np.asarray(self._swings_overlapping(i, nodes[0], nodes[-1]), dtype=float)
+            if swings.size == 0:
+                continue
+            overlap = np.minimum(b, swings + self._swing) - np.maximum(a, swings)   # (N, n_swings) s
+            out[:, i] = 1.0 - np.maximum(overlap, 0.0).sum(axis=1) / (b[:, 0] - a[:, 0])
         return out
 
     def stage_stance(self, node_times: np.ndarray) -> np.ndarray:

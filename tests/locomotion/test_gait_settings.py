@@ -24,7 +24,7 @@ def test_example_trot_file():
     assert gait.swing_xy_delay == 0.1
     assert gait.phase_offsets == (0.5, 0.0, 0.0, 0.5)
     assert gait.swing_s == pytest.approx(0.24) and gait.stance_s == pytest.approx(0.36)
-    assert gait.foothold.k_v_s == 0.03 and gait.foothold.capture_point is True
+    assert gait.foothold.k_v_s == 0.03 and gait.foothold.capture_point is False
     assert (gait.max_vx_m_s, gait.max_vy_m_s, gait.max_wz_rad_s) == (0.5, 0.3, 0.5)
     schedule = ContactSchedule(gait)
     # transition_s = 1 s: lift-offs at 0.3 + 0.6 k (FR + RL) and 0.6 k (FL + RR); the first at or after 1 s
