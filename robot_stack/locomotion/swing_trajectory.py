@@ -23,8 +23,8 @@ import math
 import numpy as np
 
 
-def _smoothstep(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """b(u), b'(u), b''(u) of the quintic smoothstep, u in [0, 1]."""
+def _smoothstep(u):
+    """b(u), b'(u), b''(u) of the quintic smoothstep, u in [0, 1] (a float or an array)."""
     u2 = u * u
     return (u2 * u * (10.0 - 15.0 * u + 6.0 * u2),
             30.0 * u2 * (1.0 - 2.0 * u + u2),
@@ -59,6 +59,8 @@ class SwingTrajectory:
         """(position m, velocity m/s, acceleration m/s^2) in world axes at swing phase(s)
         `phase` (scalar: (3,) each; (m,): (m, 3) each). A phase outside [0, 1] is clamped:
         the foot rests at its end points."""
+        if isinstance(phase, (float, int)) or (isinstance(phase, np.ndarray) and phase.ndim == 0):
+            return self._at_scalar_phase(float(phase))
         s = np.asarray(phase, dtype=float)
         if not np.all(np.isfinite(s)):
             raise ValueError("phase must be finite")
@@ -81,6 +83,33 @@ class SwingTrajectory:
         acc[..., 2] = (z_to - z_from) * ddbz * 4.0 / T**2
         vel = np.where(np.expand_dims(inside, -1), vel, 0.0)
         acc = np.where(np.expand_dims(inside, -1), acc, 0.0)
+        return pos, vel, acc
+
+    def _at_scalar_phase(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`at_phase` of one phase on floats (a 400 Hz caller evaluates one per swing foot a tick):
+        the same operations in the same order as the array form, so the same numbers."""
+        if not math.isfinite(s):
+            raise ValueError("phase must be finite")
+        inside = 0.0 < s < 1.0
+        s = min(max(s, 0.0), 1.0)
+        p0, p1, T = self.start_world, self.end_world, self.duration_s
+        d = self.xy_delay
+        scale = 1.0 / (1.0 - 2.0 * d)
+        b, db, ddb = _smoothstep(min(max((s - d) * scale, 0.0), 1.0))
+        diff = p1 - p0
+        pos = p0 + b * diff
+        if s <= 0.5:
+            u, z_from, z_to = 2.0 * s, float(p0[2]), self.apex_z_m
+        else:
+            u, z_from, z_to = 2.0 * s - 1.0, self.apex_z_m, float(p1[2])
+        bz, dbz, ddbz = _smoothstep(u)
+        pos[2] = z_from + (z_to - z_from) * bz
+        if not inside:
+            return pos, np.zeros(3), np.zeros(3)
+        vel = (db * scale) * diff / T
+        acc = (ddb * scale**2) * diff / T**2
+        vel[2] = (z_to - z_from) * dbz * 2.0 / T
+        acc[2] = (z_to - z_from) * ddbz * 4.0 / T**2
         return pos, vel, acc
 
     def at_time(self, t_since_liftoff_s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -111,3 +111,17 @@ def test_xy_delay_lifts_before_it_moves_and_stays_continuous():
     assert np.max(np.abs(np.diff(acc, axis=0))) < 0.5               # no jump in acceleration
     with pytest.raises(ValueError, match="xy_delay"):
         SwingTrajectory(p0, p1, 0.24, 0.08, xy_delay=0.5)
+
+
+def test_a_scalar_phase_gives_the_array_forms_numbers_exactly():
+    """The float path of at_phase (one phase) against the array form, bit for bit, at phases
+    inside, at and beyond the ends, with and without the xy delay."""
+    from robot_stack.locomotion import SwingTrajectory
+
+    phases = np.concatenate([np.linspace(-0.2, 1.2, 1401), [0.0, 0.1, 0.5, 0.9, 1.0]])
+    for d in (0.0, 0.1):
+        curve = SwingTrajectory(np.array([0.1, -0.2, 0.03]), np.array([0.25, -0.15, 0.036]), 0.24, 0.08, xy_delay=d)
+        pos, vel, acc = curve.at_phase(phases)
+        for k, s in enumerate(phases):
+            for got, want in zip(curve.at_phase(float(s)), (pos[k], vel[k], acc[k])):
+                np.testing.assert_array_equal(got, want)
